@@ -1,0 +1,33 @@
+# Two commands do all the set-up: `make demo` and `make test` create .venv, build the C++ core
+# and install sheris (editable) when needed. Python edits are live; C++ edits rebuild here.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.sheris-installed
+BUILD_DEPS := scikit-build-core>=0.10 nanobind>=2.4 cmeel-eigen>=3.4
+SOURCES := pyproject.toml CMakeLists.txt $(shell find cpp -name '*.cpp' -o -name '*.hpp')
+
+.PHONY: demo test install bench clean
+
+demo: $(STAMP)
+	$(VENV)/bin/sheris demo
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+install: $(STAMP)
+
+bench: $(STAMP)
+	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+
+$(STAMP): $(PY) $(SOURCES)
+	$(PY) -m pip install -q $(BUILD_DEPS)
+	$(PY) -m pip install -q --no-build-isolation -e '.[test]'
+	touch $(STAMP)
+
+clean:
+	rm -rf $(VENV) build

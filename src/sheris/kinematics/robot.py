@@ -1,0 +1,170 @@
+"""``Robot``: the Python face of the C++ kinematics core.
+
+A ``Robot`` holds the validated parameters, the eye geometry in the base frame and the C++
+model; it is immutable, and every method is a pure function of the model and its arguments.
+Units: m, rad. Frames: B (base, z up), E (eye: B's orientation, origin at the eye centre),
+T (tip: origin at the tool tip, z the pointing direction).
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .. import _core
+from ..geometry import origin_matrix
+from ..model import params as _params
+from ..model.eye import EyeGeometry
+from ..model.params import RobotParams
+from . import checks
+
+#: Names of the eye coordinates, in the seed's order.
+EYE_COORDINATES = ("dist", "roll_rod", "pitch_rod", "pitch_snake", "yaw_snake")
+
+
+def _core_model(p: RobotParams, eye: EyeGeometry) -> _core.Model:
+    limits = p.limits
+    return _core.Model(
+        origins=[origin_matrix(j.origin) for j in p.joints],
+        axes=[np.array(j.axis) for j in p.joints],
+        prismatic=[int(j.type == "prismatic") for j in p.joints],
+        mount=origin_matrix(p.tool.mount),
+        shaft_length=p.tool.shaft_length,
+        snake_joints=p.snake.joint_count,
+        rolling_radius=p.snake.rolling_radius,
+        link_length=p.snake.link_length,
+        tip_length=p.snake.tip_length,
+        lower=np.array([lim.lower for lim in limits]),
+        upper=np.array([lim.upper for lim in limits]),
+        velocity=np.array([lim.velocity for lim in limits]),
+        trocar=eye.instrument_trocar_in_base,
+        eye_centre=eye.centre_in_base,
+        eye_radius=eye.radius,
+    )
+
+
+class Robot:
+    """SHER + I²RIS in the eye. Build with :meth:`reference` or :meth:`from_file`."""
+
+    def __init__(self, params: RobotParams):
+        self.params = params
+        self.eye = EyeGeometry.from_params(params.eye)
+        try:
+            self.model = _core_model(params, self.eye)
+        except ValueError as exc:  # an inconsistent chain (for instance coplanar stage axes)
+            raise _params.ParameterError("joints", str(exc), params.source) from None
+        limits = params.limits
+        self.lower = np.array([lim.lower for lim in limits])
+        self.upper = np.array([lim.upper for lim in limits])
+        self.velocity_limit = np.array([lim.velocity for lim in limits])
+        self.acceleration_limit = np.array([lim.acceleration for lim in limits])
+        for a in (self.lower, self.upper, self.velocity_limit, self.acceleration_limit):
+            a.setflags(write=False)
+
+    @classmethod
+    def reference(cls) -> Robot:
+        """The nominal robot of the shipped parameter file."""
+        return cls(_params.load(_params.reference_path()))
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Robot:
+        """A robot from a parameter file (TOML); ``ParameterError`` names any bad field."""
+        return cls(_params.load(path))
+
+    # ---- names -------------------------------------------------------------------------------
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The 7 joints: x, y, z stages (m), roll, tilt (rad), snake yaw, snake pitch (rad)."""
+        return self.params.joint_names
+
+    @cached_property
+    def frame_names(self) -> tuple[str, ...]:
+        """Names of the frames :meth:`link_frames` returns, in order."""
+        names = [j.name for j in self.params.joints] + ["tool", "snake_base"]
+        for k in range(1, self.params.snake.joint_count + 1):
+            kind = "yaw" if k % 2 else "pitch"
+            names += [f"snake_{kind}_{k:02d}a", f"snake_{kind}_{k:02d}b"]
+        return tuple(names + ["tip"])
+
+    # ---- joint space -------------------------------------------------------------------------
+    def within_limits(self, q, tol: float = 0.0) -> bool:
+        """Whether q (7,) lies within the position limits, widened by ``tol``."""
+        q = checks.vector("q", q, 7)
+        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
+
+    # ---- forward kinematics -----------------------------------------------------------------
+    def forward(self, q) -> np.ndarray:
+        """Tip pose (4x4) in the base frame for joints q (7,): m and rad."""
+        return _core.forward(self.model, checks.vector("q", q, 7))
+
+    def forward_batch(self, q) -> np.ndarray:
+        """Tip poses (N x 4 x 4) for configurations q (N x 7). Releases the GIL."""
+        return _core.forward_batch(self.model, checks.batch("q", q, 7))
+
+    def link_frames(self, q) -> np.ndarray:
+        """Every frame of the chain (F x 4 x 4) in the base frame, named by :attr:`frame_names`:
+        SHER's 5 joint frames, the tool frame, the snake base, each virtual snake joint (after
+        its rotation, at its rotation point) and the tip."""
+        return _core.forward_frames(self.model, checks.vector("q", q, 7))
+
+    def link_frames_batch(self, q) -> np.ndarray:
+        """:meth:`link_frames` for N configurations (N x F x 4 x 4)."""
+        return _core.forward_frames_batch(self.model, checks.batch("q", q, 7))
+
+    def jacobian(self, q) -> np.ndarray:
+        """Geometric Jacobian of the tip (6x7) in the base frame: ``[v; w] = J q_dot``, v the
+        tip point's velocity (m/s), w the tip frame's angular velocity (rad/s)."""
+        return _core.jacobian(self.model, checks.vector("q", q, 7))
+
+    def jacobian_batch(self, q) -> np.ndarray:
+        """Tip Jacobians (N x 6 x 7)."""
+        return _core.jacobian_batch(self.model, checks.batch("q", q, 7))
+
+    # ---- eye coordinates --------------------------------------------------------------------
+    def to_eye(self, q) -> tuple[np.ndarray, float]:
+        """Robot joints q (7,) -> ``(q_eye, rcm_error)``.
+
+        ``q_eye = (dist, roll_rod, pitch_rod, pitch_snake, yaw_snake)`` (m, rad): dist is the
+        signed distance along the shaft from the trocar to the snake base; ``rcm_error`` (m) is
+        the distance from the instrument trocar to the shaft line."""
+        q_eye, err = _core.to_eye(self.model, checks.vector("q", q, 7))
+        return q_eye, float(err)
+
+    def to_eye_batch(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_eye (N x 5), rcm_error (N,))`` for q (N x 7)."""
+        return _core.to_eye_batch(self.model, checks.batch("q", q, 7))
+
+    def from_eye(self, q_eye) -> np.ndarray:
+        """Eye coordinates (5,) -> robot joints (7,), closed form: the shaft passes through the
+        trocar with the snake base at ``trocar + dist * u``. Limits are not applied; see
+        :meth:`within_limits`."""
+        return _core.from_eye(self.model, checks.vector("q_eye", q_eye, 5))
+
+    def from_eye_batch(self, q_eye) -> np.ndarray:
+        """Robot joints (N x 7) for eye coordinates (N x 5)."""
+        return _core.from_eye_batch(self.model, checks.batch("q_eye", q_eye, 5))
+
+    def from_eye_jacobian(self, q_eye) -> np.ndarray:
+        """``d q / d q_eye`` (7x5): joint velocities for eye-coordinate velocities."""
+        return _core.from_eye_jacobian(self.model, checks.vector("q_eye", q_eye, 5))
+
+    def eye_jacobian(self, q) -> np.ndarray:
+        """``d q_eye / d q`` (5x7) at robot joints q."""
+        return _core.eye_jacobian(self.model, checks.vector("q", q, 7))
+
+    def tip_jacobian_eye(self, q_eye) -> np.ndarray:
+        """Tip geometric Jacobian with respect to the eye coordinates (6x5), base frame: the
+        tip twist for eye-coordinate velocities, with the RCM held by construction."""
+        q_eye = checks.vector("q_eye", q_eye, 5)
+        q = _core.from_eye(self.model, q_eye)
+        return _core.jacobian(self.model, q) @ _core.from_eye_jacobian(self.model, q_eye)
+
+    def rcm_error_vector(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """``(e, J_e)``: e (3,) the vector from the trocar to the nearest point of the shaft
+        line, base frame (m); J_e (3x7) its Jacobian ``d e / d q``."""
+        return _core.rcm_error_vector(self.model, checks.vector("q", q, 7))
+
+    def __repr__(self) -> str:
+        return f"Robot({self.params.name!r}, source={self.params.source!r})"
