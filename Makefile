@@ -10,7 +10,7 @@ SOURCES := pyproject.toml CMakeLists.txt $(shell find cpp -name '*.cpp' -o -name
 .PHONY: demo test install bench clean
 
 demo: $(STAMP)
-	$(VENV)/bin/sheris demo
+	$(VENV)/bin/sheris tour
 
 test: $(STAMP)
 	$(PY) -m pytest -q
