@@ -140,7 +140,7 @@ def to_urdf(params: RobotParams) -> str:
     tool, snake = params.tool, params.snake
     _cylinder_link(robot, "tool", tool.shaft_radius, tool.shaft_length, "shaft")
     _joint(robot, "tool_mount", "fixed", parent, "tool", origin=tool.mount)
-    ET.SubElement(robot, "link", name="snake_base")
+    _cylinder_link(robot, "snake_base", snake.radius, 0.0, "snake")  # a frame: sphere inertia
     _joint(robot, "shaft", "fixed", "tool", "snake_base", xyz=(0.0, 0.0, tool.shaft_length))
 
     # The two snake DoF: masters of the mimic joints, on a side branch that moves nothing.

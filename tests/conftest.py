@@ -1,0 +1,76 @@
+"""Fixtures shared by the whole test suite: the reference robot and modified parameter files."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sheris import Robot
+from sheris.model.params import reference_path
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="session")
+def robot() -> Robot:
+    """The nominal robot of the shipped parameter file."""
+    return Robot.reference()
+
+
+@pytest.fixture(scope="session")
+def reference_text() -> str:
+    """The TOML text of the shipped parameter file."""
+    return reference_path().read_text(encoding="utf-8")
+
+
+def with_origins(text: str, origins: list[tuple[list[float], list[float]]]) -> str:
+    """The parameter file text with the i-th inline ``origin``/``mount`` table (SHER's 5 joints,
+    then the tool mount, in file order) replaced by ``origins[i] = (xyz, rpy)``."""
+    pattern = re.compile(r"^(origin|mount) = \{ xyz = \[[^\]]*\], rpy = \[[^\]]*\] \}", re.M)
+    matches = list(pattern.finditer(text))
+    assert len(matches) == len(origins), "the parameter file layout changed"
+    out, last = [], 0
+    for m, (xyz, rpy) in zip(matches, origins):
+        out.append(text[last:m.start()])
+        out.append(f"{m.group(1)} = {{ xyz = {list(map(float, xyz))}, "
+                   f"rpy = {list(map(float, rpy))} }}")
+        last = m.end()
+    return "".join(out) + text[last:]
+
+
+def random_offsets(rng: np.random.Generator, mount_rpy=(np.pi, 0.0, 0.0)):
+    """Random joint origins for SHER's 5 joints and the mount: offsets of a few mm and up to
+    0.15 rad, the size of real assembly and calibration offsets (and larger than most)."""
+    origins = [(rng.uniform(-0.005, 0.005, 3), rng.uniform(-0.15, 0.15, 3)) for _ in range(5)]
+    origins.append((rng.uniform(-0.005, 0.005, 3),
+                    np.asarray(mount_rpy) + rng.uniform(-0.15, 0.15, 3)))
+    return origins
+
+
+@pytest.fixture(scope="session")
+def offset_robot(tmp_path_factory, reference_text) -> Robot:
+    """A robot read from a parameter file with random non-zero origins on SHER's joints and the
+    tool mount (seeded, so reproducible)."""
+    path = tmp_path_factory.mktemp("params") / "offsets.toml"
+    path.write_text(with_origins(reference_text, random_offsets(np.random.default_rng(20240))),
+                    encoding="utf-8")
+    return Robot.from_file(path)
+
+
+@pytest.fixture
+def write_params(tmp_path):
+    """Write a parameter file text to a fresh file; returns its path."""
+    def write(text: str, name: str = "robot.toml") -> Path:
+        path = tmp_path / name
+        path.write_text(text, encoding="utf-8")
+        return path
+    return write
+
+
+@pytest.fixture(scope="session", params=["nominal", "offsets"])
+def any_robot(request) -> Robot:
+    """Each test using it runs on the nominal robot and on the one with random joint origins."""
+    return request.getfixturevalue("robot" if request.param == "nominal" else "offset_robot")

@@ -1,0 +1,1 @@
+"""Tests of the kinematics area (a package, so test module names cannot clash with other areas)."""

@@ -1,0 +1,73 @@
+"""Bad input to the kinematics API: a ``ValueError`` naming the argument and the value, never
+NaN or a crash."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+SINGLE = [("forward", "q", 7), ("link_frames", "q", 7), ("jacobian", "q", 7),
+          ("to_eye", "q", 7), ("eye_jacobian", "q", 7), ("rcm_error_vector", "q", 7),
+          ("within_limits", "q", 7), ("from_eye", "q_eye", 5),
+          ("from_eye_jacobian", "q_eye", 5), ("tip_jacobian_eye", "q_eye", 5)]
+BATCH = [("forward_batch", "q", 7), ("link_frames_batch", "q", 7), ("jacobian_batch", "q", 7),
+         ("to_eye_batch", "q", 7), ("from_eye_batch", "q_eye", 5)]
+
+
+@pytest.mark.parametrize("method, field, n", SINGLE, ids=[m for m, _, _ in SINGLE])
+def test_single_inputs(robot, method, field, n):
+    f = getattr(robot, method)
+    bad_nan = np.zeros(n)
+    bad_nan[2] = np.nan
+    with pytest.raises(ValueError, match=rf"^{field}: must be finite \(got \[0\.0, 0\.0, nan"):
+        f(bad_nan)
+    with pytest.raises(ValueError, match=rf"^{field}: must be finite .*inf"):
+        f(np.full(n, np.inf))
+    with pytest.raises(ValueError, match=rf"^{field}: expected shape \({n},\) \(got shape \({n + 1},\)"):
+        f(np.zeros(n + 1))
+    with pytest.raises(ValueError, match=rf"^{field}: expected shape \({n},\) \(got shape \(1, {n}\)"):
+        f(np.zeros((1, n)))
+    with pytest.raises(ValueError, match=rf"^{field}: expected {n} numbers \(got 'abc'\)"):
+        f("abc")
+    with pytest.raises(ValueError, match=rf"^{field}: must be finite"):  # numpy reads None as nan
+        f([0.0] * (n - 1) + [None])
+
+
+@pytest.mark.parametrize("method, field, n", BATCH, ids=[m for m, _, _ in BATCH])
+def test_batch_inputs(robot, method, field, n):
+    f = getattr(robot, method)
+    Q = np.zeros((4, n))
+    Q[2, 1] = np.nan
+    with pytest.raises(ValueError, match=rf"^{field}\[2\]: must be finite \(got \[0\.0, nan"):
+        f(Q)
+    with pytest.raises(ValueError, match=rf"^{field}: expected shape \(N, {n}\) \(got shape \({n},\)\)"):
+        f(np.zeros(n))
+    with pytest.raises(ValueError, match=rf"^{field}: expected shape \(N, {n}\) \(got shape \(3, {n + 2}\)\)"):
+        f(np.zeros((3, n + 2)))
+    with pytest.raises(ValueError, match=rf"^{field}: expected an \(N, {n}\) array of numbers"):
+        f([["x"] * n])
+
+
+def test_empty_batch(robot):
+    assert robot.forward_batch(np.zeros((0, 7))).shape == (0, 4, 4)
+    assert robot.jacobian_batch(np.zeros((0, 7))).shape == (0, 6, 7)
+
+
+def test_lists_accepted(robot):
+    q = [0.0, 0.0, 0.0, 0.1, 0.2, 0.3, 0.4]
+    np.testing.assert_array_equal(robot.forward(q), robot.forward(np.array(q)))
+
+
+def test_within_limits(robot):
+    assert robot.within_limits(np.zeros(7))
+    q = robot.upper.copy()
+    assert robot.within_limits(q)
+    q[4] += 1e-9
+    assert not robot.within_limits(q)
+    assert robot.within_limits(q, tol=1e-8)
+
+
+def test_limit_arrays_read_only(robot):
+    for a in (robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit):
+        with pytest.raises(ValueError):
+            a[0] = 1.0
