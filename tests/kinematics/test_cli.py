@@ -1,0 +1,157 @@
+"""The kinematics commands of the ``sheris`` CLI: JSON values against the API, readable output,
+and bad input (one-line error naming the field, exit code 2)."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from sheris.cli.main import main
+from sheris.description import full_joint_names, to_urdf
+from sheris.kinematics import EYE_COORDINATES
+
+Q = [0.01, -0.02, 0.005, 0.3, -0.2, 0.4, -0.5]
+
+
+def run_json(capsys, *argv):
+    assert main([*argv, "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def run_error(capsys, *argv):
+    code = main(list(argv))
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.count("\n") == 1, err  # one line, no traceback
+    return err
+
+
+# ---- info -----------------------------------------------------------------------------------
+
+def test_info_json(capsys, robot):
+    d = run_json(capsys, "info")
+    assert d["name"] == robot.params.name
+    assert [j["name"] for j in d["joints"]] == list(robot.joint_names)
+    np.testing.assert_array_equal([j["lower"] for j in d["joints"]], robot.lower)
+    np.testing.assert_array_equal([j["upper"] for j in d["joints"]], robot.upper)
+    np.testing.assert_array_equal([j["velocity"] for j in d["joints"]], robot.velocity_limit)
+    assert [j["unit"] for j in d["joints"]] == ["m"] * 3 + ["rad"] * 4
+    eye = robot.eye
+    np.testing.assert_array_equal(d["eye"]["centre_in_base"], eye.centre_in_base)
+    np.testing.assert_array_equal(d["eye"]["instrument_trocar_in_base"],
+                                  eye.instrument_trocar_in_base)
+    np.testing.assert_array_equal(d["eye"]["light_pipe_trocar_in_base"],
+                                  eye.light_pipe_trocar_in_base)
+    np.testing.assert_array_equal(d["eye"]["lens"]["semi_axes"], eye.lens_semi_axes)
+    np.testing.assert_array_equal(d["eye"]["light_pipe"]["tip_in_base"],
+                                  eye.light_pipe_tip_in_base)
+    snake = robot.params.snake
+    assert d["snake"]["joint_count"] == snake.joint_count
+    assert d["snake"]["virtual_joints"] == 2 * snake.joint_count
+    assert d["snake"]["length"] == snake.length
+    assert d["tool"]["shaft_length"] == robot.params.tool.shaft_length
+
+
+def test_info_readable(capsys):
+    assert main(["info"]) == 0
+    out = capsys.readouterr().out
+    for text in ("sher_iris", "snake_pitch", "-50", "+60", "mm", "°", "instrument trocar",
+                 "lens", "light pipe", "12.000 mm"):
+        assert text in out
+
+
+def test_info_of_another_file(capsys, reference_text, write_params):
+    path = write_params(reference_text.replace('name = "sher_iris"', 'name = "lab_robot"'))
+    d = run_json(capsys, "--robot", str(path), "info")
+    assert d["name"] == "lab_robot"
+    assert d["source"] == str(path)
+
+
+# ---- fk -------------------------------------------------------------------------------------
+
+def test_fk_json(capsys, robot):
+    d = run_json(capsys, "fk", *map(str, Q))
+    T = robot.forward(Q)
+    np.testing.assert_array_equal(d["tip_in_base"], T)
+    np.testing.assert_array_equal(d["tip_position_in_base"], T[:3, 3])
+    np.testing.assert_allclose(d["tip_position_in_eye"], T[:3, 3] - robot.eye.centre_in_base,
+                               rtol=0, atol=1e-17)
+    np.testing.assert_array_equal(np.array(d["tip_in_eye"])[:3, :3], T[:3, :3])
+    np.testing.assert_array_equal(d["tip_direction"], T[:3, 2])
+    q_eye, rcm = robot.to_eye(Q)
+    assert list(d["eye_coordinates"]) == list(EYE_COORDINATES)
+    np.testing.assert_array_equal(list(d["eye_coordinates"].values()), q_eye)
+    assert d["rcm_error"] == rcm
+    assert d["q"] == dict(zip(robot.joint_names, Q))
+    assert d["within_limits"] is True
+    assert d["tip_depth_inside_eye"] == pytest.approx(robot.eye.depth_inside(T[:3, 3]))
+
+
+def test_fk_readable(capsys):
+    assert main(["fk", *map(str, Q)]) == 0
+    out = capsys.readouterr().out
+    assert "+10.0000 mm" in out and "-28.6479°" in out  # sher_x, snake_pitch
+    assert "RCM error: 35.276968 mm" in out
+    assert "Eye coordinates: dist -4.4634 mm" in out
+
+
+def test_fk_outside_limits_is_reported(capsys):
+    d = run_json(capsys, "fk", "0", "0", "0", "0", "0", "0", "1.0")
+    assert d["within_limits"] is False
+    main(["fk", "0", "0", "0", "0", "0", "0", "1.0"])
+    assert "outside the limits" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["fk", "1", "2", "3"], "q: expected 7 numbers (got 3"),
+    (["fk", "0", "0", "0", "0", "0", "abc", "0"], "q[5]: not a number (got 'abc')"),
+    (["fk", "0", "0", "0", "0", "0", "nan", "0"], "q: must be finite (got [0.0, 0.0, 0.0, 0.0, "
+                                                  "0.0, nan, 0.0])"),
+    (["fk", "0", "0", "0", "0", "0", "inf", "0"], "q: must be finite"),
+])
+def test_fk_bad_input(capsys, argv, message):
+    err = run_error(capsys, *argv)
+    assert err.startswith("sheris fk: error: ")
+    assert message in err
+
+
+def test_bad_parameter_file(capsys, reference_text, write_params):
+    path = write_params(reference_text.replace("rolling_radius = 0.00005",
+                                               "rolling_radius = -1.0"))
+    err = run_error(capsys, "--robot", str(path), "fk", *map(str, Q))
+    assert "snake.rolling_radius: must be > 0 (got -1.0)" in err
+    err = run_error(capsys, "--robot", str(path.parent / "missing.toml"), "info")
+    assert "file: cannot read" in err
+
+
+# ---- urdf -----------------------------------------------------------------------------------
+
+def test_urdf_stdout(capsys, robot):
+    assert main(["urdf"]) == 0
+    out = capsys.readouterr().out
+    assert out == to_urdf(robot.params)
+    assert ET.fromstring(out).get("name") == robot.params.name
+
+
+def test_urdf_file(capsys, robot, tmp_path):
+    path = tmp_path / "sher_iris.urdf"
+    assert main(["urdf", "-o", str(path)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert path.read_text(encoding="utf-8") == to_urdf(robot.params)
+    d = run_json(capsys, "urdf", "-o", str(path))
+    assert d["path"] == str(path) and d["urdf"] is None
+    assert d["movable_joints"] == list(full_joint_names(robot.params))
+    assert d["actuated_joints"] == list(robot.joint_names)
+
+
+def test_urdf_json_inline(capsys, robot):
+    d = run_json(capsys, "urdf")
+    assert d["urdf"] == to_urdf(robot.params)
+
+
+def test_urdf_unwritable(capsys, tmp_path):
+    err = run_error(capsys, "urdf", "-o", str(tmp_path / "no" / "dir" / "x.urdf"))
+    assert "urdf" in err and "x.urdf" in err
