@@ -1,0 +1,79 @@
+"""The tissue models: pure functions of the tool's and the eye's geometry and velocities.
+
+Units: m, m/s, N. Every vector is in the base frame B, given as any 3-sequence; results are
+tuples of floats. They run in the simulation's step loop, in plain float arithmetic (numpy
+calls on 3-vectors cost ~1 µs each, more than the whole computation).
+
+- Sclera: the tissue at the instrument trocar holds the shaft like a spring-damper on the
+  offset from the trocar point to the shaft line (the RCM error vector ``e``):
+  ``F = -k e - c v_lat``, with ``v_lat`` the shaft's velocity relative to the trocar,
+  perpendicular to the shaft. F acts on the shaft at the point of the shaft line nearest the
+  trocar (and ``-F`` on the eye).
+- Retina: a one-sided spring (and optional damper) on the tip's penetration beyond the retina
+  sphere, along its outward normal ``n``: ``F = -max(0, k d + c d_dot) n`` on the tip.
+
+Both act only while the tool is in the eye: the trocar lies between the tool frame S0 and the
+tip along the shaft, i.e. the tip has passed the trocar (:func:`tool_inserted`).
+"""
+
+from __future__ import annotations
+
+import math
+
+Vec = tuple[float, float, float]
+
+
+def tool_inserted(shaft_origin, shaft_axis, tip, trocar) -> bool:
+    """Whether the tool passes through the trocar: S0 before it and the tip beyond it, along
+    the shaft axis ``shaft_axis`` (unit)."""
+    ox, oy, oz = shaft_origin
+    ux, uy, uz = shaft_axis
+    tx, ty, tz = trocar
+    px, py, pz = tip
+    return (ux * (tx - ox) + uy * (ty - oy) + uz * (tz - oz) >= 0.0
+            and ux * (px - tx) + uy * (py - ty) + uz * (pz - tz) > 0.0)
+
+
+def sclera_force(trocar, trocar_velocity, shaft_origin, shaft_axis, shaft_angular_velocity,
+                 shaft_velocity, reference_point, stiffness: float, damping: float
+                 ) -> tuple[Vec, Vec, Vec]:
+    """``(force, point, e)``: the sclera's force on the shaft (N), the point of the shaft line
+    nearest the trocar where it acts (m), and the RCM error vector e = point - trocar (m).
+
+    The shaft moves as a rigid body: angular velocity ``shaft_angular_velocity``, linear
+    velocity ``shaft_velocity`` at ``reference_point``. ``trocar_velocity`` is the tissue's
+    velocity at the trocar (zero for a fixed eye)."""
+    tx, ty, tz = trocar
+    ox, oy, oz = shaft_origin
+    ux, uy, uz = shaft_axis
+    s = ux * (tx - ox) + uy * (ty - oy) + uz * (tz - oz)
+    px, py, pz = ox + s * ux, oy + s * uy, oz + s * uz
+    ex, ey, ez = px - tx, py - ty, pz - tz
+    wx, wy, wz = shaft_angular_velocity
+    vx, vy, vz = shaft_velocity
+    rx, ry, rz = px - reference_point[0], py - reference_point[1], pz - reference_point[2]
+    cx, cy, cz = trocar_velocity
+    # Velocity of the shaft's material point at the contact, relative to the tissue.
+    ax = vx + wy * rz - wz * ry - cx
+    ay = vy + wz * rx - wx * rz - cy
+    az = vz + wx * ry - wy * rx - cz
+    along = ux * ax + uy * ay + uz * az
+    lx, ly, lz = ax - along * ux, ay - along * uy, az - along * uz
+    force = (-stiffness * ex - damping * lx, -stiffness * ey - damping * ly,
+             -stiffness * ez - damping * lz)
+    return force, (px, py, pz), (ex, ey, ez)
+
+
+def retina_force(tip, tip_velocity, eye_centre, radius: float, stiffness: float,
+                 damping: float) -> tuple[Vec, float]:
+    """``(force, depth)``: the retina's force on the tip (N) and the penetration depth beyond
+    the sphere (m, >= 0). One-sided along the outward normal: it pushes, never pulls."""
+    rx, ry, rz = tip[0] - eye_centre[0], tip[1] - eye_centre[1], tip[2] - eye_centre[2]
+    dist = math.sqrt(rx * rx + ry * ry + rz * rz)
+    depth = dist - radius
+    if depth <= 0.0:
+        return (0.0, 0.0, 0.0), 0.0
+    nx, ny, nz = rx / dist, ry / dist, rz / dist
+    rate = nx * tip_velocity[0] + ny * tip_velocity[1] + nz * tip_velocity[2]
+    magnitude = max(0.0, stiffness * depth + damping * rate)
+    return (-magnitude * nx, -magnitude * ny, -magnitude * nz), depth

@@ -1,0 +1,67 @@
+"""A scripted motion for demos and videos: the tip draws a circle through the RCM.
+
+Resolved-rate control in eye coordinates (``Robot.tip_jacobian_eye``: the shaft stays on the
+trocar by construction), with position feedback on the tip and on the RCM error. Commands are
+scaled down together, never clipped per joint, if they would exceed a speed limit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..kinematics.robot import Robot
+
+#: Nominal start in eye coordinates: 8 mm of shaft inside the eye, shaft rolled and pitched
+#: toward the posterior pole, the snake straight.
+START_EYE = (0.008, 0.45, -0.25, 0.0, 0.0)
+
+
+class CircleController:
+    """``controller(state) -> qd``: the tip follows a horizontal circle (base x-y plane) of
+    ``radius`` (m) in ``period`` (s), starting and ending at ``start_tip`` (m, base frame).
+
+    ``gain`` (1/s) pulls the tip back onto the circle; ``rcm_gain`` (1/s) the shaft back onto
+    the trocar."""
+
+    def __init__(self, robot: Robot, start_tip, radius: float = 0.001, period: float = 5.0,
+                 gain: float = 5.0, rcm_gain: float = 20.0):
+        for name, value in (("radius", radius), ("period", period), ("gain", gain),
+                            ("rcm_gain", rcm_gain)):
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"{name}: expected a number > 0 (got {value!r})")
+        self.robot = robot
+        self.start_tip = np.array(start_tip, dtype=float)
+        self.radius, self.period, self.gain, self.rcm_gain = radius, period, gain, rcm_gain
+        # The circle's centre lies -radius along x of the start: the tip starts on it.
+        self.centre = self.start_tip - np.array([radius, 0.0, 0.0])
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Tip position (m) and velocity (m/s) on the circle at time ``t`` (s)."""
+        w = 2.0 * math.pi / self.period
+        c, s = math.cos(w * t), math.sin(w * t)
+        p = self.centre + self.radius * np.array([c, s, 0.0])
+        v = self.radius * w * np.array([-s, c, 0.0])
+        return p, v
+
+    def __call__(self, state) -> np.ndarray:
+        robot = self.robot
+        q = np.asarray(state.q)
+        p_ref, v_ref = self.reference(state.t)
+        v = v_ref + self.gain * (p_ref - state.tip_pose[:3, 3])
+        q_eye, _ = robot.to_eye(q)
+        J = robot.tip_jacobian_eye(q_eye)[:3]
+        qd = robot.from_eye_jacobian(q_eye) @ (np.linalg.pinv(J) @ v)
+        e, J_e = robot.rcm_error_vector(q)
+        qd -= self.rcm_gain * (np.linalg.pinv(J_e) @ e)
+        scale = float(np.max(np.abs(qd) / robot.velocity_limit))
+        return qd / scale if scale > 1.0 else qd
+
+
+def start_configuration(robot: Robot) -> np.ndarray:
+    """Joints of :data:`START_EYE` (within the limits of the nominal robot)."""
+    q0 = robot.from_eye(START_EYE)
+    if not robot.within_limits(q0):
+        raise ValueError(f"START_EYE: outside this robot's joint limits (got q = {q0.tolist()!r})")
+    return q0

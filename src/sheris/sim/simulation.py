@@ -1,0 +1,383 @@
+"""``Simulation``: SHER + I²RIS in the eye on MuJoCo, stepped with velocity commands.
+
+Each physics step: the tissue forces (``sheris.sim.contact``) are computed from the current
+positions and velocities and applied to the shaft (sclera, at the trocar point, with
+``mj_applyFT``) and to the tip (retina); the velocity actuators follow the commanded joint
+velocities; MuJoCo integrates (``implicitfast``). At the sensor rate a sample is logged: joints,
+tip pose, RCM error, the true forces and the 9 FBG wavelengths of the sensor model.
+
+The step is split as MuJoCo's ``mj_step2`` then ``mj_step1``, so that after every step the
+positions, velocities and forces in MuJoCo's data all belong to the current time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import mujoco
+import numpy as np
+
+from .. import _core
+from ..description.coupling import virtual_joints
+from ..kinematics import checks
+from ..kinematics.robot import Robot
+from . import contact
+from .mjcf import to_mjcf
+from .options import SimOptions
+from .recording import Recording, SimState
+from .sensors import SensorLog
+
+_ZERO3 = np.zeros(3)
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternions (w, x, y, z) of rotation matrices (N, 3, 3)."""
+    quat = np.empty((len(R), 4))
+    for i in range(len(R)):
+        mujoco.mju_mat2Quat(quat[i], R[i].ravel())
+    return quat
+
+
+class Simulation:
+    """A MuJoCo simulation of ``robot`` in its eye. See :class:`SimOptions` for the settings.
+
+    The MuJoCo model and data are ``sim.model`` and ``sim.data`` (read them, do not step them
+    yourself). After construction the robot rests at q = 0 (clipped to the limits); call
+    :meth:`reset` with a start configuration.
+    """
+
+    def __init__(self, robot: Robot, options: SimOptions | None = None):
+        from ..force import FbgSensor  # the force area's sensor model
+
+        if not isinstance(robot, Robot):
+            raise ValueError(f"robot: expected a sheris Robot (got {type(robot).__name__})")
+        options = SimOptions() if options is None else options
+        if not isinstance(options, SimOptions):
+            raise ValueError(f"options: expected SimOptions (got {type(options).__name__})")
+        self.robot = robot
+        self.options = options
+        self.mjcf = to_mjcf(robot, options)
+        self.model = m = mujoco.MjModel.from_xml_string(self.mjcf)
+        self._data = mujoco.MjData(m)
+        self._fbg = FbgSensor.from_robot(robot)
+        self._core = robot.model
+        self._coupled = options.snake_model == "coupled"
+
+        joints = [m.joint(name).id for name in robot.joint_names]
+        self._qadr = np.array([m.jnt_qposadr[j] for j in joints])
+        self._dadr = np.array([m.jnt_dofadr[j] for j in joints])
+        self._tool = m.body("tool").id
+        self._tip_body = m.body("tip").id
+        self._tip_site = m.site("tip").id
+        self._eye_body = m.body("eye").id
+        self._trocar_site = m.site("instrument_trocar").id
+        if options.eye_rotation:
+            self._eye_qadr = m.jnt_qposadr[m.joint("eye_orbit").id]
+        if self._coupled:
+            virtual = virtual_joints(robot.params)
+            self._virtual_qadr = np.array([m.jnt_qposadr[m.joint(v.name).id] for v in virtual])
+            master = {robot.joint_names[5]: 5, robot.joint_names[6]: 6}
+            self._virtual_master = np.array([master[v.master] for v in virtual])
+            self._virtual_ratio = np.array([v.multiplier for v in virtual])
+        else:
+            self._mocap = np.array([m.body_mocapid[m.body(f"{name}_link").id]
+                                    for name in robot.frame_names[7:-1]]
+                                   + [m.body_mocapid[self._tip_body]])
+        self._radius2 = robot.eye.radius ** 2
+        self._bind_views()
+        self._sensor_steps = options.sensor_steps
+        self._control_steps = options.control_steps
+        self.reset(np.clip(np.zeros(7), robot.lower, robot.upper))
+
+    # ---- set-up --------------------------------------------------------------------------------
+    def reset(self, q0) -> None:
+        """Restart at joints ``q0`` (7,) (m, rad) at rest, time 0, zero command, the eye in its
+        neutral pose, the noise re-seeded. ``ValueError`` if q0 is not finite or outside the
+        joint limits."""
+        q0 = checks.vector("q0", q0, 7)
+        r = self.robot
+        for i, name in enumerate(r.joint_names):
+            if not r.lower[i] <= q0[i] <= r.upper[i]:
+                raise ValueError(f"q0[{i}] ({name}): outside the joint limits "
+                                 f"[{r.lower[i]!r}, {r.upper[i]!r}] (got {q0[i]!r})")
+        m, d = self.model, self._data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._qadr] = q0
+        if self._coupled:
+            d.qpos[self._virtual_qadr] = q0[self._virtual_master] * self._virtual_ratio
+        self._steps = 0
+        self._cmd = np.zeros(7)
+        self._log = SensorLog(self._fbg, np.random.default_rng(self.options.seed),
+                              self.options.fbg_noise, self.options.temperature_change)
+        self._wall0 = None
+        mujoco.mj_forward(m, d)
+        self._update_forces()
+        self._sample()
+
+    def command_velocity(self, qd) -> None:
+        """Command joint velocities ``qd`` (7,) (m/s, rad/s), held until the next command.
+        ``ValueError`` naming the joint if not finite or beyond its speed limit (never
+        clamped)."""
+        qd = checks.vector("qd", qd, 7)
+        vmax = self.robot.velocity_limit
+        bad = np.abs(qd) > vmax * (1.0 + 1e-12)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"qd[{i}] ({self.robot.joint_names[i]}): beyond the speed limit "
+                             f"±{vmax[i]!r} (got {qd[i]!r})")
+        self._cmd = qd
+        self._data.ctrl[:] = qd
+
+    # ---- stepping --------------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` physics steps with the current command."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n: expected a non-negative integer number of steps (got {n!r})")
+        m, d = self.model, self._data
+        sensor_steps = self._sensor_steps
+        for _ in range(int(n)):
+            mujoco.mj_step2(m, d)
+            mujoco.mj_step1(m, d)
+            self._steps += 1
+            self._update_forces()
+            if self._steps % sensor_steps == 0:
+                self._sample()
+
+    def run(self, duration: float, controller=None, record: bool = True, *, on_frame=None,
+            frame_rate: float = 30.0) -> Recording | None:
+        """Run for ``duration`` (s, a whole number of timesteps).
+
+        ``controller(state) -> qd`` (7,) is called every control period
+        (``SimOptions.control_rate``) with the current :class:`SimState`, and its output is
+        commanded (a bad output raises ``ValueError`` naming the joint). ``on_frame(sim)`` is
+        called at the start and every ``1 / frame_rate`` s (for rendering video). Returns the
+        samples from the start to the end of the run, both included, when ``record``, else
+        None. Paced to the wall clock when ``SimOptions.realtime``."""
+        steps = self._duration_steps(duration)
+        if controller is not None and not callable(controller):
+            raise ValueError(f"controller: expected a callable state -> qd (got {controller!r})")
+        if on_frame is not None and not callable(on_frame):
+            raise ValueError(f"on_frame: expected a callable sim -> None (got {on_frame!r})")
+        frame_steps = 0
+        if on_frame is not None:
+            if isinstance(frame_rate, bool) or not isinstance(frame_rate, (int, float)) or \
+                    not 0.0 < frame_rate <= 1.0 / self.options.timestep:
+                raise ValueError(f"frame_rate: expected a rate in (0, 1/timestep] Hz "
+                                 f"(got {frame_rate!r})")
+            frame_steps = max(1, round(1.0 / (frame_rate * self.options.timestep)))
+        control_steps = self._control_steps if controller is not None else 0
+        # Without a controller, still return every 10 ms (pacing, frames).
+        idle_steps = max(1, round(0.01 / self.options.timestep))
+        if record:
+            self._log.start()
+        wall0, t0, done = time.perf_counter(), self.time, 0
+        while done < steps:
+            if control_steps and done % control_steps == 0:
+                self.command_velocity(controller(self.state()))
+            if frame_steps and done % frame_steps == 0:
+                on_frame(self)
+            n = steps - done
+            for period in (control_steps, frame_steps, idle_steps):
+                if period:
+                    n = min(n, period - done % period)
+            self.step(n)
+            done += n
+            if self.options.realtime:
+                ahead = (self.time - t0) - (time.perf_counter() - wall0)
+                if ahead > 0.0:
+                    time.sleep(ahead)
+        if frame_steps and done % frame_steps == 0:
+            on_frame(self)
+        return self._log.stop(self._meta()) if record else None
+
+    def _duration_steps(self, duration) -> int:
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)) or \
+                not np.isfinite(duration) or duration < 0:
+            raise ValueError(f"duration: expected a finite time >= 0 s (got {duration!r})")
+        steps = duration / self.options.timestep
+        n = round(steps)
+        if abs(steps - n) > 1e-6 * max(1.0, steps):
+            raise ValueError(f"duration: must be a whole number of timesteps "
+                             f"({self.options.timestep!r} s) (got {duration!r})")
+        return n
+
+    def start_recording(self) -> None:
+        """Keep every sensor sample from now on (for stepping by hand with :meth:`step`)."""
+        self._log.start()
+
+    def stop_recording(self) -> Recording:
+        """The samples since :meth:`start_recording`."""
+        return self._log.stop(self._meta())
+
+    # ---- reading ---------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+        return self._steps * self.options.timestep
+
+    def state(self) -> SimState:
+        """The current :class:`SimState` (FBG: the latest sensor sample)."""
+        d = self._data
+        fbg = self._log.latest()[45:54]
+        return SimState(t=self.time, q=_readonly(d.qpos[self._qadr]),
+                        qd=_readonly(d.qvel[self._dadr]), q_cmd=_readonly(self._cmd),
+                        tip_pose=_readonly(self._tip_pose), rcm_error=float(self._rcm_error),
+                        tip_force_in_base=_readonly(self._tip_force),
+                        sclera_force_in_base=_readonly(self._sclera_force),
+                        fbg_shifts=_readonly(fbg), eye_rotation=_readonly(self._eye_rotation()))
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """MuJoCo's data, with the kinematic snake's bodies placed for the current joints."""
+        self.sync_visuals()
+        return self._data
+
+    def virtual_joint_angles(self) -> np.ndarray:
+        """The 2n virtual snake joint angles (rad) as the simulated scene has them: the coupled
+        model's hinge positions, or, for the kinematic model, the rotation about each joint's
+        axis between consecutive snake bodies (the first from the simulated tool body)."""
+        d = self._data
+        if self._coupled:
+            return d.qpos[self._virtual_qadr].copy()
+        self.sync_visuals()
+        m = self.model
+        R = [d.xmat[self._tool].reshape(3, 3)]
+        R += [d.xmat[m.body(f"{n}_link").id].reshape(3, 3) for n in self.robot.frame_names[7:-1]]
+        out = np.empty(len(R) - 1)
+        for k, v in enumerate(virtual_joints(self.robot.params)):
+            R_rel = R[k].T @ R[k + 1]
+            # Rot_y(a) = [[c, 0, s], ...]; Rot_x(a) = [[1, 0, 0], [0, c, -s], [0, s, c]].
+            out[k] = (np.arctan2(R_rel[0, 2], R_rel[0, 0]) if v.axis[1]
+                      else np.arctan2(R_rel[2, 1], R_rel[1, 1]))
+        return out
+
+    def sync_visuals(self) -> None:
+        """Place the kinematic snake's mocap bodies from the kinematics core (exactly) and
+        update MuJoCo's kinematics; a no-op for the coupled model."""
+        if self._coupled:
+            return
+        d = self._data
+        frames = _core.forward_frames(self._core, d.qpos[self._qadr])
+        snake = frames[7:]
+        d.mocap_pos[self._mocap] = snake[:, :3, 3]
+        d.mocap_quat[self._mocap] = _mat_to_quat(snake[:, :3, :3])
+        mujoco.mj_kinematics(self.model, d)
+
+    # ---- internals -------------------------------------------------------------------------------
+    def _bind_views(self) -> None:
+        """Views into MuJoCo's data for the step loop (its buffers never move)."""
+        d, m = self._data, self.model
+        a, b = int(self._qadr[0]), int(self._dadr[0])
+        # The MJCF declares the 7 joints first and in order, so a slice (a view; fancy
+        # indexing would copy and then go stale) reads them.
+        if not (np.array_equal(self._qadr, np.arange(a, a + 7))
+                and np.array_equal(self._dadr, np.arange(b, b + 7))):
+            raise RuntimeError("MJCF: the 7 actuated joints must come first, in order")
+        self._q = d.qpos[a:a + 7]
+        self._qd = d.qvel[b:b + 7]
+        self._qfrc_robot = d.qfrc_applied[b:b + 7]
+        self._tool_origin = d.xpos[self._tool]
+        self._tool_R = d.xmat[self._tool].reshape(3, 3)
+        self._tip_x = d.site_xpos[self._tip_site]
+        self._tip_R = d.site_xmat[self._tip_site].reshape(3, 3)
+        self._trocar_now = d.site_xpos[self._trocar_site]
+        self._zero_rotation = _readonly(np.zeros(3))
+        # cvel: [w, v] of each body, v at the centre of mass of its kinematic tree's root
+        # (what mj_objectVelocity reads, at a tenth of the cost of calling it).
+        self._tool_cvel = d.cvel[self._tool]
+        self._tip_cvel = d.cvel[self._tip_body]
+        self._robot_com = d.subtree_com[m.body_rootid[self._tool]]
+        self._eye_cvel = d.cvel[self._eye_body]
+        self._eye_com = d.subtree_com[m.body_rootid[self._eye_body]]
+        self._trocar_fixed = tuple(self.robot.eye.instrument_trocar_in_base.tolist())
+        self._centre = tuple(self.robot.eye.centre_in_base.tolist())
+
+    def _eye_rotation(self) -> np.ndarray:
+        if not self.options.eye_rotation:
+            return self._zero_rotation
+        out = np.zeros(3)
+        mujoco.mju_quat2Vel(out, self._data.qpos[self._eye_qadr:self._eye_qadr + 4], 1.0)
+        return out
+
+    def _update_forces(self) -> None:
+        """Tissue forces for the current positions and velocities, applied for the next step."""
+        m, d, opt = self.model, self._data, self.options
+        qfrc = d.qfrc_applied
+        qfrc[:] = 0.0
+        origin = self._tool_origin.tolist()
+        R = self._tool_R
+        axis = (float(R[0, 2]), float(R[1, 2]), float(R[2, 2]))
+        cvel = self._tool_cvel.tolist()
+        if opt.eye_rotation:
+            trocar = self._trocar_now.tolist()
+            ew = self._eye_cvel.tolist()
+            com = self._eye_com.tolist()
+            rx, ry, rz = trocar[0] - com[0], trocar[1] - com[1], trocar[2] - com[2]
+            trocar_v = (ew[3] + ew[1] * rz - ew[2] * ry, ew[4] + ew[2] * rx - ew[0] * rz,
+                        ew[5] + ew[0] * ry - ew[1] * rx)
+        else:
+            trocar, trocar_v = self._trocar_fixed, (0.0, 0.0, 0.0)
+        if self._coupled:
+            tip_pose = np.eye(4)
+            tip_pose[:3, :3] = self._tip_R
+            tip_pose[:3, 3] = self._tip_x
+        else:
+            tip_pose = _core.forward(self._core, self._q)
+        tip = tip_pose[:3, 3].tolist()
+        sclera, point, e = contact.sclera_force(
+            trocar, trocar_v, origin, axis, cvel[:3], cvel[3:], self._robot_com.tolist(),
+            opt.sclera_stiffness, opt.sclera_damping)
+        tip_force = _ZERO3
+        if contact.tool_inserted(origin, axis, tip, trocar):
+            force = np.array(sclera)
+            mujoco.mj_applyFT(m, d, force, _ZERO3, np.array(point), self._tool, qfrc)
+            if opt.eye_rotation:
+                mujoco.mj_applyFT(m, d, -force, _ZERO3, np.array(trocar), self._eye_body, qfrc)
+            r = (tip[0] - self._centre[0], tip[1] - self._centre[1], tip[2] - self._centre[2])
+            if r[0] * r[0] + r[1] * r[1] + r[2] * r[2] > self._radius2:
+                tip_force = self._retina(tip, qfrc)
+        else:
+            force = _ZERO3
+        self._tip_pose = tip_pose
+        self._rcm_error = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        self._sclera_force, self._tip_force = force, tip_force
+
+    def _retina(self, tip, qfrc) -> np.ndarray:
+        """Apply the retina's force on the tip (beyond the sphere); returns it (N)."""
+        m, d, opt = self.model, self._data, self.options
+        if self._coupled:
+            w = self._tip_cvel.tolist()
+            com = self._robot_com.tolist()
+            rx, ry, rz = tip[0] - com[0], tip[1] - com[1], tip[2] - com[2]
+            tip_v = (w[3] + w[1] * rz - w[2] * ry, w[4] + w[2] * rx - w[0] * rz,
+                     w[5] + w[0] * ry - w[1] * rx)
+        else:
+            J = _core.jacobian(self._core, self._q)[:3]
+            tip_v = (J @ self._qd).tolist()
+        force, _ = contact.retina_force(tip, tip_v, self._centre, self.robot.eye.radius,
+                                        opt.retina_stiffness, opt.retina_damping)
+        force = np.array(force)
+        point = np.array(tip)
+        if self._coupled:
+            mujoco.mj_applyFT(m, d, force, _ZERO3, point, self._tip_body, qfrc)
+        else:  # the tip is placed by the core: its generalised force through the core's Jacobian
+            self._qfrc_robot += J.T @ force
+        if opt.eye_rotation:
+            mujoco.mj_applyFT(m, d, -force, _ZERO3, point, self._eye_body, qfrc)
+        return force
+
+    def _sample(self) -> None:
+        self._log.add(self._steps * self.options.timestep, self._q, self._qd, self._cmd,
+                      self._tip_pose, self._rcm_error, self._tip_force, self._sclera_force,
+                      self._eye_rotation())
+
+    def _meta(self) -> dict:
+        return {"robot": self.robot.params.name, "source": self.robot.params.source,
+                "joint_names": list(self.robot.joint_names), "options": self.options.to_dict()}
