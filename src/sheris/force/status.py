@@ -1,0 +1,93 @@
+"""Per-sample status of a force estimate: named bit flags, and the grating fault checks.
+
+A sample with a fault never carries a silent wrong number: the outputs the fault corrupts are
+NaN and the status says why. Flags that are conditions, not faults (an unobservable axial
+component, an unknown depth) keep the outputs that remain valid and say what is missing.
+"""
+
+from __future__ import annotations
+
+from enum import IntFlag
+
+import numpy as np
+
+from .params import GRATINGS, SEGMENT_GRATINGS
+
+
+class Status(IntFlag):
+    """Bits of ``ForceEstimate.status`` (0 = all outputs valid and observable)."""
+
+    NONFINITE = 1            #: a shift is NaN or infinite
+    SATURATED = 2            #: a shift is at or beyond the grating's band (|shift| >= saturation)
+    DEAD_GRATING = 4         #: a grating is known or detected dead (no signal)
+    DRIFT = 8                #: a segment's common-mode shift exceeds drift_limit (warning)
+    AXIAL_UNOBSERVABLE = 16  #: the tip force along segment I's lever is not observable
+    DEPTH_UNKNOWN = 32       #: contact location and insertion depth unknown (NaN)
+    SEGMENT_I_OUTSIDE_EYE = 64    #: the trocar is distal of segment I: the sclera loads it
+    SEGMENT_II_INSIDE_EYE = 128   #: the trocar is proximal of segment II: sclera not measurable
+    CONTACT_MISMATCH = 256   #: sensed insertion depth disagrees with the kinematic one
+    TIP_UNKNOWN = 512        #: the tip force could not be estimated (NaN)
+    SCLERA_UNKNOWN = 1024    #: the sclera force could not be estimated (NaN)
+
+
+def status_names(code: int) -> tuple[str, ...]:
+    """Names of the bits set in a status code, lowest bit first (empty for 0)."""
+    code = int(code)
+    return tuple(flag.name for flag in Status if code & flag)
+
+
+def format_status(code: int) -> str:
+    """``"OK"`` or the bit names joined by ``|``."""
+    return "|".join(status_names(code)) or "OK"
+
+
+def dead_mask(dead_gratings) -> np.ndarray:
+    """(9,) bool from None, a (9,) bool mask, or grating indices; ValueError otherwise."""
+    if dead_gratings is None:
+        return np.zeros(GRATINGS, dtype=bool)
+    a = np.asarray(dead_gratings)
+    if a.dtype == bool:
+        if a.shape != (GRATINGS,):
+            raise ValueError(f"dead_gratings: expected a ({GRATINGS},) mask (got shape {a.shape})")
+        return a.copy()
+    a = np.atleast_1d(a)
+    if a.ndim != 1 or not np.issubdtype(a.dtype, np.integer) or np.any((a < 0) | (a >= GRATINGS)):
+        raise ValueError(f"dead_gratings: expected grating indices 0..8 or a (9,) mask "
+                         f"(got {dead_gratings!r})")
+    mask = np.zeros(GRATINGS, dtype=bool)
+    mask[a] = True
+    return mask
+
+
+def grating_faults(shifts: np.ndarray, saturation: float, dead: np.ndarray):
+    """Per-sample grating faults of shifts (N, 9): ``(bad (N, 9), status (N,))``."""
+    finite = np.isfinite(shifts)
+    with np.errstate(invalid="ignore"):
+        saturated = finite & (np.abs(shifts) >= saturation)
+    status = np.where(~finite.all(axis=1), int(Status.NONFINITE), 0)
+    status |= np.where(saturated.any(axis=1), int(Status.SATURATED), 0)
+    if dead.any():
+        status |= int(Status.DEAD_GRATING)
+    bad = ~finite | saturated | dead[None, :]
+    return bad, status
+
+
+def segment_faults(bad: np.ndarray) -> np.ndarray:
+    """(N, 3) whether any grating of segment I, II, III is faulty."""
+    return np.stack([bad[:, list(idx)].any(axis=1) for idx in SEGMENT_GRATINGS], axis=1)
+
+
+def detect_dead_gratings(samples, noise_std: float, fraction: float = 0.1) -> np.ndarray:
+    """(9,) gratings that look dead in a window of raw interrogator samples (M, 9), M >= 2: a
+    live grating always shows the interrogator's noise, so a std below ``fraction`` of
+    ``noise_std`` (or a non-finite reading throughout) means no signal."""
+    a = np.asarray(samples, dtype=float)
+    if a.ndim != 2 or a.shape[1] != GRATINGS or len(a) < 2:
+        raise ValueError(f"samples: expected an (M, 9) window with M >= 2 (got shape {a.shape})")
+    if not noise_std > 0.0:
+        raise ValueError(f"noise_std: must be > 0 to tell a dead grating (got {noise_std!r})")
+    finite = np.isfinite(a)
+    with np.errstate(invalid="ignore"):
+        std = np.array([np.std(a[finite[:, k], k]) if finite[:, k].sum() >= 2 else 0.0
+                        for k in range(GRATINGS)])
+    return std < fraction * noise_std
