@@ -12,8 +12,11 @@ calls on 3-vectors cost ~1 µs each, more than the whole computation).
 - Retina: a one-sided spring (and optional damper) on the tip's penetration beyond the retina
   sphere, along its outward normal ``n``: ``F = -max(0, k d + c d_dot) n`` on the tip.
 
-Both act only while the tool is in the eye: the trocar lies between the tool frame S0 and the
-tip along the shaft, i.e. the tip has passed the trocar (:func:`tool_inserted`).
+The sclera holds the rigid shaft: it acts while the trocar's foot on the shaft axis lies on the
+shaft, between the tool frame S0 and the snake base S (:func:`shaft_at_trocar`; during the
+first millimetres of an insertion the snake alone crosses the trocar and is not held). The
+retina acts while the tool is in the eye: S0 before the trocar, the tip beyond it
+(:func:`tool_inserted`).
 """
 
 from __future__ import annotations
@@ -21,6 +24,13 @@ from __future__ import annotations
 import math
 
 Vec = tuple[float, float, float]
+
+
+def shaft_at_trocar(shaft_origin, shaft_axis, trocar, shaft_length: float) -> bool:
+    """Whether the trocar's foot on the shaft axis lies on the rigid shaft (S0 to S)."""
+    s = (shaft_axis[0] * (trocar[0] - shaft_origin[0]) + shaft_axis[1] * (trocar[1] - shaft_origin[1])
+         + shaft_axis[2] * (trocar[2] - shaft_origin[2]))
+    return 0.0 <= s <= shaft_length
 
 
 def tool_inserted(shaft_origin, shaft_axis, tip, trocar) -> bool:

@@ -46,9 +46,14 @@ VIRTUAL_INERTIA = 1e-12
 VIRTUAL_ARMATURE = 1e-6
 EQUALITY_SOLREF = "0.002 1"
 EQUALITY_SOLIMP = "0.999 0.9999 0.0001"
-#: Joint-limit softness (time constant 2 ms, the stiffest stable at a 1 ms step).
+#: Joint-limit softness: time constant 2 ms (the stiffest MuJoCo allows at a 1 ms step), full
+#: impedance. A joint hitting its limit at full speed overshoots by its speed x ~1 ms and
+#: settles within 1e-7 of it.
 LIMIT_SOLREF = "0.002 1"
-LIMIT_SOLIMP = "0.99 0.999 0.0001"
+LIMIT_SOLIMP = "0.9999 0.99999 0.0001"
+#: Constraint solver tolerance of the coupled model: the default (1e-8) leaves the stiff
+#: equality chain chattering at ~1e-6 rad at rest.
+COUPLED_TOLERANCE = "1e-12"
 #: The eyeball (7.5 g sphere) turning about its centre.
 EYE_MASS = 7.5e-3
 
@@ -285,6 +290,8 @@ def to_mjcf(robot: Robot, options: SimOptions | None = None) -> str:
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     opt = ET.SubElement(root, "option", timestep=_num(options.timestep), gravity="0 0 0",
                         integrator="implicitfast")
+    if options.snake_model == "coupled":
+        opt.set("tolerance", COUPLED_TOLERANCE)
     ET.SubElement(opt, "flag", contact="disable")
     visual = ET.SubElement(root, "visual")
     ET.SubElement(visual, "global", offwidth="1280", offheight="960")

@@ -33,7 +33,7 @@ class SimState:
     Attributes:
         t: simulated time (s).
         q, qd: joint positions (m, rad) and velocities (m/s, rad/s), (7,).
-        q_cmd: the commanded joint velocities (m/s, rad/s), (7,).
+        q_cmd: the commanded joint velocities in effect from this instant (m/s, rad/s), (7,).
         tip_pose: the tip frame T in the base frame (4x4).
         rcm_error: distance from the instrument trocar (where the eye holds it) to the shaft
             line (m).

@@ -59,6 +59,14 @@ class SensorLog:
         row[54:57] = eye_rotation
         self._n += 1
 
+    def set_latest_command(self, q_cmd) -> None:
+        """Replace the latest sample's command: a command given at a sample's instant is the
+        one in effect from that sample on."""
+        if self._n:
+            self._chunk[self._n - 1, 15:22] = q_cmd
+        elif self._last is not None:
+            self._last[15:22] = q_cmd
+
     def _compute_fbg(self) -> None:
         rows = self._chunk[self._done:self._n]
         if not len(rows):

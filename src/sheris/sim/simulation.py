@@ -91,6 +91,7 @@ class Simulation:
                                     for name in robot.frame_names[7:-1]]
                                    + [m.body_mocapid[self._tip_body]])
         self._radius2 = robot.eye.radius ** 2
+        self._shaft_length = robot.params.tool.shaft_length
         self._bind_views()
         self._sensor_steps = options.sensor_steps
         self._control_steps = options.control_steps
@@ -134,6 +135,8 @@ class Simulation:
                              f"±{vmax[i]!r} (got {qd[i]!r})")
         self._cmd = qd
         self._data.ctrl[:] = qd
+        if self._steps % self._sensor_steps == 0:  # the sample of this instant shows it
+            self._log.set_latest_command(qd)
 
     # ---- stepping --------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
@@ -334,17 +337,16 @@ class Simulation:
         sclera, point, e = contact.sclera_force(
             trocar, trocar_v, origin, axis, cvel[:3], cvel[3:], self._robot_com.tolist(),
             opt.sclera_stiffness, opt.sclera_damping)
-        tip_force = _ZERO3
-        if contact.tool_inserted(origin, axis, tip, trocar):
+        force = tip_force = _ZERO3
+        if contact.shaft_at_trocar(origin, axis, trocar, self._shaft_length):
             force = np.array(sclera)
             mujoco.mj_applyFT(m, d, force, _ZERO3, np.array(point), self._tool, qfrc)
             if opt.eye_rotation:
                 mujoco.mj_applyFT(m, d, -force, _ZERO3, np.array(trocar), self._eye_body, qfrc)
+        if contact.tool_inserted(origin, axis, tip, trocar):
             r = (tip[0] - self._centre[0], tip[1] - self._centre[1], tip[2] - self._centre[2])
             if r[0] * r[0] + r[1] * r[1] + r[2] * r[2] > self._radius2:
                 tip_force = self._retina(tip, qfrc)
-        else:
-            force = _ZERO3
         self._tip_pose = tip_pose
         self._rcm_error = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         self._sclera_force, self._tip_force = force, tip_force
