@@ -25,6 +25,9 @@ def register(subparsers) -> None:
                     "in the simulated eye and print a summary. Units: m, s, N.")
     p.add_argument("--duration", type=float, default=5.0, help="simulated time, s (default 5)")
     p.add_argument("--radius", type=float, default=0.001, help="circle radius, m (default 0.001)")
+    p.add_argument("--period", type=float, default=5.0,
+                   help="time for one circle, s (default 5; the stages move ~5x the tip's "
+                        "speed about the trocar, so faster circles meet the speed limits)")
     p.add_argument("--video", metavar="MP4", help="write microscope + side views to this MP4")
     p.add_argument("--frames", metavar="DIR", help="write every video frame as PNG into DIR")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate, Hz (default 30)")
@@ -62,10 +65,11 @@ def _sim(args) -> int:
                          eye_rotation=args.eye_rotation, snake_model=args.snake_model,
                          realtime=args.realtime)
     sim = Simulation(robot, options)
+    sim.steps_for(args.duration)  # a bad duration fails before any file is opened
     q0 = start_configuration(robot)
     sim.reset(q0)
     controller = CircleController(robot, robot.forward(q0)[:3, 3], radius=args.radius,
-                                  period=args.duration)
+                                  period=args.period)
     if args.frames:
         Path(args.frames).mkdir(parents=True, exist_ok=True)
     renderer = writer = None
@@ -98,7 +102,7 @@ def _sim(args) -> int:
     summary = {
         "duration": rec.duration, "samples": len(rec), "wall_time": wall,
         "real_time_factor": rec.duration / wall if wall > 0 else None,
-        "rendering": bool(renderer), "circle_radius": args.radius,
+        "rendering": bool(renderer), "circle_radius": args.radius, "circle_period": args.period,
         "tip_error_max": float(tip_error.max()), "tip_error_rms": float(np.sqrt(np.mean(tip_error ** 2))),
         "rcm_error_max": float(rec.rcm_error.max()),
         "sclera_force_max": float(np.linalg.norm(rec.sclera_force_in_base, axis=1).max()),
@@ -125,15 +129,16 @@ def _print(args, data: dict) -> None:
                       "F/T sensor at the tool)")
         return
     table = Table(title="sheris sim: scripted circle through the RCM", show_header=False)
-    table.add_column("quantity")
-    table.add_column("value", justify="right")
+    table.add_column("quantity", no_wrap=True)
+    table.add_column("value", justify="right", overflow="fold")
     rtf = data["real_time_factor"]
     rows = [
         ("simulated time", f"{data['duration']:.3f} s ({data['samples']} samples)"),
         ("wall time", f"{data['wall_time']:.2f} s" + (" (with rendering)" if data["rendering"]
                                                       else "")),
         ("real-time factor", f"{rtf:.1f}×" if rtf else "-"),
-        ("circle radius", f"{data['circle_radius'] * MM:.3f} mm"),
+        ("circle", f"radius {data['circle_radius'] * MM:.3f} mm, period "
+                   f"{data['circle_period']:.2f} s"),
         ("tip error (max / RMS)", f"{data['tip_error_max'] * MM * 1e3:.2f} / "
                                   f"{data['tip_error_rms'] * MM * 1e3:.2f} µm"),
         ("RCM error (max)", f"{data['rcm_error_max'] * MM * 1e3:.3f} µm"),

@@ -54,6 +54,8 @@ LIMIT_SOLIMP = "0.9999 0.99999 0.0001"
 #: Constraint solver tolerance of the coupled model: the default (1e-8) leaves the stiff
 #: equality chain chattering at ~1e-6 rad at rest.
 COUPLED_TOLERANCE = "1e-12"
+#: Geom group of the see-through tissue (sclera, lens), so a view can hide it.
+TRANSLUCENT_GROUP = 2
 #: The eyeball (7.5 g sphere) turning about its centre.
 EYE_MASS = 7.5e-3
 
@@ -140,13 +142,14 @@ def _eye(world: ET.Element, asset: ET.Element, robot: Robot, options: SimOptions
         _inertial(body, EYE_MASS, 0.4 * EYE_MASS * eye.radius ** 2)
     ET.SubElement(body, "site", name="eye_centre", pos="0 0 0", size="0.0002")
     ET.SubElement(body, "geom", name="sclera", type="sphere", size=_num(eye.radius),
-                  material="sclera")
+                  material="sclera", group=str(TRANSLUCENT_GROUP))
     # Retina: from just behind the trocars (the ora serrata) to the posterior pole.
     polar = math.acos(float(eye.to_eye(eye.instrument_trocar_in_base)[2]) / eye.radius)
     _retina_mesh(asset, 0.997 * eye.radius, polar + 0.15)
     ET.SubElement(body, "geom", name="retina", type="mesh", mesh="retina", material="retina")
     ET.SubElement(body, "geom", name="lens", type="ellipsoid", size=_vec(eye.lens_semi_axes),
-                  pos=_vec(eye.lens_centre_in_base - centre), material="lens")
+                  pos=_vec(eye.lens_centre_in_base - centre), material="lens",
+                  group=str(TRANSLUCENT_GROUP))
     pipe_trocar = eye.light_pipe_trocar_in_base - centre
     direction = eye.light_pipe_direction
     ET.SubElement(body, "geom", name="light_pipe", type="capsule", size=_num(eye.light_pipe_radius),
@@ -261,7 +264,7 @@ def _cameras(world: ET.Element, robot: Robot) -> None:
     ET.SubElement(world, "camera", name="microscope", pos=_vec(c + [0, 0, 5.0 * r]),
                   xyaxes="1 0 0 0 1 0", fovy="30")
     # Side view from -y, level with the upper eye, framing the eye and the shaft above it.
-    ET.SubElement(world, "camera", name="side", pos=_vec(c + [0, -9.0 * r, 1.2 * r]),
+    ET.SubElement(world, "camera", name="side", pos=_vec(c + [0, -9.0 * r, 0.8 * r]),
                   xyaxes="1 0 0 0 0 1", fovy="24")
     ET.SubElement(world, "light", name="microscope_light", pos=_vec(c + [0, 0, 6.0 * r]),
                   dir="0 0 -1", directional="false", diffuse="0.7 0.7 0.7", castshadow="false")

@@ -75,7 +75,7 @@ class VideoWriter:
         if self.path.suffix.lower() != ".mp4":
             raise ValueError(f"path: the video must be an .mp4 file (got {str(path)!r})")
         self._writer = imageio.get_writer(self.path, fps=fps, codec="libx264", quality=7,
-                                          macro_block_size=8, ffmpeg_log_level="error")
+                                          macro_block_size=2, ffmpeg_log_level="error")
         self.frames = 0
 
     def add(self, image: np.ndarray) -> None:

@@ -163,7 +163,7 @@ class Simulation:
         called at the start and every ``1 / frame_rate`` s (for rendering video). Returns the
         samples from the start to the end of the run, both included, when ``record``, else
         None. Paced to the wall clock when ``SimOptions.realtime``."""
-        steps = self._duration_steps(duration)
+        steps = self.steps_for(duration)
         if controller is not None and not callable(controller):
             raise ValueError(f"controller: expected a callable state -> qd (got {controller!r})")
         if on_frame is not None and not callable(on_frame):
@@ -200,7 +200,9 @@ class Simulation:
             on_frame(self)
         return self._log.stop(self._meta()) if record else None
 
-    def _duration_steps(self, duration) -> int:
+    def steps_for(self, duration) -> int:
+        """Physics steps in ``duration`` (s); ``ValueError`` unless it is a finite, non-negative
+        whole number of timesteps."""
         if isinstance(duration, bool) or not isinstance(duration, (int, float)) or \
                 not np.isfinite(duration) or duration < 0:
             raise ValueError(f"duration: expected a finite time >= 0 s (got {duration!r})")
