@@ -321,11 +321,11 @@ def _solve(m: _Model, shifts: np.ndarray, g: ShaftGeometry, sigma: float,
     hq, hp = val(hq_c, Q), val(hp_c, P)
     vq, vp, vqp = cov(rq_c, rq_c, sqq), cov(rp_c, rp_c, spp), cov(rq_c, rp_c, spq)
     nuis2 = np.where(straight, 0.0, ((d - aI) * (rho / pn) * s.axial_force_bound) ** 2)
-    wq, wp = 1.0 / vq, 1.0 / (vp + nuis2)
-    S = wq * fq ** 2 + wp * fp ** 2
+    wp = vq / (vp + nuis2)  # weight of the in-bend direction relative to the one across
+    S = fq ** 2 + wp * fp ** 2
     S_safe = np.where(S > 0.0, S, 1.0)
-    depth = (wq * hq * fq + wp * hp * fp) / S_safe
-    k1, k2 = wq * fq / S_safe, wp * fp / S_safe
+    depth = (hq * fq + wp * hp * fp) / S_safe
+    k1, k2 = fq / S_safe, wp * fp / S_safe
     depth_std = np.sqrt(np.maximum(k1 ** 2 * vq + 2 * k1 * k2 * vqp + k2 ** 2 * (vp + nuis2),
                                    0.0))
     loc = np.sqrt(fq ** 2 + fp ** 2 * vp / (vp + nuis2))

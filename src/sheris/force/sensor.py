@@ -8,6 +8,11 @@ see the two lateral components of ``M_j`` in S (not torsion, not axial force). S
 ``M_I`` at the nominal lever arm ``L_I`` (segment I to the tip of the straight snake),
 ``(M_y, -M_x) / L_I``, and segments II, III's load is ``(M_x, M_y)`` itself. Out-of-band shifts
 read as the band edge (``±saturation``), as an interrogator's peak would.
+
+The sclera force acts at the point of the shaft line nearest the trocar, ``dist`` proximal of
+S. When the instrument is barely inserted (``dist <= a_I``) it loads segment I too, and for
+``dist < 0`` that point lies past the snake base (the contact is then on the snake, taken as
+on its straight base): the physics still holds, and the estimator flags such samples.
 """
 
 from __future__ import annotations
@@ -134,11 +139,6 @@ class FbgSensor:
         if isinstance(n_averaged, bool) or not isinstance(n_averaged, (int, np.integer)) \
                 or n_averaged < 1:
             raise ValueError(f"n_averaged: expected an integer >= 1 (got {n_averaged!r})")
-        outside = (geometry.dist < 0.0) & np.any(f_sclera != 0.0, axis=1)
-        if outside.any():
-            i = int(np.argmax(outside))
-            raise ValueError(f"sclera_force_in_base[{i}]: the trocar lies beyond the snake base "
-                             f"(dist {geometry.dist[i]!r} m < 0), not on the shaft")
         loads = segment_loads(self.params, self.lever_I, geometry, f_tip, f_sclera)
         shifts = np.empty((n, 9))
         cal = self.calibration

@@ -1,0 +1,1 @@
+"""Tests of the force sensing area (a package, so module names cannot clash with other areas)."""

@@ -1,0 +1,211 @@
+"""The estimator: exact noise-free round trips, statistics with 1.5 pm noise and 200-sample
+averaging against the propagated std, temperature, observability and depth conditions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sheris.force import Status
+from sheris.force.geometry import ShaftGeometry
+
+from .conftest import PM, lateral_part
+
+
+def truth(estimator, q, tip, sclera):
+    g = estimator.kinematics.geometry(q)
+    return g, lateral_part(sclera, g.shaft_axis_in_base)
+
+
+def projected(tip, lever):
+    """The tip force without its component along the lever (what segment I alone gives)."""
+    return tip - np.sum(tip * lever, axis=1)[:, None] * lever
+
+
+# ---- noise-free round trips -----------------------------------------------------------------
+
+eye_coordinates = st.tuples(
+    st.floats(0.003, 0.022), st.floats(-0.4, 0.4), st.floats(-0.4, 0.4),
+    st.floats(-0.78, 0.78), st.floats(-0.78, 0.78))
+force = st.tuples(*[st.floats(-0.02, 0.02)] * 3)
+sclera_force = st.tuples(*[st.floats(-0.15, 0.15)] * 3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(q_eye=eye_coordinates, tip=force, sclera=sclera_force)
+def test_noise_free_round_trip(robot, sensor, estimator, exact_estimator, q_eye, tip, sclera):
+    q = robot.from_eye(np.array(q_eye))
+    tip, sclera = np.array([tip]), np.array([sclera])
+    shifts = sensor.wavelength_shifts(q, tip[0], sclera[0])[None]
+    g, sclera_lat = truth(estimator, q[None], tip, sclera)
+    e = estimator.estimate(shifts, q)
+    np.testing.assert_allclose(e.sclera_force_in_base, sclera_lat, atol=1e-12)
+    if e.axial_observable[0]:
+        np.testing.assert_allclose(e.tip_force_in_tip, tip, atol=1e-12)
+    else:  # the lateral-only estimate is exactly the part perpendicular to the lever
+        assert e.status[0] & Status.AXIAL_UNOBSERVABLE
+        np.testing.assert_allclose(e.tip_force_in_tip, projected(tip, e.lever_direction_in_tip),
+                                   atol=1e-12)
+    # with a zero noise model every bent configuration (tip off the axis by 10 µm or more)
+    # resolves the full tip force
+    x = exact_estimator.estimate(shifts, q)
+    offset = np.hypot(*g.tip_in_snake_base[0, :2])
+    assert x.axial_observable[0] or offset < 1e-5
+    assert not x.axial_observable[0] or offset > 0.0
+    if x.axial_observable[0]:
+        np.testing.assert_allclose(x.tip_force_in_tip, tip, atol=1e-10)
+    if e.depth_known[0]:
+        # exact but for the bounded share of the unobserved tip component, inside its std
+        err = abs(e.insertion_depth[0] - q_eye[0])
+        assert err <= 1e-9 + e.insertion_depth_std[0] * np.linalg.norm(tip) / 0.05
+        np.testing.assert_allclose(e.contact_point_in_base[0],
+                                   g.point_on_shaft_in_base(q_eye[0])[0], atol=1e-9 + err)
+    assert e.kinematic_insertion_depth[0] == pytest.approx(q_eye[0], abs=1e-15)
+    for name in ("tip_force_in_tip", "tip_force_std_in_tip", "sclera_force_in_base",
+                 "lever_direction_in_tip"):
+        assert np.all(np.isfinite(getattr(e, name))), name
+
+
+def test_batch_over_configurations_equals_one_by_one(sensor, estimator, samples):
+    q, tip, sclera = (a[:40] for a in samples)
+    shifts = sensor.wavelength_shifts_batch(q, tip, sclera)
+    batch = estimator.estimate(shifts, q, n_averaged=200)
+    for i in (0, 7, 39):
+        one = estimator.estimate(shifts[i], q[i], n_averaged=200)
+        for name in ("tip_force_in_tip", "sclera_force_in_base", "insertion_depth",
+                     "tip_force_std_in_tip", "axial_std"):
+            np.testing.assert_allclose(getattr(one, name)[0], getattr(batch, name)[i],
+                                       rtol=1e-12, atol=1e-18, err_msg=name)
+        assert one.status[0] == batch.status[i]
+
+
+def test_seed_no_torsion_equation_is_dependent(estimator, samples):
+    """The seed's three equations for the tip force from segment I, (M_I)_x, (M_I)_y measured
+    and (p_It x F)_z = 0, have rank 2 for every configuration: p_It . (p_It x F) = 0."""
+    g = estimator.kinematics.geometry(samples[0][:50])
+    a_I = estimator.params.segment_positions[0]
+    for p in g.tip_in_snake_base + [0.0, 0.0, a_I]:
+        cross = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+        assert np.linalg.matrix_rank(cross, tol=1e-12 * np.abs(cross).max()) == 2
+
+
+# ---- noise: errors within the propagated std ------------------------------------------------
+
+def test_200_sample_averages_stay_within_the_propagated_std(sensor, estimator, samples):
+    q, tip, sclera = (a[:150] for a in samples)
+    n, reps = len(q), 200
+    rng = np.random.default_rng(11)
+    raw = sensor.wavelength_shifts_batch(np.repeat(q, reps, axis=0), np.repeat(tip, reps, 0),
+                                         np.repeat(sclera, reps, 0), noise=True, rng=rng)
+    shifts = raw.reshape(n, reps, 9).mean(axis=1)  # what the interrogator reports
+    e = estimator.estimate(shifts, q, n_averaged=reps)
+    clean = estimator.estimate(sensor.wavelength_shifts_batch(q, tip, sclera), q,
+                               n_averaged=reps)
+    _, sclera_lat = truth(estimator, q, tip, sclera)
+    same = e.axial_observable == clean.axial_observable
+    assert same.mean() > 0.95
+    expected_tip = np.where(e.axial_observable[:, None], tip,
+                            projected(tip, e.lever_direction_in_tip))
+    z_scores = {
+        "tip": ((e.tip_force_in_tip - expected_tip) / e.tip_force_std_in_tip)[same],
+        "sclera": (e.sclera_force_in_base - sclera_lat) / e.sclera_force_std_in_base,
+    }
+    known = e.depth_known & clean.depth_known
+    z_scores["depth"] = ((e.insertion_depth - clean.insertion_depth)
+                         / e.insertion_depth_std)[known]
+    for name, z in z_scores.items():
+        z = z[np.isfinite(z)]
+        assert len(z) > 100, name
+        assert np.abs(z).max() < 5.0, name       # every sample within 5 sigma
+        assert 0.85 < np.sqrt(np.mean(z ** 2)) < 1.15, name  # and the std is the right one
+    # the accuracy this buys at the nominal numbers
+    tip_err = np.linalg.norm(e.tip_force_in_tip - expected_tip, axis=1)
+    assert np.sqrt(np.mean(tip_err[~e.axial_observable] ** 2)) < 0.3e-3
+
+
+def test_temperature_change_has_no_effect(sensor, estimator, samples):
+    q, tip, sclera = (a[:50] for a in samples)
+    base = estimator.estimate(sensor.wavelength_shifts_batch(q, tip, sclera), q)
+    for dT in (5.0, -5.0, np.array([5.0, -5.0, 2.0])):
+        hot = estimator.estimate(sensor.wavelength_shifts_batch(
+            q, tip, sclera, temperature_change=np.broadcast_to(dT, (50, 3))), q)
+        for name in ("tip_force_in_tip", "sclera_force_in_base", "insertion_depth",
+                     "tip_force_std_in_tip", "insertion_depth_std", "contact_point_in_base"):
+            np.testing.assert_allclose(getattr(hot, name), getattr(base, name),
+                                       rtol=1e-9, atol=1e-15, err_msg=name)
+        np.testing.assert_array_equal(hot.status, base.status)
+
+
+# ---- observability and the depth threshold --------------------------------------------------
+
+def test_straight_snake_reports_the_axial_component_as_unobservable(robot, sensor, estimator,
+                                                                   exact_estimator):
+    q = robot.from_eye([0.012, 0.1, -0.2, 0.0, 0.0])
+    tip = np.array([0.004, -0.003, 0.008])
+    shifts = sensor.wavelength_shifts(q, tip, np.zeros(3))
+    for est in (estimator, exact_estimator):
+        e = est.estimate(shifts, q, n_averaged=10**6)
+        assert not e.axial_observable[0]
+        assert e.status[0] & Status.AXIAL_UNOBSERVABLE
+        assert e.axial_std[0] == np.inf
+        np.testing.assert_allclose(e.lever_direction_in_tip[0], [0, 0, 1], atol=1e-15)
+        np.testing.assert_allclose(e.tip_force_in_tip[0], [0.004, -0.003, 0.0], atol=1e-12)
+        assert e.tip_force_std_in_tip[0, 2] <= 1e-12 * e.tip_force_std_in_tip[0, 0]
+
+
+def test_axial_observability_grows_with_the_bend(robot, sensor, estimator):
+    bends = np.array([0.0, 0.02, 0.1, 0.3, 0.5, 0.78])
+    q = robot.from_eye_batch(np.column_stack([np.full(6, 0.015), np.zeros(6), np.zeros(6),
+                                              np.zeros(6), bends]))
+    e = estimator.estimate(sensor.wavelength_shifts_batch(q, [0.0, 0.0, 0.005], np.zeros(3)),
+                           q, n_averaged=200)
+    assert np.all(np.diff(e.axial_std) < 0)
+    limit = estimator.params.estimator.axial_std_limit
+    np.testing.assert_array_equal(e.axial_observable, e.axial_std <= limit)
+    assert not e.axial_observable[:2].any() and e.axial_observable[-1]
+
+
+def test_depth_unknown_below_the_force_threshold(robot, sensor, estimator):
+    q = robot.from_eye([0.012, 0.1, -0.2, 0.0, 0.0])
+    z = estimator.kinematics.geometry(q).shaft_axis_in_base[0]
+    lateral = np.cross(z, [1.0, 0.0, 0.0])
+    lateral /= np.linalg.norm(lateral)
+    tip = np.array([0.002, 0.001, 0.0])
+    for magnitude, known in ((0.003, False), (0.0049, False), (0.006, True), (0.1, True)):
+        e = estimator.estimate(sensor.wavelength_shifts(q, tip, magnitude * lateral), q,
+                               n_averaged=200)
+        assert e.depth_known[0] == known
+        assert e.locating_force[0] == pytest.approx(magnitude, rel=1e-9)
+        if known:
+            assert e.insertion_depth[0] == pytest.approx(0.012, abs=1e-12)
+            assert e.status[0] & Status.DEPTH_UNKNOWN == 0
+        else:
+            assert np.isnan(e.insertion_depth[0]) and np.isnan(e.contact_point_in_base[0]).all()
+            assert e.status[0] & Status.DEPTH_UNKNOWN
+
+
+def test_sclera_force_in_the_bend_plane_does_not_locate_the_contact(robot, sensor, estimator):
+    """With a bent snake an unobserved tip force along the lever looks like a force at segment
+    I in the bend plane, so only the sclera force across that plane locates the contact."""
+    q = robot.from_eye([0.012, 0.0, 0.0, 0.0, 0.6])  # yaw: bends in the x-z plane of S
+    g = estimator.kinematics.geometry(q)
+    x_s, y_s = g.R_base_snake_base[0, :, 0], g.R_base_snake_base[0, :, 1]
+    tip = np.array([0.0, 0.0, 0.005])
+    along = estimator.estimate(sensor.wavelength_shifts(q, tip, 0.05 * x_s), q, n_averaged=200)
+    across = estimator.estimate(sensor.wavelength_shifts(q, tip, 0.05 * y_s), q, n_averaged=200)
+    assert not along.depth_known[0] and along.locating_force[0] < 0.005
+    assert across.depth_known[0]
+    assert across.insertion_depth[0] == pytest.approx(0.012, abs=1e-9)
+
+
+def test_rig_geometry(robot, sensor, estimator):
+    """A straight tool with S = B at an arbitrary contact location (calibration rigs)."""
+    g = ShaftGeometry.straight(robot.params.snake.length, [0.005, 0.018])
+    shifts = sensor.shifts_from_geometry(g, [[0.003, 0.001, 0.0]] * 2, [[0.0, 0.04, 0.0]] * 2)
+    e = estimator.estimate_from_geometry(shifts, g)
+    np.testing.assert_allclose(e.tip_force_in_tip, [[0.003, 0.001, 0.0]] * 2, atol=1e-12)
+    np.testing.assert_allclose(e.sclera_force_in_base, [[0.0, 0.04, 0.0]] * 2, atol=1e-12)
+    np.testing.assert_allclose(e.insertion_depth, [0.005, 0.018], atol=1e-12)
+    assert 20 * PM < np.abs(shifts).max() < 2000 * PM

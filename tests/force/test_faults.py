@@ -1,0 +1,157 @@
+"""Faults never give a silent wrong number: non-finite, saturated and dead gratings, drift, the
+trocar outside the segments' layout, a contact where the kinematics does not put it; status
+names; input errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sheris.force import Status, format_status, status_names
+from sheris.force.geometry import ShaftGeometry
+from sheris.force.status import detect_dead_gratings
+
+from .conftest import PM
+
+TIP = np.array([0.003, -0.002, 0.004])
+SCLERA = np.array([0.03, 0.05, 0.0])
+
+
+@pytest.fixture(scope="module")
+def case(robot, sensor):
+    q = robot.from_eye([0.012, 0.1, -0.2, 0.2, 0.5])
+    return q, sensor.wavelength_shifts(q, TIP, SCLERA)
+
+
+def estimate(estimator, q, rows, **kw):
+    return estimator.estimate(np.array(rows), q, n_averaged=200, **kw)
+
+
+def assert_tip(e, i, known):
+    assert np.isfinite(e.tip_force_in_tip[i]).all() == known
+    assert bool(e.status[i] & Status.TIP_UNKNOWN) != known
+
+
+def assert_sclera(e, i, known):
+    assert np.isfinite(e.sclera_force_in_base[i]).all() == known
+    assert bool(e.status[i] & Status.SCLERA_UNKNOWN) != known
+    if not known:
+        assert e.status[i] & Status.DEPTH_UNKNOWN and np.isnan(e.insertion_depth[i])
+        assert e.status[i] & Status.AXIAL_UNOBSERVABLE
+
+
+@pytest.mark.parametrize("value, flag", [(np.nan, Status.NONFINITE), (np.inf, Status.NONFINITE),
+                                         (-np.inf, Status.NONFINITE),
+                                         (2.0e-9, Status.SATURATED), (-2.5e-9, Status.SATURATED)])
+def test_bad_grating_invalidates_what_depends_on_it(estimator, case, value, flag):
+    q, good = case
+    rows = np.tile(good, (4, 1))
+    rows[1, 3] = value  # segment I (grating 3): nothing can be estimated
+    rows[2, 4] = value  # segment II: the tip's lateral part still holds
+    rows[3, 8] = value  # segment III
+    e = estimate(estimator, q, rows)
+    ok = estimate(estimator, q, rows[:1])
+    assert e.status[0] == ok.status[0] and not (e.status[0] & flag)
+    assert all(e.status[i] & flag for i in (1, 2, 3))
+    assert e.bad_gratings[1].tolist() == [k == 3 for k in range(9)]
+    assert_tip(e, 1, False)
+    assert_sclera(e, 1, False)
+    for i in (2, 3):
+        assert_tip(e, i, True)
+        assert_sclera(e, i, False)
+        np.testing.assert_allclose(e.tip_force_in_tip[i], projected(ok, 0), atol=1e-12)
+
+
+def projected(e, i):
+    tip, lever = TIP, e.lever_direction_in_tip[i]
+    return tip - tip @ lever * lever
+
+
+def test_dead_grating_mask_and_detection(sensor, estimator, case):
+    q, good = case
+    e = estimate(estimator, q, [good], dead_gratings=[7])
+    assert e.status[0] & Status.DEAD_GRATING
+    assert_tip(e, 0, True)
+    assert_sclera(e, 0, False)
+    mask = np.zeros(9, dtype=bool)
+    mask[0] = True
+    e = estimate(estimator, q, [good], dead_gratings=mask)
+    assert_tip(e, 0, False)
+    # a stuck grating shows no interrogator noise in a window of raw samples
+    window = sensor.wavelength_shifts_batch(np.tile(q, (50, 1)), TIP, SCLERA, noise=True,
+                                            rng=np.random.default_rng(2))
+    window[:, 5] = 1.234e-10
+    window[:, 2] = np.nan
+    dead = detect_dead_gratings(window, sensor.params.noise_std)
+    assert dead.tolist() == [k in (2, 5) for k in range(9)]
+
+
+def test_drift_beyond_the_limit_is_flagged(sensor, estimator, case):
+    q, _ = case
+    limit = estimator.params.estimator.drift_limit
+    t = limit / sensor.params.temperature_coefficient
+    rows = [sensor.wavelength_shifts(q, TIP, SCLERA, temperature_change=[0.0, 0.9 * t, 0.0]),
+            sensor.wavelength_shifts(q, TIP, SCLERA, temperature_change=[0.0, 1.1 * t, 0.0])]
+    e = estimate(estimator, q, rows)
+    assert not e.status[0] & Status.DRIFT and e.status[1] & Status.DRIFT
+    # drift is a warning: the common mode is still removed exactly
+    np.testing.assert_allclose(e.sclera_force_in_base[1], e.sclera_force_in_base[0], atol=1e-12)
+
+
+def test_trocar_outside_the_segment_layout(robot, sensor, estimator):
+    # barely inserted: the trocar is distal of segment I, which the sclera then loads
+    shallow = robot.from_eye([0.001, 0.1, -0.2, 0.2, 0.5])
+    e = estimate(estimator, shallow, [sensor.wavelength_shifts(shallow, TIP, SCLERA)])
+    assert e.status[0] & Status.SEGMENT_I_OUTSIDE_EYE
+    assert_tip(e, 0, False)
+    assert_sclera(e, 0, False)
+    # the trocar proximal of segment II: the sclera force loads only segment III
+    deep = robot.from_eye([0.027, 0.0, 0.0, 0.2, 0.5])
+    e = estimate(estimator, deep, [sensor.wavelength_shifts(deep, TIP, SCLERA)])
+    assert e.status[0] & Status.SEGMENT_II_INSIDE_EYE
+    assert_tip(e, 0, True)
+    assert_sclera(e, 0, False)
+
+
+def test_contact_away_from_the_kinematic_trocar_is_flagged(robot, sensor, estimator):
+    snake = robot.params.snake.length
+    real = ShaftGeometry.straight(snake, [0.012, 0.012])
+    shifts = sensor.shifts_from_geometry(real, TIP, SCLERA, noise=True,
+                                         rng=np.random.default_rng(1), n_averaged=200)
+    e = estimator.estimate_from_geometry(shifts, ShaftGeometry.straight(snake, [0.012, 0.014]),
+                                         n_averaged=200)
+    assert not e.status[0] & Status.CONTACT_MISMATCH
+    assert e.status[1] & Status.CONTACT_MISMATCH
+    # the sensed depth is the real one either way
+    np.testing.assert_allclose(e.insertion_depth, 0.012, atol=5 * e.insertion_depth_std.max())
+
+
+def test_status_names():
+    assert status_names(0) == () and format_status(0) == "OK"
+    code = Status.NONFINITE | Status.DEPTH_UNKNOWN | Status.SCLERA_UNKNOWN
+    assert status_names(code) == ("NONFINITE", "DEPTH_UNKNOWN", "SCLERA_UNKNOWN")
+    assert format_status(int(code)) == "NONFINITE|DEPTH_UNKNOWN|SCLERA_UNKNOWN"
+    assert len({int(f) for f in Status}) == len(Status)  # one bit each
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda e, q: e.estimate(np.zeros(8), q), r"^shifts: expected shape"),
+    (lambda e, q: e.estimate([["a"] * 9], q), r"^shifts: expected an \(N, 9\) array"),
+    (lambda e, q: e.estimate(np.zeros((3, 9)), np.tile(q, (2, 1))),
+     r"^geometry: expected 1 or 3 configurations"),
+    (lambda e, q: e.estimate(np.zeros(9), q, n_averaged=0), r"^n_averaged"),
+    (lambda e, q: e.estimate(np.zeros(9), q, n_averaged=2.5), r"^n_averaged"),
+    (lambda e, q: e.estimate(np.zeros(9), q, dead_gratings=[9]), r"^dead_gratings"),
+    (lambda e, q: e.estimate(np.zeros(9), q, dead_gratings=np.ones(8, bool)), r"^dead_gratings"),
+    (lambda e, q: e.estimate(np.zeros(9), np.r_[q[:6], np.nan]), r"^q: must be finite"),
+])
+def test_input_errors(estimator, case, call, match):
+    with pytest.raises(ValueError, match=match):
+        call(estimator, case[0])
+
+
+def test_detect_dead_gratings_errors():
+    with pytest.raises(ValueError, match="samples"):
+        detect_dead_gratings(np.zeros((1, 9)), 1.5 * PM)
+    with pytest.raises(ValueError, match="noise_std"):
+        detect_dead_gratings(np.zeros((5, 9)), 0.0)
