@@ -29,6 +29,7 @@ from .recording import Recording, SimState
 from .sensors import SensorLog
 
 _ZERO3 = np.zeros(3)
+_ZERO_V = (0.0, 0.0, 0.0)
 
 
 def _readonly(a) -> np.ndarray:
@@ -364,7 +365,7 @@ class Simulation:
                      w[5] + w[0] * ry - w[1] * rx)
         else:
             J = _core.jacobian(self._core, self._q)[:3]
-            tip_v = (J @ self._qd).tolist()
+            tip_v = (J @ self._qd).tolist() if opt.retina_damping else _ZERO_V
         force, _ = contact.retina_force(tip, tip_v, self._centre, self.robot.eye.radius,
                                         opt.retina_stiffness, opt.retina_damping)
         force = np.array(force)

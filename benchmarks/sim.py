@@ -1,0 +1,150 @@
+"""Simulation speed: real-time factor of the full scene at 1 kHz with sensors on (rendering
+excluded), against the naive baseline of 24 simulated hinges coupled by equality constraints.
+
+Scene: the tool 0.3 mm off the RCM (the sclera spring loaded), the bent snake pressing the
+retina (the contact force on), moving slowly in every joint; sensors sampled every step
+(joints, tip pose, RCM error, true forces, the 9 FBG wavelengths with noise). Cases run
+interleaved, median of the repeats; the machine is shared, so numbers carry the load of the
+moment.
+
+    .venv/bin/python benchmarks/sim.py [--repeats 5] [--duration 2] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import mujoco
+import numpy as np
+
+from sheris import Robot
+from sheris.sim import SimOptions, Simulation, to_mjcf
+from sheris.sim.scripted import start_configuration
+
+#: Eye-coordinate velocities during the run (m/s, rad/s): inserting 0.1 mm/s deeper while
+#: rolling, pitching and bending slowly, so the tip keeps pressing the retina.
+MOTION_EYE = np.array([0.0001, 0.005, -0.005, 0.01, -0.01])
+
+
+def loaded_start(robot: Robot) -> np.ndarray:
+    """Bent snake 0.5 mm into the retina, the stages 0.3 mm off the RCM."""
+    q_eye, _ = robot.to_eye(start_configuration(robot))
+    q_eye[3:5] = (-0.25, 0.35)
+    lo, hi = 0.0, 0.03
+    for _ in range(100):
+        q_eye[0] = 0.5 * (lo + hi)
+        tip = robot.forward(robot.from_eye(q_eye))[:3, 3]
+        if np.linalg.norm(tip - robot.eye.centre_in_base) - robot.eye.radius < 0.0005:
+            lo = q_eye[0]
+        else:
+            hi = q_eye[0]
+    q = robot.from_eye(q_eye)
+    q[0] += 0.0003
+    return q
+
+
+def motion(robot: Robot, q0) -> np.ndarray:
+    """Joint velocities (7,) of MOTION_EYE at q0."""
+    q_eye, _ = robot.to_eye(q0)
+    return robot.from_eye_jacobian(q_eye) @ MOTION_EYE
+
+
+def run_scene(robot, options, q0, duration, controller=None) -> tuple[float, dict]:
+    sim = Simulation(robot, options)
+    sim.reset(q0)
+    sim.command_velocity(motion(robot, q0))
+    start = time.perf_counter()
+    rec = sim.run(duration, controller)
+    wall = time.perf_counter() - start
+    coupling = 0.0
+    if options.snake_model == "coupled":
+        s = sim.state()
+        expected = np.tile(np.repeat(s.q[5:7], 2), 6) / 12.0
+        coupling = float(np.abs(sim.virtual_joint_angles() - expected).max())
+    checks = {
+        "samples": len(rec),
+        "tip_force_min": float(np.linalg.norm(rec.tip_force_in_base, axis=1).min()),
+        "sclera_force_min": float(np.linalg.norm(rec.sclera_force_in_base, axis=1).min()),
+        "coupling_error_end": coupling,
+    }
+    return duration / wall, checks
+
+
+def raw_mujoco(robot, snake_model, q0, duration) -> float:
+    """mj_step alone on the generated MJCF (no tissue forces, no sensors)."""
+    m = mujoco.MjModel.from_xml_string(to_mjcf(robot, SimOptions(snake_model=snake_model)))
+    d = mujoco.MjData(m)
+    d.qpos[:7] = q0
+    if snake_model == "coupled":
+        d.qpos[7:31] = np.tile(np.repeat(q0[5:7], 2), 6) / 12.0
+    d.ctrl[:] = motion(robot, q0)
+    steps = round(duration / m.opt.timestep)
+    start = time.perf_counter()
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    return duration / (time.perf_counter() - start)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--duration", type=float, default=2.0, help="simulated s per run")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    robot = Robot.reference()
+    q0 = loaded_start(robot)
+    qd = motion(robot, q0)
+
+    def hold(state):  # a controller that reads the whole state every step
+        return qd if state.fbg_shifts.shape == (9,) else -qd
+
+    cases = {
+        "full scene (kinematic snake)": lambda: run_scene(robot, SimOptions(), q0, args.duration),
+        "full scene, eye rotation on": lambda: run_scene(
+            robot, SimOptions(eye_rotation=True), q0, args.duration),
+        "baseline: 24 coupled hinges": lambda: run_scene(
+            robot, SimOptions(snake_model="coupled"), q0, args.duration),
+        "full scene + controller reading state() at 1 kHz": lambda: run_scene(
+            robot, SimOptions(control_rate=1000.0), q0, min(args.duration, 0.5), hold),
+        "raw mj_step, kinematic MJCF": lambda: (raw_mujoco(robot, "kinematic", q0, args.duration), {}),
+        "raw mj_step, coupled MJCF": lambda: (raw_mujoco(robot, "coupled", q0, args.duration), {}),
+    }
+    for case in cases.values():  # warm-up (imports, first compile)
+        case()
+    rtf = {name: [] for name in cases}
+    checks = {}
+    for _ in range(args.repeats):
+        for name, case in cases.items():
+            factor, info = case()
+            rtf[name].append(factor)
+            checks[name] = info
+    medians = {name: statistics.median(v) for name, v in rtf.items()}
+    full, base = medians["full scene (kinematic snake)"], medians["baseline: 24 coupled hinges"]
+    result = {"real_time_factor_median": medians, "runs": rtf, "checks": checks,
+              "ratio_full_over_baseline": full / base, "target": 20.0,
+              "meets_target": full >= 20.0, "repeats": args.repeats,
+              "duration_per_run": args.duration}
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"Simulation at 1 kHz, sensors on, rendering excluded; median of {args.repeats} "
+          f"interleaved runs of {args.duration:g} s simulated (shared machine: load varies)")
+    width = max(len(n) for n in cases)
+    for name, value in medians.items():
+        spread = f"[{min(rtf[name]):.1f} .. {max(rtf[name]):.1f}]"
+        print(f"  {name:<{width}}  {value:7.1f}x real time  {spread}")
+    print(f"  ratio full scene / baseline: {full / base:.2f}x   target >= 20x: "
+          f"{'met' if full >= 20.0 else 'NOT met'}")
+    info = checks["full scene (kinematic snake)"]
+    print(f"  (scene check: {info['samples']} samples/run, tip force >= "
+          f"{info['tip_force_min'] * 1e3:.1f} mN, sclera force >= "
+          f"{info['sclera_force_min'] * 1e3:.1f} mN throughout; baseline's virtual joints "
+          f"{checks['baseline: 24 coupled hinges']['coupling_error_end']:.1e} rad off at the end)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
