@@ -215,3 +215,27 @@ def test_retina_force_function_is_one_sided():
     # Withdrawing fast: the damper never pulls the tip in.
     force, _ = contact.retina_force(centre + 0.0121 * n, -1.0 * n, centre, 0.012, 20.0, 1.0)
     assert force == (0.0, 0.0, 0.0) or np.allclose(force, 0.0)
+
+
+def test_sclera_takes_hold_when_the_shaft_reaches_the_trocar(robot, q_start):
+    """Inserting off the RCM from dist = -1 mm (only the snake crosses the trocar): no sclera
+    force until the rigid shaft reaches the trocar (dist >= 0), then -k e; the FBG readings
+    stay valid across the transition."""
+    q_eye, _ = robot.to_eye(q_start)
+    q_eye[0] = -0.001
+    q = robot.from_eye(q_eye)
+    u = robot.link_frames(q)[robot.frame_names.index("tool")][:3, 2]
+    lateral = np.cross(u, [0.0, 0.0, 1.0])
+    q[:3] += 0.0003 * lateral / np.linalg.norm(lateral)  # off the RCM, across the shaft
+    sim = Simulation(robot)
+    sim.reset(q)
+    sim.command_velocity(robot.from_eye_jacobian(q_eye) @ np.array([0.004, 0, 0, 0, 0]))
+    rec = sim.run(0.5)
+    dist = robot.to_eye_batch(rec.q)[0][:, 0]
+    force = np.linalg.norm(rec.sclera_force_in_base, axis=1)
+    assert dist[0] < -0.0009 and dist[-1] > 0.0009
+    assert np.all(force[dist < -1e-9] == 0.0)
+    held = dist > 1e-9
+    np.testing.assert_allclose(force[held], 150.0 * rec.rcm_error[held], rtol=0.02)
+    assert force[held].min() > 0.04
+    assert np.all(np.isfinite(rec.fbg))
