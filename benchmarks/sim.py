@@ -98,7 +98,10 @@ def main() -> int:
     q0 = loaded_start(robot)
     qd = motion(robot, q0)
 
-    def hold(state):  # a controller that reads the whole state every step
+    def kinematic_controller(state):  # reads what the control area's ControlLoop reads
+        return qd if state.tip_pose[3, 3] == 1.0 and state.q.shape == (7,) else -qd
+
+    def force_controller(state):  # reads the FBG shifts too, every step
         return qd if state.fbg_shifts.shape == (9,) else -qd
 
     cases = {
@@ -107,8 +110,11 @@ def main() -> int:
             robot, SimOptions(eye_rotation=True), q0, args.duration),
         "baseline: 24 coupled hinges": lambda: run_scene(
             robot, SimOptions(snake_model="coupled"), q0, args.duration),
-        "full scene + controller reading state() at 1 kHz": lambda: run_scene(
-            robot, SimOptions(control_rate=1000.0), q0, min(args.duration, 0.5), hold),
+        "full scene + controller (t, q, tip pose) at 1 kHz": lambda: run_scene(
+            robot, SimOptions(control_rate=1000.0), q0, args.duration, kinematic_controller),
+        "full scene + controller reading the FBG at 1 kHz": lambda: run_scene(
+            robot, SimOptions(control_rate=1000.0), q0, min(args.duration, 0.5),
+            force_controller),
         "raw mj_step, kinematic MJCF": lambda: (raw_mujoco(robot, "kinematic", q0, args.duration), {}),
         "raw mj_step, coupled MJCF": lambda: (raw_mujoco(robot, "coupled", q0, args.duration), {}),
     }

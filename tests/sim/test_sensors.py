@@ -204,3 +204,20 @@ def test_long_runs_are_recorded_across_log_chunks(robot, q_start):
     np.testing.assert_allclose(np.diff(rec.t), 1e-3, rtol=1e-9)
     assert np.all(np.diff(rec.q[:, 0]) > 0)
     assert np.all(rec.fbg != 0.0)
+
+
+def test_a_state_read_later_keeps_its_own_fbg_sample(robot, q_start):
+    """A state's FBG shifts are computed when first read, and are its own sample's even when
+    read after thousands of further steps (past a log chunk)."""
+    sim = Simulation(robot, SimOptions(seed=5))
+    sim.reset(q_start)
+    sim.start_recording()
+    sim.command_velocity([0.001, 0, 0, 0, 0, 0.2, 0])
+    sim.step(5)
+    early = sim.state()
+    sim.step(3000)
+    late = sim.state()
+    rec = sim.stop_recording()
+    np.testing.assert_array_equal(early.fbg_shifts, rec.fbg[5])
+    np.testing.assert_array_equal(late.fbg_shifts, rec.fbg[-1])
+    assert early.t == rec.t[5] and not np.array_equal(early.fbg_shifts, late.fbg_shifts)

@@ -26,9 +26,8 @@ def _frozen(a) -> np.ndarray:
     return a
 
 
-@dataclass(frozen=True)
 class SimState:
-    """The simulation at one instant (arrays are read-only).
+    """The simulation at one instant. Immutable; arrays are read-only.
 
     Attributes:
         t: simulated time (s).
@@ -39,25 +38,52 @@ class SimState:
             line (m).
         tip_force_in_base: force ON the tool tip from the retina (N), base frame.
         sclera_force_in_base: force ON the shaft from the sclera at the trocar (N), base frame.
-        fbg_shifts: the 9 FBG wavelength shifts of the latest sensor sample (m).
+        fbg_shifts: the 9 FBG wavelength shifts of the latest sensor sample (m). A
+            simulation's state computes them when first read (the sensor model costs far more
+            for one sample than per sample of a batch), so a controller that does not read
+            them does not pay for them.
         eye_rotation: the eyeball's rotation in its orbit, axis * angle (rad), base frame.
     """
 
-    t: float
-    q: np.ndarray
-    qd: np.ndarray
-    q_cmd: np.ndarray
-    tip_pose: np.ndarray
-    rcm_error: float
-    tip_force_in_base: np.ndarray
-    sclera_force_in_base: np.ndarray
-    fbg_shifts: np.ndarray
-    eye_rotation: np.ndarray
+    __slots__ = ("t", "q", "qd", "q_cmd", "tip_pose", "rcm_error", "tip_force_in_base",
+                 "sclera_force_in_base", "eye_rotation", "_fbg")
+
+    def __init__(self, t: float, q, qd, q_cmd, tip_pose, rcm_error: float, tip_force_in_base,
+                 sclera_force_in_base, fbg_shifts, eye_rotation):
+        """``fbg_shifts``: the (9,) shifts, or a function returning them (read lazily)."""
+        put = object.__setattr__
+        put(self, "t", float(t))
+        put(self, "rcm_error", float(rcm_error))
+        for name, value in (("q", q), ("qd", qd), ("q_cmd", q_cmd), ("tip_pose", tip_pose),
+                            ("tip_force_in_base", tip_force_in_base),
+                            ("sclera_force_in_base", sclera_force_in_base),
+                            ("eye_rotation", eye_rotation)):
+            put(self, name, _frozen(value))
+        put(self, "_fbg", fbg_shifts if callable(fbg_shifts) else _frozen(fbg_shifts))
+
+    @property
+    def fbg_shifts(self) -> np.ndarray:
+        fbg = self._fbg
+        if callable(fbg):
+            fbg = _frozen(fbg())
+            object.__setattr__(self, "_fbg", fbg)
+        return fbg
 
     @property
     def tip_force_in_tip(self) -> np.ndarray:
         """The tip force in the tip frame T (N)."""
         return self.tip_pose[:3, :3].T @ self.tip_force_in_base
+
+    def __setattr__(self, name, value):
+        raise AttributeError(f"SimState is immutable: cannot set {name!r}")
+
+    def __delattr__(self, name):
+        raise AttributeError(f"SimState is immutable: cannot delete {name!r}")
+
+    def __repr__(self) -> str:
+        return (f"SimState(t={self.t!r}, q={self.q.tolist()!r}, rcm_error={self.rcm_error!r}, "
+                f"tip_force_in_base={self.tip_force_in_base.tolist()!r}, "
+                f"sclera_force_in_base={self.sclera_force_in_base.tolist()!r})")
 
 
 @dataclass(frozen=True)

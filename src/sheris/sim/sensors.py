@@ -2,9 +2,12 @@
 
 The FBG wavelengths are a pure function of a sample (joints, forces, temperature) plus noise,
 and nothing in the physics depends on them, so they are computed for many samples at once
-(``FbgSensor.wavelength_shifts_batch``) whenever they are read, or every ``CHUNK`` samples.
-The noise comes from one generator, drawn sample after sample, so the values do not depend on
-when the batches are cut.
+(``FbgSensor.wavelength_shifts_batch``: ~1.4 µs a sample, against ~0.3 ms for one call)
+when one is read, and at the latest every ``CHUNK`` samples. The noise comes from one
+generator, drawn sample after sample, so the values do not depend on when the batches are cut.
+
+Samples live in chunks of ``CHUNK`` rows; a full chunk is never reused (a new one is
+allocated), so a reading handed out earlier still finds its row.
 """
 
 from __future__ import annotations
@@ -25,10 +28,11 @@ for _name, _w in _WIDTHS.items():
 WIDTH = _start
 # add() writes the row by position: keep it in step with CHANNELS.
 assert (_COLUMNS["tip_pose"], _COLUMNS["fbg"], WIDTH) == (slice(22, 38), slice(45, 54), 57)
+FBG = _COLUMNS["fbg"]
 
 
 class SensorLog:
-    """Rows of samples; keeps them while recording, otherwise only the latest one."""
+    """Rows of samples; keeps them while recording, otherwise only the latest chunk."""
 
     def __init__(self, fbg_sensor, rng: np.random.Generator, noise: bool,
                  temperature_change: float):
@@ -40,8 +44,8 @@ class SensorLog:
         self._n = 0            # rows in the current chunk
         self._done = 0         # rows of the current chunk whose FBG is computed
         self._kept: list[np.ndarray] = []
+        self._latest: tuple[np.ndarray, int] | None = None  # (chunk, row) of the last sample
         self.recording = False
-        self._last = None
 
     def add(self, t, q, qd, q_cmd, tip_pose, rcm_error, tip_force, sclera_force, eye_rotation):
         """Append one sample (the FBG column is filled later)."""
@@ -57,15 +61,15 @@ class SensorLog:
         row[39:42] = tip_force
         row[42:45] = sclera_force
         row[54:57] = eye_rotation
+        self._latest = (self._chunk, self._n)
         self._n += 1
 
     def set_latest_command(self, q_cmd) -> None:
         """Replace the latest sample's command: a command given at a sample's instant is the
         one in effect from that sample on."""
-        if self._n:
-            self._chunk[self._n - 1, 15:22] = q_cmd
-        elif self._last is not None:
-            self._last[15:22] = q_cmd
+        if self._latest is not None:
+            chunk, i = self._latest
+            chunk[i, 15:22] = q_cmd
 
     def _compute_fbg(self) -> None:
         rows = self._chunk[self._done:self._n]
@@ -79,7 +83,7 @@ class SensorLog:
         # the eye turned) the shaft carries no sclera force for it.
         dist = self._sensor.robot.to_eye_batch(q)[0][:, 0]
         sclera = np.where(dist[:, None] < 0.0, 0.0, rows[:, _COLUMNS["sclera_force_in_base"]])
-        rows[:, _COLUMNS["fbg"]] = self._sensor.wavelength_shifts_batch(
+        rows[:, FBG] = self._sensor.wavelength_shifts_batch(
             q, tip_force_in_tip, sclera,
             temperature_change=self._temperature, noise=self._noise, rng=self._rng)
         self._done = self._n
@@ -87,40 +91,43 @@ class SensorLog:
     def _retire(self) -> None:
         self._compute_fbg()
         if self.recording:
-            self._kept.append(self._chunk[:self._n].copy())
-        self._last = self._chunk[self._n - 1].copy()
+            self._kept.append(self._chunk)
+        self._chunk = np.zeros((CHUNK, WIDTH))
         self._n = self._done = 0
 
-    def latest(self) -> np.ndarray | None:
-        """The latest sample row, FBG included (None before the first sample)."""
-        self._compute_fbg()
-        if self._n:
-            return self._chunk[self._n - 1]
-        return self._last
+    def fbg_reader(self):
+        """A function returning the FBG shifts (9,) of the latest sample, computing them (and
+        every sample before) only when called."""
+        if self._latest is None:
+            raise RuntimeError("no sample yet")
+        chunk, i = self._latest
+
+        def read() -> np.ndarray:
+            if chunk is self._chunk and i >= self._done:
+                self._compute_fbg()
+            return chunk[i, FBG].copy()
+        return read
 
     def start(self) -> None:
         """Keep the samples from now on (the latest one included, as the first row)."""
         self._compute_fbg()
         self._kept = []
-        if self._n:  # keep only the latest sample of what came before
-            self._chunk[0] = self._chunk[self._n - 1]
+        if self._latest is not None:
+            chunk, i = self._latest
+            row = chunk[i].copy()
+            self._chunk = np.zeros((CHUNK, WIDTH))
+            self._chunk[0] = row
             self._n = self._done = 1
+            self._latest = (self._chunk, 0)
         self.recording = True
 
     def stop(self, meta: dict) -> Recording:
         """The samples kept since :meth:`start` as a :class:`Recording`."""
         self._compute_fbg()
-        rows = np.concatenate(self._kept + [self._chunk[:self._n]]) if self._kept or self._n \
-            else np.zeros((0, WIDTH))
+        rows = np.concatenate(self._kept + [self._chunk[:self._n]])
         self._kept = []
         self.recording = False
         n = len(rows)
         channels = {name: rows[:, cols].reshape(n, *CHANNELS[name])
                     for name, cols in _COLUMNS.items()}
         return Recording(**channels, meta=meta)
-
-    @staticmethod
-    def unpack(row: np.ndarray) -> dict:
-        """A row as named channels."""
-        return {name: (row[cols].reshape(CHANNELS[name]) if CHANNELS[name] else float(row[cols][0]))
-                for name, cols in _COLUMNS.items()}

@@ -229,15 +229,13 @@ class Simulation:
         return self._steps * self.options.timestep
 
     def state(self) -> SimState:
-        """The current :class:`SimState` (FBG: the latest sensor sample)."""
+        """The current :class:`SimState` (FBG: the latest sensor sample, computed when read)."""
         d = self._data
-        fbg = self._log.latest()[45:54]
-        return SimState(t=self.time, q=_readonly(d.qpos[self._qadr]),
-                        qd=_readonly(d.qvel[self._dadr]), q_cmd=_readonly(self._cmd),
-                        tip_pose=_readonly(self._tip_pose), rcm_error=float(self._rcm_error),
-                        tip_force_in_base=_readonly(self._tip_force),
-                        sclera_force_in_base=_readonly(self._sclera_force),
-                        fbg_shifts=_readonly(fbg), eye_rotation=_readonly(self._eye_rotation()))
+        return SimState(t=self.time, q=d.qpos[self._qadr], qd=d.qvel[self._dadr], q_cmd=self._cmd,
+                        tip_pose=self._tip_pose, rcm_error=self._rcm_error,
+                        tip_force_in_base=self._tip_force,
+                        sclera_force_in_base=self._sclera_force,
+                        fbg_shifts=self._log.fbg_reader(), eye_rotation=self._eye_rotation())
 
     @property
     def data(self) -> mujoco.MjData:
