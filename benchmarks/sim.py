@@ -115,7 +115,8 @@ def main() -> int:
         "full scene + controller reading the FBG at 1 kHz": lambda: run_scene(
             robot, SimOptions(control_rate=1000.0), q0, min(args.duration, 0.5),
             force_controller),
-        "raw mj_step, kinematic MJCF": lambda: (raw_mujoco(robot, "kinematic", q0, args.duration), {}),
+        "raw mj_step, kinematic MJCF": lambda: (
+            raw_mujoco(robot, "kinematic", q0, args.duration), {}),
         "raw mj_step, coupled MJCF": lambda: (raw_mujoco(robot, "coupled", q0, args.duration), {}),
     }
     for case in cases.values():  # warm-up (imports, first compile)

@@ -22,8 +22,8 @@ def offset_robot() -> Robot:
     """The nominal robot with offsets between SHER's axes, a tilted tool mount and another
     shaft length: the MJCF must follow the parameter file, not the nominal numbers."""
     text = model_params.reference_path().read_text()
-    origins = list(re.finditer(r"origin = \{ xyz = \[0\.0, 0\.0, 0\.0\], rpy = \[0\.0, 0\.0, 0\.0\] \}",
-                               text))
+    zero = r"origin = \{ xyz = \[0\.0, 0\.0, 0\.0\], rpy = \[0\.0, 0\.0, 0\.0\] \}"
+    origins = list(re.finditer(zero, text))
     roll, tilt = origins[3], origins[4]
     text = (text[:roll.start()]
             + "origin = { xyz = [0.001, -0.002, 0.003], rpy = [0.01, -0.02, 0.03] }"

@@ -78,7 +78,8 @@ def test_realtime_pacing_follows_the_wall_clock(robot, q_start):
 
 
 @pytest.mark.parametrize("q0, field", [
-    ([0.0] * 6, "q0"), ([0.0] * 6 + [float("nan")], "q0"), ([0.06] + [0.0] * 6, r"q0\[0\] \(sher_x\)"),
+    ([0.0] * 6, "q0"), ([0.0] * 6 + [float("nan")], "q0"),
+    ([0.06] + [0.0] * 6, r"q0\[0\] \(sher_x\)"),
     ([0.0] * 6 + [0.9], r"q0\[6\] \(snake_pitch\)"), ("abc", "q0")])
 def test_reset_rejects_bad_joints(sim, q0, field):
     with pytest.raises(ValueError, match=field):

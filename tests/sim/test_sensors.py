@@ -162,7 +162,8 @@ def test_recording_files_are_checked(tmp_path, loaded_recording):
     with pytest.raises(ValueError, match="eye_rotation"):
         Recording.load(tmp_path / "partial.npz")
     with pytest.raises(ValueError, match="q: expected shape"):
-        Recording(**{**arrays, "q": arrays["q"][:, :6], "eye_rotation": np.zeros((len(arrays["t"]), 3))})
+        Recording(**{**arrays, "q": arrays["q"][:, :6],
+                     "eye_rotation": np.zeros((len(arrays["t"]), 3))})
 
 
 def _scripted_run(robot, q_start, seed, peek=False):

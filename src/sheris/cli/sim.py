@@ -103,7 +103,8 @@ def _sim(args) -> int:
         "duration": rec.duration, "samples": len(rec), "wall_time": wall,
         "real_time_factor": rec.duration / wall if wall > 0 else None,
         "rendering": bool(renderer), "circle_radius": args.radius, "circle_period": args.period,
-        "tip_error_max": float(tip_error.max()), "tip_error_rms": float(np.sqrt(np.mean(tip_error ** 2))),
+        "tip_error_max": float(tip_error.max()),
+        "tip_error_rms": float(np.sqrt(np.mean(tip_error ** 2))),
         "rcm_error_max": float(rec.rcm_error.max()),
         "sclera_force_max": float(np.linalg.norm(rec.sclera_force_in_base, axis=1).max()),
         "tip_force_max": float(np.linalg.norm(rec.tip_force_in_base, axis=1).max()),
@@ -144,7 +145,8 @@ def _print(args, data: dict) -> None:
         ("RCM error (max)", f"{data['rcm_error_max'] * MM * 1e3:.3f} µm"),
         ("sclera force (max)", f"{data['sclera_force_max'] * MN:.3f} mN"),
         ("tip force (max)", f"{data['tip_force_max'] * MN:.3f} mN"),
-        ("FBG shifts (range)", f"{data['fbg_range'][0] * PM:+.1f} .. {data['fbg_range'][1] * PM:+.1f} pm"),
+        ("FBG shifts (range)",
+         f"{data['fbg_range'][0] * PM:+.1f} .. {data['fbg_range'][1] * PM:+.1f} pm"),
     ]
     if data["video"]:
         rows.append(("video", f"{data['video']} ({data['video_frames']} frames)"))

@@ -113,7 +113,8 @@ def to_gazebo_urdf(params: RobotParams, controllers: str = "controllers.yaml") -
         raise ValueError(f"controllers: expected a path to the controllers YAML (got "
                          f"{controllers!r})")
     robot = ET.fromstring(to_urdf(params))
-    robot.append(ET.Comment(" Gazebo (gz sim) and ros2_control additions, sheris.description.gazebo "))
+    robot.append(ET.Comment(" Gazebo (gz sim) and ros2_control additions: "
+                            "sheris.description.gazebo "))
     _add_world(robot)
     _add_missing_inertials(robot)
     _add_ros2_control(robot, params)

@@ -28,8 +28,9 @@ Vec = tuple[float, float, float]
 
 def shaft_at_trocar(shaft_origin, shaft_axis, trocar, shaft_length: float) -> bool:
     """Whether the trocar's foot on the shaft axis lies on the rigid shaft (S0 to S)."""
-    s = (shaft_axis[0] * (trocar[0] - shaft_origin[0]) + shaft_axis[1] * (trocar[1] - shaft_origin[1])
-         + shaft_axis[2] * (trocar[2] - shaft_origin[2]))
+    ux, uy, uz = shaft_axis
+    s = (ux * (trocar[0] - shaft_origin[0]) + uy * (trocar[1] - shaft_origin[1])
+         + uz * (trocar[2] - shaft_origin[2]))
     return 0.0 <= s <= shaft_length
 
 

@@ -161,7 +161,8 @@ def _eye(world: ET.Element, asset: ET.Element, robot: Robot, options: SimOptions
         normal = point / np.linalg.norm(point)
         ET.SubElement(body, "site", name=name, pos=_vec(point), size="0.0002")
         ET.SubElement(body, "geom", name=f"{name}_hub", type="cylinder", size="0.0011",
-                      fromto=_vec(np.concatenate([point - 0.0001 * normal, point + 0.0004 * normal])),
+                      fromto=_vec(np.concatenate([point - 0.0001 * normal,
+                                                  point + 0.0004 * normal])),
                       material="trocar")
 
 
@@ -200,7 +201,8 @@ def _snake_dofs(parent: ET.Element, robot: Robot, options: SimOptions, nested: b
                             (snake.pitch_name, (1, 0, 0), snake.pitch)):
         child = ET.SubElement(body if nested else parent, "body", name=f"{name}_dof")
         ET.SubElement(child, "joint", name=name, type="hinge", axis=_vec(axis),
-                      range=_vec([lim.lower, lim.upper]), armature=_num(KV_SNAKE * options.actuator_lag))
+                      range=_vec([lim.lower, lim.upper]),
+                      armature=_num(KV_SNAKE * options.actuator_lag))
         _inertial(child, VIRTUAL_MASS, VIRTUAL_INERTIA)
         body = child
 
@@ -212,7 +214,8 @@ def _snake_links(robot: Robot) -> list[tuple[str, float]]:
     virtual = virtual_joints(robot.params)
     out = []
     for i, v in enumerate(virtual):
-        length = virtual[i + 1].offset if i + 1 < len(virtual) else snake.link_length + snake.tip_length
+        last = i + 1 == len(virtual)
+        length = snake.link_length + snake.tip_length if last else virtual[i + 1].offset
         out.append((f"{v.name}_link", length))
     return out
 

@@ -77,7 +77,8 @@ class SensorLog:
             return
         q = rows[:, _COLUMNS["q"]]
         R_base_tip = rows[:, _COLUMNS["tip_pose"]].reshape(-1, 4, 4)[:, :3, :3]
-        tip_force_in_tip = np.einsum("nji,nj->ni", R_base_tip, rows[:, _COLUMNS["tip_force_in_base"]])
+        tip_force_in_tip = np.einsum("nji,nj->ni", R_base_tip,
+                                     rows[:, _COLUMNS["tip_force_in_base"]])
         # The sensor model puts the sclera contact on the shaft at the nominal trocar; where it
         # sees the trocar beyond the snake base (only at the very edge of the shaft, or with
         # the eye turned) the shaft carries no sclera force for it.

@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import _core
 from ..description.coupling import virtual_joints
+from ..force import FbgSensor
 from ..kinematics import checks
 from ..kinematics.robot import Robot
 from . import contact
@@ -55,8 +56,6 @@ class Simulation:
     """
 
     def __init__(self, robot: Robot, options: SimOptions | None = None):
-        from ..force import FbgSensor  # the force area's sensor model
-
         if not isinstance(robot, Robot):
             raise ValueError(f"robot: expected a sheris Robot (got {type(robot).__name__})")
         options = SimOptions() if options is None else options
@@ -118,7 +117,6 @@ class Simulation:
         self._cmd = np.zeros(7)
         self._log = SensorLog(self._fbg, np.random.default_rng(self.options.seed),
                               self.options.fbg_noise, self.options.temperature_change)
-        self._wall0 = None
         mujoco.mj_forward(m, d)
         self._update_forces()
         self._sample()
