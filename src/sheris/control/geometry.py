@@ -143,3 +143,40 @@ def lens_distance(points_in_base, eye, iterations: int = 80) -> np.ndarray:
     t = 0.5 * (lo + hi)
     nearest = axes ** 2 * y / (axes ** 2 + t[:, None])
     return np.where(outside, np.linalg.norm(y - nearest, axis=-1), 0.0)
+
+
+# ---- batched versions, for reports (many configurations at once) --------------------------------
+def segment_segment_batch(p0, p1, q0, q1) -> np.ndarray:
+    """Distances (N,) between segments [p0, p1] (N, 3) and [q0, q1] ((N, 3) or (3,)): the
+    same clamped closest-point solution as :func:`segment_segment`, vectorised."""
+    p0, p1 = np.atleast_2d(p0).astype(float), np.atleast_2d(p1).astype(float)
+    q0 = np.broadcast_to(np.asarray(q0, dtype=float), p0.shape)
+    q1 = np.broadcast_to(np.asarray(q1, dtype=float), p0.shape)
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    tiny = 1e-30
+    denom = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > tiny, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+        t = np.where(e > tiny, (b * s + f) / e, 0.0)
+        s = np.where(t < 0.0, np.where(a > tiny, np.clip(-c / a, 0.0, 1.0), 0.0), s)
+        s = np.where(t > 1.0, np.where(a > tiny, np.clip((b - c) / a, 0.0, 1.0), 0.0), s)
+        t = np.clip(t, 0.0, 1.0)
+        s = np.where(a > tiny, s, 0.0)
+        t = np.where(a > tiny, t, np.where(e > tiny, np.clip(f / e, 0.0, 1.0), 0.0))
+    return np.linalg.norm(p0 + s[:, None] * d1 - q0 - t[:, None] * d2, axis=1)
+
+
+def segment_lens_clearance_batch(a, b, eye) -> np.ndarray:
+    """:func:`segment_lens_clearance`'s bound (N,) for segments [a, b] (N, 3)."""
+    axes = eye.lens_semi_axes
+    sa = (np.atleast_2d(a) - eye.lens_centre_in_base) / axes
+    sd = (np.atleast_2d(b) - eye.lens_centre_in_base) / axes - sa
+    dd = np.einsum("ij,ij->i", sd, sd)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dd > 1e-30, np.clip(-np.einsum("ij,ij->i", sa, sd) / dd, 0.0, 1.0), 0.0)
+    return float(axes.min()) * (np.linalg.norm(sa + t[:, None] * sd, axis=1) - 1.0)

@@ -1,0 +1,229 @@
+"""``sheris evaluate | teleop``: the control area on the command line.
+
+``evaluate`` runs the standard trajectories in simulation under the constrained controller,
+prints the summary table and writes the self-contained HTML report. ``teleop`` drives the
+simulated robot from a device stream (file or script) or, in a terminal, from the keyboard.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from ..evaluation.report import GOALS
+
+
+def register(sub) -> None:
+    p = sub.add_parser("evaluate", help="run the standard trajectories in simulation and write "
+                       "the HTML report")
+    p.add_argument("--trajectories", nargs="+", metavar="NAME", default=None,
+                   help="which standard trajectories (default: all)")
+    p.add_argument("--output", "-o", default="evaluation.html", metavar="HTML",
+                   help="report file (default: evaluation.html)")
+    p.add_argument("--config", metavar="TOML", default=None,
+                   help="controller configuration (a [control] table)")
+    p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
+    p.add_argument("--no-report", action="store_true", help="print the table only")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON (SI units)")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 unless every trajectory meets the performance goals")
+    p.set_defaults(func=evaluate)
+
+    t = sub.add_parser("teleop", help="teleoperate the simulated robot (keyboard in a terminal, "
+                       "or a device stream)")
+    src = t.add_mutually_exclusive_group()
+    src.add_argument("--stream", metavar="CSV", help="play a recorded device stream file")
+    src.add_argument("--script", choices=("circle", "square", "still"),
+                     help="play a scripted stylus motion")
+    src.add_argument("--keyboard", action="store_true",
+                     help="the keyboard in this terminal (default when interactive)")
+    t.add_argument("--duration", type=float, default=None,
+                   help="simulated time (s) (default: the stream's, or until you quit)")
+    t.add_argument("--gap", type=float, nargs=2, metavar=("T0", "T1"), default=None,
+                   help="scripted stream: drop the samples between T0 and T1 s (watchdog demo)")
+    t.add_argument("--write-stream", metavar="CSV", default=None,
+                   help="write the scripted stream to this file too")
+    t.add_argument("--record", metavar="NPZ", default=None, help="save the simulation recording")
+    t.add_argument("--config", metavar="TOML", default=None,
+                   help="controller and mapping configuration ([control], [teleop] tables)")
+    t.set_defaults(func=teleop)
+
+
+# ---- evaluate ------------------------------------------------------------------------------------
+def _controller_config(path):
+    from ..control import ControllerConfig
+
+    return ControllerConfig() if path is None else ControllerConfig.load(path)
+
+
+def evaluate(args) -> int:
+    from ..evaluation import run_trajectory, series, summarise
+    from ..evaluation.report import write_report
+    from ..sim import SimOptions
+    from ..trajectories import STANDARD, build
+    from .main import load_robot
+
+    robot = load_robot(args)
+    config = _controller_config(args.config)
+    names = tuple(args.trajectories or STANDARD)
+    for n in names:
+        if n not in STANDARD:
+            raise ValueError(f"--trajectories: unknown name, expected some of {list(STANDARD)} "
+                             f"(got {n!r})")
+    if args.seed < 0:
+        raise ValueError(f"--seed: expected an integer >= 0 (got {args.seed!r})")
+    console = Console(highlight=False, stderr=args.json)
+    results, all_series, metrics = [], [], []
+    wall0 = time.perf_counter()
+    columns = (TextColumn("{task.description:<28}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+               TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=False) as progress:
+        for name in names:
+            task = progress.add_task(f"{name}: planning", total=1.0)
+            traj = build(robot, name, dt=config.timestep)
+            progress.update(task, description=f"{name}: simulating")
+            options = SimOptions(timestep=config.timestep, seed=args.seed)
+            res = run_trajectory(robot, traj, config, sim_options=options,
+                                 progress=lambda f, task=task: progress.update(task, completed=f))
+            progress.update(task, description=f"{name}: metrics")
+            s = series(robot, res)
+            m = summarise(robot, res, s)
+            results.append(res)
+            all_series.append(s)
+            metrics.append(m)
+            progress.update(task, description=f"{name}: done", completed=1.0)
+    if not args.no_report:
+        notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
+                 f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "
+                 f"evaluation wall time {time.perf_counter() - wall0:.0f} s. Controller times "
+                 "are wall-clock per cycle on this machine, from Python.")
+        write_report(args.output, robot, results, all_series, metrics,
+                     title="sheris: constrained control on the standard trajectories",
+                     notes=notes)
+    met = all(m.position_rms <= GOALS["tip RMS [um]"] * 1e-6 and
+              m.rcm_max <= GOALS["RCM max [um]"] * 1e-6 and m.violations_total == 0
+              for m in metrics)
+    if args.json:
+        print(json.dumps([{**{k: getattr(m, k) for k in m.__dataclass_fields__}}
+                          for m in metrics], indent=2))
+    else:
+        _print_table(console, metrics)
+        if not args.no_report:
+            console.print(f"report: {Path(args.output).resolve()}")
+        console.print("performance goals (tip RMS <= 20 um, RCM max <= 50 um, no violations): "
+                      + ("[green]met[/]" if met else "[red]NOT met[/]"))
+    return 0 if met or not args.check else 1
+
+
+def _print_table(console, metrics) -> None:
+    """One column per trajectory (fits a terminal), one row per metric."""
+    rows = [m.row() for m in metrics]
+    table = Table(title="constrained control on the standard trajectories (simulation)")
+    table.add_column("metric")
+    for r in rows:
+        table.add_column(r["trajectory"].replace("_", " "), justify="right")
+    for key in rows[0]:
+        if key == "trajectory":
+            continue
+        cells = []
+        for r in rows:
+            v = r[key]
+            text = str(v) if isinstance(v, int) else f"{v:.3g}"
+            goal = GOALS.get(key)
+            if goal is not None:
+                text = f"[{'green' if v <= goal else 'red'}]{text}[/]"
+            cells.append(text)
+        table.add_row(key, *cells)
+    console.print(table)
+
+
+# ---- teleop ----------------------------------------------------------------------------------------
+def _teleop_configs(path):
+    import tomllib
+
+    from ..control import ControllerConfig
+    from ..model.fields import ParameterError, Table as Fields
+    from ..teleop import TeleopConfig
+
+    if path is None:
+        return ControllerConfig(), TeleopConfig()
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ParameterError("file", f"cannot read: {exc.strerror}", path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError("file", f"not valid TOML: {exc}", path) from None
+    top = Fields(data, "")
+    control = ControllerConfig.from_dict(top.raw("control", {}), "control")
+    mapping = TeleopConfig.from_dict(top.raw("teleop", {}), "teleop")
+    top.finish()
+    return control, mapping
+
+
+def teleop(args) -> int:
+    from ..teleop import StreamPlayer, TeleopSession, read_stream, scripted_stream, write_stream
+    from .main import load_robot
+
+    robot = load_robot(args)
+    control, mapping = _teleop_configs(args.config)
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration: expected a time > 0 s (got {args.duration!r})")
+    if args.gap is not None and args.script is None:
+        raise ValueError("--gap: only with --script")
+    keyboard = args.keyboard or (args.stream is None and args.script is None)
+    session = TeleopSession(robot, controller_config=control, teleop_config=mapping)
+    if keyboard:
+        if not sys.stdin.isatty():
+            raise ValueError("--keyboard: needs an interactive terminal (or use --stream/--script)")
+        from ..teleop.terminal import run_terminal
+
+        run_terminal(session, args.duration)
+    else:
+        samples = (read_stream(args.stream) if args.stream else
+                   scripted_stream(args.script, gap=tuple(args.gap) if args.gap else None))
+        if args.write_stream:
+            write_stream(args.write_stream, samples)
+        player = StreamPlayer(samples)
+        duration = args.duration if args.duration is not None else player.end_time + 0.5
+        steps = int(round(duration / session.sim.options.timestep))
+        if args.record:
+            session.sim.start_recording()
+        for _ in range(steps):
+            session.advance(player.due(session.sim.time))
+        if args.record:
+            session.sim.stop_recording().save(args.record)
+    _print_teleop_summary(Console(highlight=False), session)
+    return 0
+
+
+def _print_teleop_summary(console, session) -> None:
+    s = session.status()
+    c = session.min_clearances
+    table = Table(title="teleoperation (simulation)", show_header=False)
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    p = s["tip_in_eye"] * 1e3
+    rows = [("simulated time [s]", f"{s['t']:.2f}"),
+            ("final tip in eye [mm]", " ".join(f"{v:+.3f}" for v in p)),
+            ("device samples accepted / rejected", f"{s['accepted']} / {s['rejected']}"),
+            ("watchdog trips", str(s["watchdog_trips"])),
+            ("cycles holding / total", f"{session.hold_cycles} / {session.cycles}"),
+            ("controller cycles by status", ", ".join(f"{k}: {v}" for k, v in
+                                                     sorted(session.statuses.items()))),
+            ("max RCM error [um]", f"{session.max_rcm_error * 1e6:.3f}")]
+    if c is not None:
+        rows += [("min retina depth [mm]", f"{c.retina * 1e3:.3f}"),
+                 ("min lens clearance [mm]", f"{c.lens * 1e3:.3f}"),
+                 ("min light-pipe clearance [mm]", f"{c.light_pipe * 1e3:.3f}")]
+    rows.append(("last force feedback [N, device]",
+                 " ".join(f"{v:+.3f}" for v in np.asarray(s["force_feedback"]))))
+    for k, v in rows:
+        table.add_row(k, v)
+    console.print(table)

@@ -1,0 +1,209 @@
+"""Metrics of a trajectory run, from the simulation's recording and the controller's log.
+
+Tracking errors compare the simulated tip with the reference at the same instant. Distances
+are recomputed from the recorded joints with the controller's geometry (the retina: depth of
+the snake's axis inside the sphere; the light pipe: gap between the surfaces) and, for the lens,
+the exact point-ellipsoid distance from the tool's surface (the controller itself uses a lower
+bound of it). Forces: the simulation's true ones, and the estimates of ``sheris.force`` from the
+recorded FBG wavelengths, averaged over the last 20 samples as an interrogator would.
+
+A *violation* is a recorded sample beyond one of the controller's constraints (RCM tolerance,
+retina margin, lens and light-pipe clearances by the controller's own measure, joint position
+limits) or a command beyond a joint speed limit, each by more than :data:`TOLERANCE` (the
+solver's and the simulation's numerical noise).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
+from ..control.geometry import (lens_clearance, lens_distance, point_segment,
+                                segment_lens_clearance_batch, segment_segment_batch)
+
+#: Slack (m, or m/s and rad/s for speeds) before a sample counts as a violation.
+TOLERANCE = 1e-9
+#: FBG samples averaged (causal moving mean) before the force estimate (20 ms at 1 kHz).
+FBG_AVERAGE = 20
+#: Samples along the shaft inside the eye for its exact lens distance.
+SHAFT_SAMPLES = 33
+
+
+@dataclass(frozen=True)
+class Series:
+    """Per-sample series of a run (N samples at the sensor rate), SI units: t, position_error,
+    direction_error (rad), rcm_error, retina (depth, m), lens (exact gap, m), light_pipe (gap,
+    m), tip_force and sclera_force (true, N), tip_force_estimate and sclera_force_estimate (N,
+    NaN where the estimator gives none), tip positions and reference positions (N, 3) in E."""
+
+    t: np.ndarray
+    position_error: np.ndarray
+    direction_error: np.ndarray
+    rcm_error: np.ndarray
+    retina: np.ndarray
+    lens: np.ndarray
+    light_pipe: np.ndarray
+    tip_force: np.ndarray
+    sclera_force: np.ndarray
+    tip_force_estimate: np.ndarray
+    sclera_force_estimate: np.ndarray
+    tip_in_eye: np.ndarray
+    reference_in_eye: np.ndarray
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """The summary of a run (SI units): tip position RMS and max error (m), direction RMS and
+    max error (rad), max RCM error (m), minimum retina depth, lens and light-pipe gaps (m), max
+    tip and sclera forces true and estimated (N), violations (count of samples, per constraint
+    and total), controller time per cycle median and p99 (s), cycles per status."""
+
+    name: str
+    duration: float
+    position_rms: float
+    position_max: float
+    direction_rms: float
+    direction_max: float
+    rcm_max: float
+    retina_min: float
+    lens_min: float
+    light_pipe_min: float
+    tip_force_max: float
+    tip_force_estimate_max: float
+    sclera_force_max: float
+    sclera_force_estimate_max: float
+    violations: dict
+    violations_total: int
+    controller_median: float
+    controller_p99: float
+    statuses: dict
+
+    def row(self) -> dict:
+        """The summary table's row, in display units (um, mrad, mm, mN, us)."""
+        return {
+            "trajectory": self.name, "duration [s]": self.duration,
+            "tip RMS [um]": self.position_rms * 1e6, "tip max [um]": self.position_max * 1e6,
+            "dir RMS [mrad]": self.direction_rms * 1e3, "dir max [mrad]": self.direction_max * 1e3,
+            "RCM max [um]": self.rcm_max * 1e6, "retina min [mm]": self.retina_min * 1e3,
+            "lens min [mm]": self.lens_min * 1e3, "light pipe min [mm]": self.light_pipe_min * 1e3,
+            "tip F max [mN]": self.tip_force_max * 1e3,
+            "tip F est max [mN]": self.tip_force_estimate_max * 1e3,
+            "sclera F max [mN]": self.sclera_force_max * 1e3,
+            "sclera F est max [mN]": self.sclera_force_estimate_max * 1e3,
+            "violations": self.violations_total,
+            "ctrl median [us]": self.controller_median * 1e6,
+            "ctrl p99 [us]": self.controller_p99 * 1e6,
+        }
+
+
+def _geometry(robot, q):
+    """Per configuration (N,): link frames, the shaft's part inside the eye (a, b: (N, 3)) and
+    the RCM error vectors, vectorised (the same rules as the controller's)."""
+    frames = robot.link_frames_batch(q)
+    trocar = robot.eye.instrument_trocar_in_base
+    o = frames[:, TOOL_FRAME, :3, 3]
+    u = frames[:, TOOL_FRAME, :3, 2]
+    foot = o + np.einsum("ij,ij->i", trocar - o, u)[:, None] * u
+    b = frames[:, SNAKE_BASE_FRAME, :3, 3]
+    inserted = np.einsum("ij,ij->i", b - foot, u) > 0.0
+    a = np.where(inserted[:, None], foot, b)
+    return frames, a, b, foot - trocar
+
+
+def series(robot, result) -> Series:
+    """The per-sample series of a :class:`~sheris.evaluation.run.RunResult`."""
+    from ..force import ForceEstimator
+
+    rec, traj = result.recording, result.trajectory
+    eye = robot.eye
+    tip_in_eye = rec.tip_pose[:, :3, 3] - eye.centre_in_base
+    ref_p, ref_d = traj.reference(rec.t)
+    pos_err = np.linalg.norm(tip_in_eye - ref_p, axis=1)
+    cos = np.clip(np.sum(rec.tip_pose[:, :3, 2] * ref_d, axis=1), -1.0, 1.0)
+    dir_err = np.arccos(cos)
+
+    N = len(rec.t)
+    frames, a, b, _ = _geometry(robot, rec.q)
+    snake = frames[:, SNAKE_BASE_FRAME:, :3, 3]  # snake base ... tip
+    retina = eye.radius - np.linalg.norm(snake - eye.centre_in_base, axis=-1)
+    body = robot.params.snake.radius
+    shaft_r = robot.params.tool.shaft_radius
+    # exact lens distance of the tool's surface: the snake's axis points and the shaft inside
+    # the eye sampled every ~0.5 mm (the distance is smooth: its sampling error is second order)
+    shaft = a[:, None, :] + np.linspace(0.0, 1.0, SHAFT_SAMPLES)[None, :, None] \
+        * (b - a)[:, None, :]
+    lens_snake = lens_distance(snake.reshape(-1, 3), eye).reshape(N, -1).min(axis=1) - body
+    lens_shaft = lens_distance(shaft.reshape(-1, 3), eye).reshape(N, -1).min(axis=1) - shaft_r
+    pipe_a, pipe_b = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
+    pipe_snake, _ = point_segment(snake.reshape(-1, 3), pipe_a, pipe_b)
+    pipe_shaft = segment_segment_batch(a, b, pipe_a, pipe_b)
+    pipe = np.minimum(pipe_snake.reshape(N, -1).min(axis=1) - body, pipe_shaft - shaft_r) \
+        - eye.light_pipe_radius
+
+    # an interrogator averages many samples: a moving mean over FBG_AVERAGE samples
+    k = min(FBG_AVERAGE, len(rec.t))
+    c = np.cumsum(np.vstack((np.zeros((1, 9)), rec.fbg)), axis=0)
+    n = np.minimum(np.arange(1, len(rec.t) + 1), k)
+    fbg = (c[1:] - c[np.arange(len(rec.t)) + 1 - n]) / n[:, None]
+    est = ForceEstimator.from_robot(robot).estimate(fbg, rec.q, n_averaged=k)
+    tip_est = np.linalg.norm(est.tip_force_in_tip, axis=1)
+    sclera_est = np.linalg.norm(est.sclera_force_in_base, axis=1)
+    return Series(rec.t, pos_err, dir_err, rec.rcm_error, retina.min(axis=1),
+                  np.minimum(lens_snake, lens_shaft), pipe,
+                  np.linalg.norm(rec.tip_force_in_base, axis=1),
+                  np.linalg.norm(rec.sclera_force_in_base, axis=1), tip_est, sclera_est,
+                  tip_in_eye, ref_p)
+
+
+def violations(robot, result, s: Series) -> dict:
+    """Samples beyond each constraint (see the module doc)."""
+    c = result.config
+    rec = result.recording
+    eye = robot.eye
+    frames, a, b, _ = _geometry(robot, rec.q)
+    snake = frames[:, SNAKE_BASE_FRAME:, :3, 3]
+    # the lens by the controller's own (lower-bound) measure
+    lens_bound = np.minimum(
+        lens_clearance(snake.reshape(-1, 3), eye).reshape(len(rec.t), -1).min(axis=1)
+        - robot.params.snake.radius,
+        segment_lens_clearance_batch(a, b, eye) - robot.params.tool.shaft_radius)
+    tol = TOLERANCE
+    joints = (rec.q < robot.lower - tol) | (rec.q > robot.upper + tol)
+    speed = np.abs(result.control.qd) > robot.velocity_limit + tol
+    return {
+        "rcm": int(np.sum(s.rcm_error > c.rcm_tolerance + tol)),
+        "retina": int(np.sum(s.retina < eye.retina_margin - tol)),
+        "lens": int(np.sum(lens_bound < c.lens_clearance - tol)),
+        "light_pipe": int(np.sum(s.light_pipe < c.light_pipe_clearance - tol)),
+        "joint_limits": int(np.sum(joints.any(axis=1))),
+        "joint_speed": int(np.sum(speed.any(axis=1))),
+    }
+
+
+def _nanmax(a) -> float:
+    a = np.asarray(a, dtype=float)
+    return float(np.nanmax(a)) if np.any(np.isfinite(a)) else float("nan")
+
+
+def summarise(robot, result, s: Series | None = None) -> Metrics:
+    """The :class:`Metrics` of a run (its series computed if not given)."""
+    s = series(robot, result) if s is None else s
+    v = violations(robot, result, s)
+    ctrl = result.control
+    statuses = {k: int(np.sum(ctrl.status == k)) for k in ("ok", "relaxed", "safe_stop", "fault")}
+    return Metrics(
+        name=result.trajectory.name, duration=float(s.t[-1] - s.t[0]),
+        position_rms=float(np.sqrt(np.mean(s.position_error ** 2))),
+        position_max=float(s.position_error.max()),
+        direction_rms=float(np.sqrt(np.mean(s.direction_error ** 2))),
+        direction_max=float(s.direction_error.max()),
+        rcm_max=float(s.rcm_error.max()), retina_min=float(s.retina.min()),
+        lens_min=float(s.lens.min()), light_pipe_min=float(s.light_pipe.min()),
+        tip_force_max=float(s.tip_force.max()), tip_force_estimate_max=_nanmax(s.tip_force_estimate),
+        sclera_force_max=float(s.sclera_force.max()),
+        sclera_force_estimate_max=_nanmax(s.sclera_force_estimate),
+        violations=v, violations_total=int(sum(v.values())),
+        controller_median=float(np.median(ctrl.seconds)),
+        controller_p99=float(np.percentile(ctrl.seconds, 99)), statuses=statuses)

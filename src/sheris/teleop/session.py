@@ -1,0 +1,109 @@
+"""A teleoperation session: device input -> mapping -> constrained controller -> simulation ->
+FBG force estimate -> force feedback, one control cycle at a time.
+
+The same session serves a recorded or scripted stream (:class:`~sheris.teleop.device.StreamPlayer`)
+and the keyboard (:class:`~sheris.teleop.keyboard.KeyboardDevice`); the terminal UI only reads
+keys, calls :meth:`TeleopSession.advance` and draws :meth:`TeleopSession.status`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..control import Clearances, Controller, ControllerConfig
+from ..control.modes import ControlLoop, HoldMode, TeleopMode
+from .mapping import ForceFeedback, TeleopConfig, TeleopMapping, force_feedback
+
+#: Control cycles between two force estimates (the device's force loop runs slower than 1 kHz
+#: here; the estimate is cheap but not free).
+FORCE_EVERY = 10
+
+
+def start_configuration(robot, position_in_eye=(0.0, 0.0, -0.009),
+                        direction_in_eye=(0.0, 0.0, -1.0)) -> np.ndarray:
+    """Joints with the tip at a point above the posterior pole, pointing at it (IK)."""
+    from ..trajectories.standard import _seed
+
+    p = np.asarray(position_in_eye, dtype=float)
+    r = robot.solve_ik(p, np.asarray(direction_in_eye, dtype=float), seed=_seed(robot, p))
+    if not r.converged:
+        raise ValueError(f"start: the teleoperation start pose is not reachable ({r.status})")
+    return r.q
+
+
+class TeleopSession:
+    """Simulation + controller + mapping for teleoperation (mutable)."""
+
+    def __init__(self, robot, *, controller_config: ControllerConfig | None = None,
+                 teleop_config: TeleopConfig | None = None, sim_options=None, q0=None):
+        from ..force import ForceEstimator
+        from ..sim import SimOptions, Simulation
+
+        self.robot = robot
+        config = ControllerConfig() if controller_config is None else controller_config
+        self.teleop_config = TeleopConfig() if teleop_config is None else teleop_config
+        options = SimOptions(timestep=config.timestep) if sim_options is None else sim_options
+        self.sim = Simulation(robot, options)
+        self.sim.reset(start_configuration(robot) if q0 is None else q0)
+        self.mapping = TeleopMapping(self.teleop_config, robot.eye)
+        self.teleop_mode = TeleopMode(self.mapping, robot.eye)
+        self.loop = ControlLoop(Controller(robot, config), self.teleop_mode, keep_log=False)
+        self._estimator = ForceEstimator.from_robot(robot)
+        self.feedback = ForceFeedback(np.zeros(3), False, True)
+        self.hold_requested = False
+        self.cycles = 0
+        self.hold_cycles = 0
+        self.statuses: dict[str, int] = {}
+        self.max_rcm_error = 0.0
+        self.min_clearances = None
+
+    def request_hold(self, on: bool) -> None:
+        """Hold the robot (a hold mode in place of teleoperation) or resume teleoperation."""
+        if on and not self.hold_requested:
+            self.loop.set_mode(HoldMode(self.robot.eye))
+        elif not on and self.hold_requested:
+            self.loop.set_mode(self.teleop_mode)
+        self.hold_requested = on
+
+    @property
+    def holding(self) -> bool:
+        return self.hold_requested or self.teleop_mode.holding
+
+    def advance(self, samples=()) -> None:
+        """Feed device samples (already due), then run one control cycle."""
+        for s in samples:
+            self.mapping.update(s)
+        sim = self.sim
+        state = sim.state()
+        qd = self.loop(state)
+        sim.command_velocity(qd)
+        sim.step(1)
+        out = self.loop.last
+        self.cycles += 1
+        self.hold_cycles += int(self.holding)
+        self.statuses[out.status] = self.statuses.get(out.status, 0) + 1
+        c, m = out.clearances, self.min_clearances
+        self.max_rcm_error = max(self.max_rcm_error, state.rcm_error)
+        self.min_clearances = c if m is None else Clearances(
+            max(m.rcm_error, c.rcm_error), min(m.retina, c.retina), min(m.lens, c.lens),
+            min(m.light_pipe, c.light_pipe))
+        if self.cycles % FORCE_EVERY == 0:
+            self.feedback = self._force_feedback(state)
+
+    def _force_feedback(self, state) -> ForceFeedback:
+        est = self._estimator.estimate(state.fbg_shifts, state.q)
+        f_tip = state.tip_pose[:3, :3] @ est.tip_force_in_tip[0]
+        return force_feedback(f_tip, self.teleop_config)
+
+    def status(self) -> dict:
+        """Values for display (SI units)."""
+        s = self.sim.state()
+        out = self.loop.last
+        return {"t": s.t, "tip_in_eye": s.tip_pose[:3, 3] - self.robot.eye.centre_in_base,
+                "direction": s.tip_pose[:3, 2], "rcm_error": s.rcm_error,
+                "status": out.status if out else "-", "holding": self.holding,
+                "clutch": self.mapping.clutch, "clearances": out.clearances if out else None,
+                "force_feedback": self.feedback.force_in_device,
+                "feedback_saturated": self.feedback.saturated,
+                "accepted": self.mapping.accepted, "rejected": self.mapping.rejected,
+                "watchdog_trips": self.mapping.watchdog_trips}
