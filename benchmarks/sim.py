@@ -4,10 +4,11 @@ excluded), against the naive baseline of 24 simulated hinges coupled by equality
 Scene: the tool 0.3 mm off the RCM (the sclera spring loaded), the bent snake pressing the
 retina (the contact force on), moving slowly in every joint; sensors sampled every step
 (joints, tip pose, RCM error, true forces, the 9 FBG wavelengths with noise). Cases run
-interleaved, median of the repeats; the machine is shared, so numbers carry the load of the
-moment.
+interleaved; reported: the median over the repeats of the real-time factor in wall-clock time
+and in this process's CPU time (the machine is shared: wall-clock numbers carry the load of the
+moment, CPU time much less), and the median of the paired ratios full scene / baseline.
 
-    .venv/bin/python benchmarks/sim.py [--repeats 5] [--duration 2] [--json]
+    .venv/bin/python benchmarks/sim.py [--repeats 9] [--duration 1] [--json]
 """
 
 from __future__ import annotations
@@ -52,13 +53,13 @@ def motion(robot: Robot, q0) -> np.ndarray:
     return robot.from_eye_jacobian(q_eye) @ MOTION_EYE
 
 
-def run_scene(robot, options, q0, duration, controller=None) -> tuple[float, dict]:
+def run_scene(robot, options, q0, duration, controller=None) -> tuple[tuple, dict]:
     sim = Simulation(robot, options)
     sim.reset(q0)
     sim.command_velocity(motion(robot, q0))
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     rec = sim.run(duration, controller)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     coupling = 0.0
     if options.snake_model == "coupled":
         s = sim.state()
@@ -70,10 +71,10 @@ def run_scene(robot, options, q0, duration, controller=None) -> tuple[float, dic
         "sclera_force_min": float(np.linalg.norm(rec.sclera_force_in_base, axis=1).min()),
         "coupling_error_end": coupling,
     }
-    return duration / wall, checks
+    return (duration / wall, duration / max(cpu, 1e-9)), checks
 
 
-def raw_mujoco(robot, snake_model, q0, duration) -> float:
+def raw_mujoco(robot, snake_model, q0, duration) -> tuple[float, float]:
     """mj_step alone on the generated MJCF (no tissue forces, no sensors)."""
     m = mujoco.MjModel.from_xml_string(to_mjcf(robot, SimOptions(snake_model=snake_model)))
     d = mujoco.MjData(m)
@@ -82,16 +83,17 @@ def raw_mujoco(robot, snake_model, q0, duration) -> float:
         d.qpos[7:31] = np.tile(np.repeat(q0[5:7], 2), 6) / 12.0
     d.ctrl[:] = motion(robot, q0)
     steps = round(duration / m.opt.timestep)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         mujoco.mj_step(m, d)
-    return duration / (time.perf_counter() - start)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return duration / wall, duration / max(cpu, 1e-9)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--duration", type=float, default=2.0, help="simulated s per run")
+    parser.add_argument("--repeats", type=int, default=9)
+    parser.add_argument("--duration", type=float, default=1.0, help="simulated s per run")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     robot = Robot.reference()
@@ -113,7 +115,7 @@ def main() -> int:
         "full scene + controller (t, q, tip pose) at 1 kHz": lambda: run_scene(
             robot, SimOptions(control_rate=1000.0), q0, args.duration, kinematic_controller),
         "full scene + controller reading the FBG at 1 kHz": lambda: run_scene(
-            robot, SimOptions(control_rate=1000.0), q0, min(args.duration, 0.5),
+            robot, SimOptions(control_rate=1000.0), q0, min(args.duration, 0.2),
             force_controller),
         "raw mj_step, kinematic MJCF": lambda: (
             raw_mujoco(robot, "kinematic", q0, args.duration), {}),
@@ -121,35 +123,43 @@ def main() -> int:
     }
     for case in cases.values():  # warm-up (imports, first compile)
         case()
-    rtf = {name: [] for name in cases}
+    wall = {name: [] for name in cases}
+    cpu = {name: [] for name in cases}
     checks = {}
     for _ in range(args.repeats):
         for name, case in cases.items():
-            factor, info = case()
-            rtf[name].append(factor)
+            (w, c), info = case()
+            wall[name].append(w)
+            cpu[name].append(c)
             checks[name] = info
-    medians = {name: statistics.median(v) for name, v in rtf.items()}
-    full, base = medians["full scene (kinematic snake)"], medians["baseline: 24 coupled hinges"]
-    result = {"real_time_factor_median": medians, "runs": rtf, "checks": checks,
-              "ratio_full_over_baseline": full / base, "target": 20.0,
-              "meets_target": full >= 20.0, "repeats": args.repeats,
+    full, base = "full scene (kinematic snake)", "baseline: 24 coupled hinges"
+    med = {name: statistics.median(v) for name, v in wall.items()}
+    med_cpu = {name: statistics.median(v) for name, v in cpu.items()}
+    ratio = statistics.median(a / b for a, b in zip(wall[full], wall[base]))
+    ratio_cpu = statistics.median(a / b for a, b in zip(cpu[full], cpu[base]))
+    result = {"real_time_factor_median": med, "real_time_factor_cpu_median": med_cpu,
+              "runs_wall": wall, "runs_cpu": cpu, "checks": checks,
+              "ratio_full_over_baseline": ratio, "ratio_full_over_baseline_cpu": ratio_cpu,
+              "target": 20.0, "meets_target": med[full] >= 20.0, "repeats": args.repeats,
               "duration_per_run": args.duration}
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"Simulation at 1 kHz, sensors on, rendering excluded; median of {args.repeats} "
-          f"interleaved runs of {args.duration:g} s simulated (shared machine: load varies)")
+    print(f"Simulation at 1 kHz, sensors on, rendering excluded; {args.repeats} interleaved runs "
+          f"of {args.duration:g} s simulated each (shared machine: wall time carries its load)")
     width = max(len(n) for n in cases)
-    for name, value in medians.items():
-        spread = f"[{min(rtf[name]):.1f} .. {max(rtf[name]):.1f}]"
-        print(f"  {name:<{width}}  {value:7.1f}x real time  {spread}")
-    print(f"  ratio full scene / baseline: {full / base:.2f}x   target >= 20x: "
-          f"{'met' if full >= 20.0 else 'NOT met'}")
-    info = checks["full scene (kinematic snake)"]
+    print(f"  {'case':<{width}}  wall: median [min .. max]      CPU: median")
+    for name in cases:
+        spread = f"[{min(wall[name]):.1f} .. {max(wall[name]):.1f}]"
+        print(f"  {name:<{width}}  {med[name]:7.1f}x {spread:<17}  {med_cpu[name]:7.1f}x")
+    print(f"  full scene / baseline (median of paired ratios): {ratio:.2f}x wall, "
+          f"{ratio_cpu:.2f}x CPU")
+    print(f"  target >= 20x real time (wall, median): {'met' if med[full] >= 20.0 else 'NOT met'}")
+    info = checks[full]
     print(f"  (scene check: {info['samples']} samples/run, tip force >= "
           f"{info['tip_force_min'] * 1e3:.1f} mN, sclera force >= "
           f"{info['sclera_force_min'] * 1e3:.1f} mN throughout; baseline's virtual joints "
-          f"{checks['baseline: 24 coupled hinges']['coupling_error_end']:.1e} rad off at the end)")
+          f"{checks[base]['coupling_error_end']:.1e} rad off at the end)")
     return 0
 
 
