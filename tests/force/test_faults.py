@@ -138,7 +138,10 @@ def test_status_names():
     (lambda e, q: e.estimate(np.zeros(8), q), r"^shifts: expected shape"),
     (lambda e, q: e.estimate([["a"] * 9], q), r"^shifts: expected an \(N, 9\) array"),
     (lambda e, q: e.estimate(np.zeros((3, 9)), np.tile(q, (2, 1))),
-     r"^geometry: expected 1 or 3 configurations"),
+     r"^q: expected 1 or 3 configurations"),
+    (lambda e, q: e.estimate_from_geometry(np.zeros((3, 9)), e.kinematics.geometry(
+        np.tile(q, (2, 1)))), r"^geometry: expected 1 or 3 configurations"),
+    (lambda e, q: e.estimate(np.zeros((0, 9)), q), r"^shifts: expected at least one sample"),
     (lambda e, q: e.estimate(np.zeros(9), q, n_averaged=0), r"^n_averaged"),
     (lambda e, q: e.estimate(np.zeros(9), q, n_averaged=2.5), r"^n_averaged"),
     (lambda e, q: e.estimate(np.zeros(9), q, dead_gratings=[9]), r"^dead_gratings"),

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics import checks
 from .geometry import ShaftGeometry, ShaftKinematics
 from .params import (GRATINGS, SEGMENT_GRATINGS, Calibration, SensorParams,
                      from_robot_params)
@@ -151,8 +152,17 @@ class ForceEstimator:
         """Estimates for shifts (N, 9) or (9,) (m, interrogator order; NaN/inf allowed, they
         are flagged) at joints q (7,) for all samples or (N, 7). ``n_averaged``: each row is
         the mean of that many interrogator samples. ``dead_gratings``: indices or a (9,) mask."""
-        return self.estimate_from_geometry(shifts, self.kinematics.geometry(q),
-                                           n_averaged=n_averaged, dead_gratings=dead_gratings)
+        x = _shifts(shifts)
+        q = np.asarray(q, dtype=float)
+        if q.ndim == 1:
+            return self._run(x, lambda lo, hi, g=self.kinematics.geometry(q): g,
+                             n_averaged, dead_gratings)
+        q = checks.batch("q", q, 7)
+        if len(q) != len(x):
+            raise ValueError(f"q: expected 1 or {len(x)} configurations (got {len(q)})")
+        # the kinematics chunk by chunk too: its outputs then stay in cache
+        return self._run(x, lambda lo, hi: self.kinematics.geometry(q[lo:hi]), n_averaged,
+                         dead_gratings)
 
     def estimate_from_geometry(self, shifts, geometry: ShaftGeometry, *, n_averaged: int = 1,
                                dead_gratings=None) -> ForceEstimate:
@@ -161,12 +171,19 @@ class ForceEstimator:
         if len(geometry) not in (1, len(x)):
             raise ValueError(f"geometry: expected 1 or {len(x)} configurations "
                              f"(got {len(geometry)})")
+        if len(geometry) == 1:
+            return self._run(x, lambda lo, hi: geometry, n_averaged, dead_gratings)
+        return self._run(x, lambda lo, hi: _rows(geometry, lo, hi), n_averaged, dead_gratings)
+
+    def _run(self, x, geometry_rows, n_averaged, dead_gratings) -> ForceEstimate:
         if isinstance(n_averaged, bool) or not isinstance(n_averaged, (int, np.integer)) \
                 or n_averaged < 1:
             raise ValueError(f"n_averaged: expected an integer >= 1 (got {n_averaged!r})")
-        sigma = self.params.noise_std / np.sqrt(n_averaged)
-        return _estimate(self.model, x, geometry, max(sigma, SIGMA_FLOOR),
-                         dead_mask(dead_gratings))
+        sigma = max(self.params.noise_std / np.sqrt(n_averaged), SIGMA_FLOOR)
+        dead = dead_mask(dead_gratings)
+        parts = [_solve(self.model, x[lo:lo + CHUNK], geometry_rows(lo, lo + CHUNK), sigma, dead)
+                 for lo in range(0, len(x), CHUNK)]
+        return ForceEstimate(**{k: np.concatenate([p[k] for p in parts]) for k in _FIELDS})
 
 
 def _shifts(shifts) -> np.ndarray:
@@ -178,6 +195,8 @@ def _shifts(shifts) -> np.ndarray:
         x = x[None, :]
     if x.ndim != 2 or x.shape[1] != GRATINGS:
         raise ValueError(f"shifts: expected shape (N, 9) or (9,) (got shape {x.shape})")
+    if not len(x):
+        raise ValueError("shifts: expected at least one sample (got 0 rows)")
     return x
 
 
@@ -189,17 +208,6 @@ _FIELDS = ("tip_force_in_tip", "tip_force_std_in_tip", "axial_observable",
            "sclera_force_std_in_base", "insertion_depth", "insertion_depth_std",
            "locating_force", "contact_point_in_base", "kinematic_insertion_depth", "status",
            "bad_gratings")
-
-
-def _estimate(m: _Model, shifts: np.ndarray, g: ShaftGeometry, sigma: float,
-              dead: np.ndarray) -> ForceEstimate:
-    n = len(shifts)
-    parts = []
-    for lo in range(0, max(n, 1), CHUNK):
-        hi = min(lo + CHUNK, n)
-        gc = g if len(g) == 1 else _rows(g, lo, hi)
-        parts.append(_solve(m, shifts[lo:hi], gc, sigma, dead))
-    return ForceEstimate(**{k: np.concatenate([p[k] for p in parts]) for k in _FIELDS})
 
 
 def _rows(g: ShaftGeometry, lo: int, hi: int) -> ShaftGeometry:

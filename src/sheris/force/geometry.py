@@ -84,7 +84,9 @@ class ShaftKinematics:
     def __init__(self, robot):
         self.robot = robot
         frames = robot.link_frames(np.zeros(7))
-        self._T_snake_base_zero_inv = np.linalg.inv(frames[robot.frame_names.index(SNAKE_BASE)])
+        S0 = frames[robot.frame_names.index(SNAKE_BASE)]
+        self._R0_t = np.ascontiguousarray(S0[:3, :3].T)  # the snake base at q = 0, inverted
+        self._p0 = S0[:3, 3].copy()
         self._trocar = np.array(robot.eye.instrument_trocar_in_base, dtype=float)
 
     def geometry(self, q) -> ShaftGeometry:
@@ -97,9 +99,9 @@ class ShaftKinematics:
         T_base_tip = self.robot.forward_batch(q)
         q_snake = np.zeros_like(q)
         q_snake[:, 5:] = q[:, 5:]
-        T_st = self._T_snake_base_zero_inv @ self.robot.forward_batch(q_snake)
-        R_st = T_st[:, :3, :3]
-        p_ts = T_st[:, :3, 3]
+        T_zero = self.robot.forward_batch(q_snake)  # T_BS(0) T_ST(q6, q7)
+        R_st = self._R0_t @ T_zero[:, :3, :3]
+        p_ts = (T_zero[:, :3, 3] - self._p0) @ self._R0_t.T
         R_bs = T_base_tip[:, :3, :3] @ np.swapaxes(R_st, 1, 2)
         p_s = T_base_tip[:, :3, 3] - np.einsum("nij,nj->ni", R_bs, p_ts)
         dist = np.einsum("ni,ni->n", R_bs[:, :, 2], p_s - self._trocar)

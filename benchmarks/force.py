@@ -1,0 +1,282 @@
+"""Force sensing: accuracy with 1.5 pm noise and 200-sample averaging, and estimation speed.
+
+Accuracy: random in-eye configurations (dist 4-20 mm, roll and tilt within ±0.3 rad, snake
+bend within its limits, tip inside the eye), random tip forces (ball of 10 mN) and sclera
+forces (ball of 100 mN); each configuration's shifts are the mean of 200 noisy interrogator
+samples (1.5 pm std per grating each). Errors against the truth:
+
+* tip force, what segment I resolves (the part perpendicular to its lever), every sample;
+* tip force in 3-D where the estimator reports the component along the lever observable, and
+  the along-lever component's error over all bent samples had it been reported everywhere;
+* sclera force (lateral, base frame); insertion depth where the sclera force is >= 5 mN.
+
+Every configuration also gets a random temperature change of up to ±5 °C per segment (the
+common-mode removal makes it irrelevant, as the tests show exactly).
+
+Speed: estimation time per sample for N samples with a configuration each (kinematics
+included) and for one configuration, against two baselines that solve the same 6-reading,
+5-unknown linear model (tip force 3, sclera force 2) by weighted least squares: a per-sample
+loop (``Robot.link_frames`` + ``numpy.linalg.solve``) and the batched ``numpy.linalg.solve``
+on stacked normal equations. Medians of the repeats, run interleaved; the machine is shared,
+so the numbers carry the load of the moment.
+
+    .venv/bin/python benchmarks/force.py [--samples 4000] [--speed 100000] [--repeats 7] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+
+from sheris import Robot
+from sheris.force import FbgSensor, ForceEstimator
+from sheris.force.campaign import random_configurations, random_loads
+
+AVERAGED = 200
+TARGETS = {"tip_mN": 0.3, "sclera_mN": 2.0, "depth_mm": 0.5, "time_us": 2.0}
+
+
+def rms(a) -> float:
+    a = np.asarray(a)
+    return float(np.sqrt(np.mean(a ** 2))) if a.size else float("nan")
+
+
+def accuracy(robot, sensor, estimator, n, rng) -> dict:
+    q = random_configurations(robot, rng, n)
+    tip, sclera = random_loads(rng, n)
+    shifts = np.empty((n, 9))
+    for lo in range(0, n, 500):  # the mean of 200 raw interrogator samples per configuration
+        hi = min(lo + 500, n)
+        dT = np.repeat(rng.uniform(-5.0, 5.0, (hi - lo, 3)), AVERAGED, 0)
+        raw = sensor.wavelength_shifts_batch(
+            np.repeat(q[lo:hi], AVERAGED, 0), np.repeat(tip[lo:hi], AVERAGED, 0),
+            np.repeat(sclera[lo:hi], AVERAGED, 0), temperature_change=dT, noise=True, rng=rng)
+        shifts[lo:hi] = raw.reshape(hi - lo, AVERAGED, 9).mean(axis=1)
+    e = estimator.estimate(shifts, q, n_averaged=AVERAGED)
+    g = estimator.kinematics.geometry(q)
+    z = g.shaft_axis_in_base
+    sclera_lat = sclera - np.sum(sclera * z, 1)[:, None] * z
+    lever = e.lever_direction_in_tip
+    along = np.sum(tip * lever, 1)
+    tip_perp = tip - along[:, None] * lever
+    est_perp = e.tip_force_in_tip - np.sum(e.tip_force_in_tip * lever, 1)[:, None] * lever
+    obs = e.axial_observable
+    # the along-lever component everywhere (what a 3-D report would carry where flagged)
+    bent = np.hypot(*g.tip_in_snake_base[:, :2].T) > 1e-9
+    f_all = _along_lever(estimator, shifts, q)
+    tight = bent & (e.axial_std <= TARGETS["tip_mN"] * 1e-3)  # a limit at the target instead
+    big = np.linalg.norm(sclera_lat, axis=1) >= 0.005
+    known = e.depth_known
+    depth_err = (e.insertion_depth - g.dist)[big & known]
+    return {
+        "samples": n,
+        "tip_perp_rms_mN": 1e3 * rms(np.linalg.norm(est_perp - tip_perp, axis=1)),
+        "tip_lateral_in_tip_rms_mN": 1e3 * rms(
+            (e.tip_force_in_tip[:, :2] - np.where(obs[:, None], tip, tip_perp)[:, :2])),
+        "tip_3d_rms_mN_where_observable": 1e3 * rms(
+            np.linalg.norm(e.tip_force_in_tip - tip, axis=1)[obs]),
+        "observable_fraction": float(obs.mean()),
+        "tip_along_lever_rms_mN_all_bent": 1e3 * rms((f_all - along)[bent]),
+        "tip_3d_rms_mN_where_axial_std_le_target": 1e3 * rms(np.hypot(
+            np.linalg.norm(est_perp - tip_perp, axis=1), f_all - along)[tight]),
+        "fraction_axial_std_le_target": float(tight.mean()),
+        "axial_std_median_mN": 1e3 * float(np.median(e.axial_std[bent])),
+        "sclera_rms_mN": 1e3 * rms(np.linalg.norm(e.sclera_force_in_base - sclera_lat, axis=1)),
+        "sclera_max_mN": 1e3 * float(np.max(np.linalg.norm(
+            e.sclera_force_in_base - sclera_lat, axis=1))),
+        "depth_rms_mm_sclera_ge_5mN": 1e3 * rms(depth_err),
+        "depth_max_mm_sclera_ge_5mN": 1e3 * float(np.abs(depth_err).max()),
+        "depth_known_fraction_sclera_ge_5mN": float(known[big].mean()),
+        "best_axial_std_mN": 1e3 * best_axial_std(robot, estimator),
+    }
+
+
+def _along_lever(estimator, shifts, q) -> np.ndarray:
+    """The estimator's along-lever tip component for every sample (no observability cut)."""
+    params = estimator.params
+    huge = type(params.estimator)(**{**params.estimator.__dict__, "axial_std_limit": 1e9})
+    loose = ForceEstimator(estimator.robot, type(params)(**{**params.__dict__,
+                                                            "estimator": huge}))
+    e = loose.estimate(shifts, q, n_averaged=AVERAGED)
+    return np.sum(e.tip_force_in_tip * e.lever_direction_in_tip, 1)
+
+
+def best_axial_std(robot, estimator) -> float:
+    """The smallest std of the along-lever tip component over a grid of in-eye configurations:
+    the best the nominal sensor can do with 200-sample averaging."""
+    grid = np.array([[d, 0.0, 0.0, p, y] for d in np.linspace(0.004, 0.02, 17)
+                     for p in np.linspace(-0.785, 0.785, 9) for y in np.linspace(-0.785, 0.785, 9)])
+    q = robot.from_eye_batch(grid)
+    inside = robot.eye.depth_inside(robot.forward_batch(q)[:, :3, 3]) > robot.eye.retina_margin
+    e = estimator.estimate(np.zeros((int(inside.sum()), 9)), q[inside], n_averaged=AVERAGED)
+    return float(np.min(e.axial_std))
+
+
+# ---- baselines ------------------------------------------------------------------------------
+
+class Baseline:
+    """The same linear model solved per sample: readings (6) = A(q) x, x = (F_S, F_s lateral),
+    weighted least squares through the normal equations."""
+
+    def __init__(self, estimator):
+        self.robot = robot = estimator.robot
+        self.a = estimator.params.segment_positions
+        self.W = estimator.model.W
+        self.weights = 1.0 / np.sqrt(np.concatenate([np.diag(c) for c in
+                                                     estimator.model.unit_cov]))
+        self.i_s = robot.frame_names.index("snake_base")
+        self.trocar = robot.eye.instrument_trocar_in_base
+        self.bias = estimator.calibration.bias
+
+    def model(self, p_ts, dist):
+        """A (6, 5): y_j = (p_z + a_j) F_lat - F_z p_xy + (a_j - d) F_s."""
+        A = np.zeros((6, 5))
+        for j, a in enumerate(self.a):
+            r = slice(2 * j, 2 * j + 2)
+            A[r, 0:2] = (p_ts[2] + a) * np.eye(2)
+            A[r, 2] = -p_ts[:2]
+            if a > dist:
+                A[r, 3:5] = (a - dist) * np.eye(2)
+        return A * self.weights[:, None]
+
+    def loop(self, shifts, q):
+        out = np.empty((len(q), 5))
+        for i in range(len(q)):
+            frames = self.robot.link_frames(q[i])
+            S, T = frames[self.i_s], frames[-1]
+            p_ts = S[:3, :3].T @ (T[:3, 3] - S[:3, 3])
+            dist = S[:3, 2] @ (S[:3, 3] - self.trocar)
+            A = self.model(p_ts, dist)
+            y = ((shifts[i] - self.bias) @ self.W) * self.weights
+            out[i] = np.linalg.solve(A.T @ A, A.T @ y)
+        return out
+
+    def batched(self, shifts, q):
+        frames = self.robot.link_frames_batch(q)
+        S, T = frames[:, self.i_s], frames[:, -1]
+        p_ts = np.einsum("nji,nj->ni", S[:, :3, :3], T[:, :3, 3] - S[:, :3, 3])
+        dist = np.einsum("ni,ni->n", S[:, :3, 2], S[:, :3, 3] - self.trocar)
+        n = len(q)
+        A = np.zeros((n, 6, 5))
+        for j, a in enumerate(self.a):
+            A[:, 2 * j, 0] = A[:, 2 * j + 1, 1] = p_ts[:, 2] + a
+            A[:, 2 * j:2 * j + 2, 2] = -p_ts[:, :2]
+            lever = np.where(a > dist, a - dist, 0.0)
+            A[:, 2 * j, 3] = A[:, 2 * j + 1, 4] = lever
+        A *= self.weights[None, :, None]
+        y = ((shifts - self.bias) @ self.W) * self.weights
+        At = np.swapaxes(A, 1, 2)
+        return np.linalg.solve(At @ A, (At @ y[..., None]))[..., 0]
+
+
+def timed(f, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def speed(robot, sensor, estimator, n, repeats, rng) -> dict:
+    q = random_configurations(robot, rng, n)
+    tip, sclera = random_loads(rng, n)
+    shifts = sensor.wavelength_shifts_batch(q, tip, sclera, noise=True, rng=rng,
+                                            n_averaged=AVERAGED)
+    base = Baseline(estimator)
+    n_loop = min(n, 2000)
+    # correctness of the baselines: noise-free, they give the same forces
+    clean = sensor.wavelength_shifts_batch(q[:50], tip[:50], sclera[:50])
+    ref = estimator.estimate(clean, q[:50], n_averaged=AVERAGED)
+    x = base.loop(clean, q[:50])
+    g50 = estimator.kinematics.geometry(q[:50])
+    tip_T = np.einsum("nji,nj->ni", g50.R_snake_base_tip, x[:, :3])
+    sclera_B = np.einsum("nij,nj->ni", g50.R_base_snake_base[:, :, :2], x[:, 3:])
+    agree = max(float(np.abs(tip_T - ref.tip_force_in_tip)[ref.axial_observable].max()),
+                float(np.abs(sclera_B - ref.sclera_force_in_base).max()))
+    assert np.allclose(base.batched(clean, q[:50]), x, rtol=1e-9, atol=1e-12)
+    geometry = estimator.kinematics.geometry(q)
+    cases = {
+        "estimate_per_sample_q": lambda: estimator.estimate(shifts, q, n_averaged=AVERAGED),
+        "kinematics_only": lambda: estimator.kinematics.geometry(q),
+        "estimator_only": lambda: estimator.estimate_from_geometry(shifts, geometry,
+                                                                   n_averaged=AVERAGED),
+        "estimate_one_q": lambda: estimator.estimate(shifts, q[0], n_averaged=AVERAGED),
+        "baseline_batched_solve": lambda: base.batched(shifts, q),
+    }
+    results = {k: [] for k in cases}
+    loop = []
+    for _ in range(repeats):  # interleaved, so the machine's load hits all cases alike
+        for k, f in cases.items():
+            results[k].append(timed(f, 1) / n * 1e6)
+    for _ in range(max(1, repeats // 3)):
+        loop.append(timed(lambda: base.loop(shifts[:n_loop], q[:n_loop]), 1) / n_loop * 1e6)
+    out = {k: statistics.median(v) for k, v in results.items()}
+    out["baseline_loop_solve"] = statistics.median(loop)
+    out["ratio_loop_over_ours"] = out["baseline_loop_solve"] / out["estimate_per_sample_q"]
+    out["ratio_batched_over_ours"] = out["baseline_batched_solve"] / out["estimate_per_sample_q"]
+    out["samples"] = n
+    out["baseline_agrees_N"] = agree
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--samples", type=int, default=4000, help="accuracy: configurations")
+    ap.add_argument("--speed", type=int, default=100000, help="speed: samples per call")
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    robot = Robot.reference()
+    sensor = FbgSensor.from_robot(robot)
+    estimator = ForceEstimator.from_robot(robot)
+    rng = np.random.default_rng(args.seed)
+    acc = accuracy(robot, sensor, estimator, args.samples, rng)
+    spd = speed(robot, sensor, estimator, args.speed, args.repeats, rng)
+    if args.json:
+        print(json.dumps({"accuracy": acc, "speed_us_per_sample": spd, "targets": TARGETS},
+                         indent=2))
+        return
+    print(f"accuracy: {acc['samples']} configurations, 1.5 pm noise, {AVERAGED}-sample means")
+    rows = [
+        ("tip force, segment I's two components (RMS |err|)", acc["tip_perp_rms_mN"], "mN",
+         TARGETS["tip_mN"]),
+        ("tip force x_T, y_T per component (RMS)", acc["tip_lateral_in_tip_rms_mN"], "mN",
+         TARGETS["tip_mN"]),
+        ("tip force 3-D where observable (RMS |err|)", acc["tip_3d_rms_mN_where_observable"],
+         "mN", TARGETS["tip_mN"]),
+        ("  observable fraction (axial_std_limit 1 mN)", acc["observable_fraction"], "", None),
+        ("tip force 3-D where its std <= 0.3 mN (RMS |err|)",
+         acc["tip_3d_rms_mN_where_axial_std_le_target"], "mN", TARGETS["tip_mN"]),
+        ("  fraction of samples", acc["fraction_axial_std_le_target"], "", None),
+        ("tip force along the lever, all bent (RMS)", acc["tip_along_lever_rms_mN_all_bent"],
+         "mN", TARGETS["tip_mN"]),
+        ("  median std along the lever", acc["axial_std_median_mN"], "mN", None),
+        ("  best std along the lever (45° bend, deepest)", acc["best_axial_std_mN"], "mN",
+         TARGETS["tip_mN"]),
+        ("sclera force (RMS |err|)", acc["sclera_rms_mN"], "mN", TARGETS["sclera_mN"]),
+        ("insertion depth, sclera >= 5 mN (RMS)", acc["depth_rms_mm_sclera_ge_5mN"], "mm",
+         TARGETS["depth_mm"]),
+        ("  reported known among sclera >= 5 mN", acc["depth_known_fraction_sclera_ge_5mN"], "",
+         None),
+    ]
+    for name, value, unit, target in rows:
+        t = "" if target is None else f"target <= {target}  {'ok' if value <= target else 'MISSED'}"
+        print(f"  {name:<52} {value:9.4f} {unit:<3} {t}")
+    print(f"speed: {spd['samples']} samples per call, µs per sample (median of "
+          f"{args.repeats})")
+    for k in ("estimate_per_sample_q", "kinematics_only", "estimator_only", "estimate_one_q",
+              "baseline_batched_solve", "baseline_loop_solve"):
+        print(f"  {k:<28} {spd[k]:9.3f}")
+    print(f"  ratio loop / ours {spd['ratio_loop_over_ours']:.0f}x, batched solve / ours "
+          f"{spd['ratio_batched_over_ours']:.1f}x (baselines agree to "
+          f"{spd['baseline_agrees_N']:.1e} N noise-free); target <= {TARGETS['time_us']} µs")
+
+
+if __name__ == "__main__":
+    main()
