@@ -1,8 +1,17 @@
-"""Motion planning inside the eye: validity (ValidQ), linear interpolation, PRM roadmaps with
-OMPL, and timing with Ruckig. Units: m, rad, s. See docs/planning.md."""
+"""Motion planning inside the eye: validity (the seed's ValidQ), linear interpolation, PRM
+roadmaps with OMPL, and timing with Ruckig. Units: m, rad, s. See docs/planning.md.
 
+Start with ``Planner(Robot.reference())``: ``plan_eye``, ``plan_q``, ``plan_tip``, ``time``.
+"""
+
+from .motion import MotionChecker, MotionResult, linear_eye
 from .options import PlanningOptions, ValidityOptions
+from .planner import METHODS, Planner, PlanResult, TipTarget
+from .roadmap import PLANNERS, Roadmap, RoadmapPath
+from .timing import TimedTrajectory, time_path
 from .validity import CHECKS, CheckResult, ValidityChecker, ValidityReport
 
-__all__ = ["CHECKS", "CheckResult", "PlanningOptions", "ValidityChecker", "ValidityOptions",
-           "ValidityReport"]
+__all__ = ["CHECKS", "CheckResult", "METHODS", "MotionChecker", "MotionResult", "PLANNERS",
+           "PlanResult", "Planner", "PlanningOptions", "Roadmap", "RoadmapPath", "TimedTrajectory",
+           "TipTarget", "ValidityChecker", "ValidityOptions", "ValidityReport", "linear_eye",
+           "time_path"]

@@ -128,12 +128,15 @@ class MotionChecker:
         bound = self.step_bound(nodes[:-1], nodes[1:]) if len(nodes) > 1 else np.zeros(1)
         bad = report.first_invalid()
         steps = max(len(nodes) - 1, 1)
+        status = "ok"
+        if bad is not None:
+            status = (f"invalid from {100.0 * bad / steps:.0f}% along: "
+                      + "; ".join(report.reasons(bad)) + "; " + _deepest(report, steps))
         return MotionResult(
             valid=bad is None, q_eye=nodes, q=report.q, waypoints=w, report=report,
             failed_node=bad, failed_at=None if bad is None else bad / steps,
             reasons=[] if bad is None else report.reasons(bad),
-            max_step=float(bound.max()),
-            status="ok" if bad is None else "invalid: " + "; ".join(report.reasons(bad)))
+            max_step=float(bound.max()), status=status)
 
     def check_edges(self, a, b, *, ends: bool = True) -> np.ndarray:
         """(E,) bool: whether each line a[i] -> b[i] (E, 5) is valid at every node, all edges
@@ -153,6 +156,19 @@ class MotionChecker:
         has = count > 0
         verdict[has] = np.logical_and.reduceat(ok, start[has]) if len(ok) else True
         return verdict
+
+
+def _deepest(report: ValidityReport, steps: int) -> str:
+    """The largest shortfall of each failing geometric check along a motion."""
+    out = []
+    for name, c in report.checks.items():
+        if name == "joint_limits" or c.ok.all():
+            continue
+        worst = c.worst_margin()
+        i = int(np.argmin(worst))
+        out.append(f"{name} short by up to {-worst[i]:.3g} m ({c.parts[c.worst[i]]}, "
+                   f"{100.0 * i / steps:.0f}% along)")
+    return "deepest: " + (", ".join(out) if out else "joint limits")
 
 
 def linear_eye(motion: MotionChecker, start_eye, goal_eye) -> MotionResult:

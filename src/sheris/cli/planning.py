@@ -1,0 +1,183 @@
+"""``sheris plan``: plan a motion inside the eye between two configurations or tip targets.
+
+Each end is one of ``--from-eye/--to-eye`` (dist m, roll rad, tilt rad, pitch_snake rad,
+yaw_snake rad), ``--from-q/--to-q`` (the 7 robot joints, m and rad) or ``--from-tip/--to-tip``
+(tip position in the eye frame, m, then pointing direction). Prints a summary, or ``--json``.
+Exit code 0 with a plan, 1 without (the reason is printed), 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+_ENDS = (("eye", 5, "D R P PS YS"), ("q", 7, "Q1 .. Q7"), ("tip", 6, "X Y Z DX DY DZ"))
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "plan", help="plan a motion inside the eye (validity, linear, PRM, timing)",
+        description="Plan a motion inside the eye between two configurations or tip targets; "
+                    "units m, rad, s. Tries the straight line, then a PRM roadmap.")
+    for side in ("from", "to"):
+        for kind, count, metavar in _ENDS:
+            p.add_argument(f"--{side}-{kind}", nargs="+", metavar=metavar.split(" ")[0],
+                           help=f"{side} end as {metavar} ({count} numbers)")
+    p.add_argument("--method", default="auto",
+                   help="auto (default), linear, linear_tip, PRM or PRMstar")
+    p.add_argument("--nodes", type=int, default=None, help="roadmap milestones (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="roadmap sampling seed")
+    p.add_argument("--lazy", action="store_true", help="check roadmap edges when first used")
+    p.add_argument("--roadmap", metavar="DIR", help="use the roadmap saved in DIR")
+    p.add_argument("--save-roadmap", metavar="DIR", help="save the roadmap used to DIR")
+    p.add_argument("--rate", type=float, default=1000.0, help="trajectory sample rate, Hz")
+    p.add_argument("--no-timing", action="store_true", help="skip the timed trajectory")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a summary")
+    p.set_defaults(func=run)
+
+
+def _end(args, side: str):
+    given = [(kind, count, getattr(args, f"{side}_{kind}")) for kind, count, _ in _ENDS
+             if getattr(args, f"{side}_{kind}") is not None]
+    if len(given) != 1:
+        raise ValueError(f"give exactly one of --{side}-eye, --{side}-q, --{side}-tip")
+    kind, count, values = given[0]
+    try:
+        numbers = [float(v) for v in values]
+    except ValueError:
+        raise ValueError(f"--{side}-{kind}: expected {count} numbers (got {values!r})") from None
+    if len(numbers) != count:
+        raise ValueError(f"--{side}-{kind}: expected {count} numbers (got {len(numbers)})")
+    return kind, np.array(numbers)
+
+
+def run(args) -> int:
+    from sheris.cli.main import load_robot
+    from sheris.planning import METHODS, Planner, PlanningOptions, Roadmap, TipTarget
+
+    if args.method not in METHODS:
+        raise ValueError(f"--method: expected one of {', '.join(METHODS)} (got {args.method!r})")
+    if args.nodes is not None and args.nodes < 2:
+        raise ValueError(f"--nodes: expected an integer >= 2 (got {args.nodes})")
+    ends = [_end(args, "from"), _end(args, "to")]
+    robot = load_robot(args)
+    options = PlanningOptions() if args.nodes is None else PlanningOptions(roadmap_nodes=args.nodes)
+    if args.roadmap:
+        roadmap = Roadmap.load(args.roadmap, robot)
+        options = roadmap.motion.options
+        planner = Planner(robot, options)
+        planner.use_roadmap(roadmap)
+    else:
+        planner = Planner(robot, options)
+        if args.method in ("PRM", "PRMstar") or args.lazy:
+            planner.build_roadmap(planner=args.method if args.method in ("PRM", "PRMstar")
+                                  else "PRM", seed=args.seed, lazy=args.lazy)
+    targets = []
+    for (kind, values), name in zip(ends, ("from", "to")):
+        targets.append(TipTarget.of(f"--{name}-tip", values[:3], values[3:]) if kind == "tip"
+                       else values)
+    kinds = [k for k, _ in ends]
+    if kinds == ["tip", "tip"]:
+        result = planner.plan_tip(targets[0], targets[1], method=args.method)
+    else:
+        eyes = []
+        for (kind, _), target, name in zip(ends, targets, ("from", "to")):
+            eyes.append(_to_eye(planner, kind, target, name))
+        if any(isinstance(e, str) for e in eyes):
+            print(f"sheris plan: no plan: {next(e for e in eyes if isinstance(e, str))}")
+            return 1
+        method = "auto" if args.method == "linear_tip" else args.method
+        result = planner.plan_eye(eyes[0], eyes[1], method=method)
+    trajectory = None
+    if result.ok and not args.no_timing:
+        trajectory = planner.time(result, rate=args.rate)
+    if args.save_roadmap and planner.roadmap is not None:
+        planner.roadmap.save(args.save_roadmap)
+    summary = _summary(planner, result, trajectory)
+    if args.json:
+        json.dump(summary, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+    else:
+        _print(summary)
+    return 0 if result.ok else 1
+
+
+def _to_eye(planner, kind, target, name):
+    from sheris.planning.motion import to_eye_checked
+
+    if kind == "eye":
+        return target
+    if kind == "q":
+        return to_eye_checked(planner.checker, f"--{name}-q", target)
+    depth = planner.checker.inner_radius - float(np.linalg.norm(target.position))
+    if depth < 0.0:
+        raise ValueError(f"--{name}-tip: the position lies {-depth:.3g} m outside the eye's "
+                         f"reachable sphere")
+    sol = planner.robot.solve_ik(target.position, target.direction)
+    if not sol.converged:
+        return f"IK did not reach the --{name}-tip target ({sol.status})"
+    return to_eye_checked(planner.checker, f"--{name}-tip IK solution", sol.q)
+
+
+def _summary(planner, result, trajectory) -> dict:
+    out = {
+        "status": result.status,
+        "message": result.message,
+        "planner": result.planner,
+        "attempts": list(result.attempts),
+        "plan_time_s": result.plan_time,
+        "roadmap": None,
+    }
+    rm = planner.roadmap
+    if rm is not None and result.roadmap_nodes:
+        out["roadmap"] = {"planner": rm.planner, "nodes": rm.node_count, "edges": rm.edge_count,
+                          "lazy": rm.lazy, "build_time_s": rm.build_time}
+    if result.ok:
+        m = result.motion
+        tips = planner.robot.forward_batch(m.q)[:, :3, 3]
+        out.update({
+            "waypoints_eye": result.waypoints.tolist(),
+            "waypoints_q": planner.robot.from_eye_batch(result.waypoints).tolist(),
+            "checked_configurations": len(m.q_eye),
+            "max_step_m": m.max_step,
+            "tip_path_length_m": float(np.sum(np.linalg.norm(np.diff(tips, axis=0), axis=1))),
+            "min_margins_m": m.report.min_margins(),
+        })
+    if trajectory is not None:
+        v, a = trajectory.limit_ratios()
+        out["trajectory"] = {"duration_s": trajectory.duration, "rate_hz": trajectory.rate,
+                             "samples": len(trajectory.t), "peak_velocity_ratio": v,
+                             "peak_acceleration_ratio": a}
+    return out
+
+
+def _mm(x: float) -> str:
+    return f"{x * 1e3:.3g} mm"
+
+
+def _print(s: dict) -> None:
+    if s["status"] != "ok":
+        print(f"sheris plan: no plan ({s['status']}): {s['message']}")
+        for a in s["attempts"]:
+            print(f"  tried {a}")
+        return
+    rm = s["roadmap"]
+    used = f" (roadmap {rm['nodes']} nodes, {rm['edges']} edges)" if rm else ""
+    print(f"sheris plan: ok, planner {s['planner']}{used}, {s['plan_time_s']:.3g} s")
+    print(f"  path: {len(s['waypoints_eye'])} waypoints, {s['checked_configurations']} "
+          f"configurations checked (max step {_mm(s['max_step_m'])})")
+    print(f"  tip path length: {_mm(s['tip_path_length_m'])}")
+    if "trajectory" in s:
+        t = s["trajectory"]
+        print(f"  duration: {t['duration_s']:.3f} s, {t['samples']} samples at {t['rate_hz']:g} Hz "
+              f"(peak speed {100 * t['peak_velocity_ratio']:.0f}%, peak acceleration "
+              f"{100 * t['peak_acceleration_ratio']:.0f}% of the limits)")
+    margins = ", ".join(f"{k} {_mm(v)}" for k, v in s["min_margins_m"].items()
+                        if math.isfinite(v))
+    print(f"  min margins: {margins}")
+    for a in s["attempts"]:
+        print(f"  tried {a}")
