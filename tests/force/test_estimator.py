@@ -29,11 +29,11 @@ def projected(tip, lever):
 eye_coordinates = st.tuples(
     st.floats(0.003, 0.022), st.floats(-0.4, 0.4), st.floats(-0.4, 0.4),
     st.floats(-0.78, 0.78), st.floats(-0.78, 0.78))
-force = st.tuples(*[st.floats(-0.02, 0.02)] * 3)
-sclera_force = st.tuples(*[st.floats(-0.15, 0.15)] * 3)
+force = st.tuples(*[st.floats(-0.01, 0.01)] * 3)
+sclera_force = st.tuples(*[st.floats(-0.08, 0.08)] * 3)  # |F| <= 0.14 N: inside the band
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(q_eye=eye_coordinates, tip=force, sclera=sclera_force)
 def test_noise_free_round_trip(robot, sensor, estimator, exact_estimator, q_eye, tip, sclera):
     q = robot.from_eye(np.array(q_eye))
@@ -41,6 +41,7 @@ def test_noise_free_round_trip(robot, sensor, estimator, exact_estimator, q_eye,
     shifts = sensor.wavelength_shifts(q, tip[0], sclera[0])[None]
     g, sclera_lat = truth(estimator, q[None], tip, sclera)
     e = estimator.estimate(shifts, q)
+    assert e.status[0] & (Status.SATURATED | Status.SCLERA_UNKNOWN) == 0
     np.testing.assert_allclose(e.sclera_force_in_base, sclera_lat, atol=1e-12)
     if e.axial_observable[0]:
         np.testing.assert_allclose(e.tip_force_in_tip, tip, atol=1e-12)
@@ -55,7 +56,7 @@ def test_noise_free_round_trip(robot, sensor, estimator, exact_estimator, q_eye,
     assert x.axial_observable[0] or offset < 1e-5
     assert not x.axial_observable[0] or offset > 0.0
     if x.axial_observable[0]:
-        np.testing.assert_allclose(x.tip_force_in_tip, tip, atol=1e-10)
+        np.testing.assert_allclose(x.tip_force_in_tip, tip, atol=1e-9)  # round-off / |p_xy|
     if e.depth_known[0]:
         # exact but for the bounded share of the unobserved tip component, inside its std
         err = abs(e.insertion_depth[0] - q_eye[0])

@@ -189,13 +189,14 @@ def solve(m: ReadoutModel, shifts: np.ndarray, g: ShaftGeometry, sigma: float,
     nuis2 = np.where(straight, 0.0, ((d - aI) * (rho / pn) * s.axial_force_bound) ** 2)
     wp = vq / (vp + nuis2)  # weight of the in-bend direction relative to the one across
     S = fq ** 2 + wp * fp ** 2
-    S_safe = np.where(S > 0.0, S, 1.0)
+    located = S > 1e-24  # some locating force at all (> 1e-12 N); else no depth, no overflow
+    S_safe = np.where(located, S, 1.0)
     depth = (hq * fq + wp * hp * fp) / S_safe
     k1, k2 = fq / S_safe, wp * fp / S_safe
     depth_std = np.sqrt(np.maximum(k1 ** 2 * vq + 2 * k1 * k2 * vqp + k2 ** 2 * (vp + nuis2),
                                    0.0))
     loc = np.sqrt(fq ** 2 + fp ** 2 * vp / (vp + nuis2))
-    depth_known = ~sclera_unknown & (loc >= s.depth_force_threshold) & (S > 0.0)
+    depth_known = ~sclera_unknown & (loc >= s.depth_force_threshold) & located
     mismatch = depth_known & (np.abs(depth - d) > s.mismatch_sigma * depth_std)
 
     status |= np.where(~observable, int(Status.AXIAL_UNOBSERVABLE), 0)
