@@ -24,7 +24,7 @@ class OneEuroFilter:
     """A 1€ filter on vectors of a fixed size (mutable state). ``min_cutoff`` and
     ``d_cutoff`` in Hz, ``beta`` in s/unit (cut-off added per unit/s of speed)."""
 
-    def __init__(self, min_cutoff: float = 1.0, beta: float = 50.0, d_cutoff: float = 1.0):
+    def __init__(self, min_cutoff: float = 1.5, beta: float = 10.0, d_cutoff: float = 1.0):
         for name, value in (("min_cutoff", min_cutoff), ("d_cutoff", d_cutoff)):
             if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f"{name}: expected a frequency > 0 Hz (got {value!r})")

@@ -59,8 +59,8 @@ class TeleopConfig:
     scale: float = 0.1
     device_rpy: tuple[float, float, float] = (math.pi / 2.0, 0.0, 0.0)
     orientation: bool = True
-    filter_min_cutoff: float = 1.0
-    filter_beta: float = 50.0
+    filter_min_cutoff: float = 1.5
+    filter_beta: float = 10.0
     filter_d_cutoff: float = 1.0
     watchdog_timeout: float = 0.05
     max_target_speed: float = 3e-3
@@ -189,7 +189,8 @@ class TeleopMapping:
         q_f = self._rot_filter(t, quat)
         R_f = Rotation.from_quat(q_f, scalar_first=True).as_matrix()
         self._clutch = bool(sample.clutch)
-        if self._clutch or self._tripped:
+        self._tripped = False  # fresh input: the watchdog (in target) restarts from here
+        if self._clutch:
             self._engaged = False
             return True
         if not self._engaged:
@@ -211,8 +212,6 @@ class TeleopMapping:
             self._engaged = False
             self._out = None
             return None
-        if self._tripped:  # input is back: engage afresh at the next sample
-            self._tripped = False
         pose = np.asarray(tip_pose_in_base, dtype=float)
         if self._out is None:
             self._out = (t, pose[:3, 3] - self._centre, pose[:3, 2])
