@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -140,7 +141,7 @@ def _print_table(console, metrics) -> None:
             if goal is not None:
                 text = f"[{'green' if v <= goal else 'red'}]{text}[/]"
             cells.append(text)
-        table.add_row(key, *cells)
+        table.add_row(escape(key), *cells)
     console.print(table)
 
 
