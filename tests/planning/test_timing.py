@@ -1,0 +1,109 @@
+"""Timed trajectories: within the joint limits, on the validated path, consistent derivatives."""
+
+import numpy as np
+import pytest
+
+from sheris.planning import time_path
+
+from .conftest import LENS_BEHIND, LENS_FRONT
+
+
+@pytest.fixture(scope="module")
+def around_the_lens(roadmap):
+    path = roadmap.query(LENS_FRONT, LENS_BEHIND)
+    assert path.ok
+    return path.waypoints
+
+
+@pytest.fixture(scope="module")
+def trajectory(robot, around_the_lens):
+    return time_path(robot, around_the_lens, rate=1000.0)
+
+
+def test_limits_hold_on_every_sample(robot, trajectory):
+    v, a = trajectory.limit_ratios()
+    assert v <= 1.0 and a <= 1.0
+    assert v > 0.5 and a > 0.5  # and the limits are used, not a crawl
+    assert np.all(np.abs(trajectory.qd) <= robot.velocity_limit)
+    assert np.all(np.abs(trajectory.qdd) <= robot.acceleration_limit)
+
+
+def test_samples_are_uniform_and_end_at_rest_on_the_goal(robot, trajectory, around_the_lens):
+    dt = np.diff(trajectory.t)
+    assert np.allclose(dt[:-1], 1e-3) and 0.0 < dt[-1] <= 1e-3 + 1e-12
+    assert trajectory.t[-1] == pytest.approx(trajectory.duration)
+    assert np.allclose(trajectory.q[0], robot.from_eye(around_the_lens[0]), atol=1e-12)
+    assert np.allclose(trajectory.q[-1], robot.from_eye(around_the_lens[-1]), atol=1e-12)
+    assert np.allclose(trajectory.qd[[0, -1]], 0.0, atol=1e-12)
+
+
+def test_the_trajectory_stays_on_the_validated_path(robot, checker, motion, trajectory,
+                                                    around_the_lens):
+    assert checker.check_eye(trajectory.q_eye).valid.all()
+    assert np.allclose(robot.from_eye_batch(trajectory.q_eye), trajectory.q, atol=1e-12)
+    # every sample lies on the polyline in eye coordinates (within rounding)
+    units = np.array([100.0, 1, 1, 1, 1])
+    w = around_the_lens * units
+    x = trajectory.q_eye * units
+    best = np.full(len(x), np.inf)
+    for a, b in zip(w[:-1], w[1:]):
+        d = b - a
+        t = np.clip((x - a) @ d / (d @ d), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(a + t[:, None] * d - x, axis=1))
+    assert best.max() < 1e-9
+
+
+def test_speeds_match_the_eye_jacobian(robot, trajectory):
+    """qd = (d q / d q_eye) q_eye_dot, the Jacobian from the C++ core, q_eye_dot by central
+    differences of the samples (the eye coordinates move on straight lines)."""
+    t, qe = trajectory.t, trajectory.q_eye
+    for k in range(5, len(t) - 5, 97):
+        qe_dot = (qe[k + 1] - qe[k - 1]) / (t[k + 1] - t[k - 1])
+        expected = robot.from_eye_jacobian(qe[k]) @ qe_dot
+        assert np.allclose(trajectory.qd[k], expected, atol=2e-3 * robot.velocity_limit), k
+
+
+def test_sample_is_exact_and_consistent(robot, trajectory):
+    for k in (0, 17, len(trajectory.t) // 2, len(trajectory.t) - 1):
+        q, qd, qdd = trajectory.sample(trajectory.t[k])
+        assert np.allclose(q, trajectory.q[k], atol=1e-12)
+        assert np.allclose(qd, trajectory.qd[k], atol=1e-12)
+    h = 1e-6
+    for t in np.linspace(0.05, trajectory.duration - 0.05, 7):
+        q0, qd0, qdd0 = trajectory.sample(t)
+        qp, qdp, _ = trajectory.sample(t + h)
+        qm, qdm, _ = trajectory.sample(t - h)
+        assert np.allclose((qp - qm) / (2 * h), qd0, atol=1e-6 * robot.velocity_limit)
+        assert np.allclose((qdp - qdm) / (2 * h), qdd0, atol=1e-3 * robot.acceleration_limit)
+    assert np.allclose(trajectory.sample(-1.0)[0], trajectory.q[0])
+    assert np.allclose(trajectory.sample(1e9)[0], trajectory.q[-1])
+
+
+def test_stops_at_each_corner(robot, trajectory, around_the_lens):
+    assert len(around_the_lens) >= 3
+    for corner in around_the_lens[1:-1]:
+        k = np.argmin(np.max(np.abs(trajectory.q_eye - corner), axis=1))
+        assert np.max(np.abs(trajectory.qd[k]) / robot.velocity_limit) < 0.05
+
+
+def test_faster_with_a_smaller_ramp_and_other_rates(robot, around_the_lens):
+    sharp = time_path(robot, around_the_lens, rate=250.0, ramp_time=0.0)
+    smooth = time_path(robot, around_the_lens, rate=250.0, ramp_time=0.2)
+    assert sharp.duration < smooth.duration
+    assert np.allclose(np.diff(sharp.t)[:-1], 4e-3)
+    assert max(smooth.limit_ratios()) <= 1.0 and max(sharp.limit_ratios()) <= 1.0
+
+
+def test_a_single_configuration_is_a_still_trajectory(robot):
+    still = time_path(robot, LENS_FRONT[None])
+    assert still.duration == 0.0 and len(still.t) == 1 and np.all(still.qd == 0.0)
+    assert np.allclose(still.sample(0.3)[0], robot.from_eye(LENS_FRONT))
+
+
+def test_bad_timing_input(robot):
+    with pytest.raises(ValueError, match="rate"):
+        time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), rate=0.0)
+    with pytest.raises(ValueError, match="ramp_time"):
+        time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), ramp_time=-1.0)
+    with pytest.raises(ValueError, match=r"waypoints\[1\]: must be finite"):
+        time_path(robot, np.vstack((LENS_FRONT, [np.nan] * 5)))
