@@ -4,13 +4,16 @@ planner's failure across the lens."""
 import numpy as np
 import pytest
 
-from sheris.planning import MotionChecker, PlanningOptions, linear_eye
+from sheris.planning import MotionChecker, PlanningOptions, ValidityChecker, linear_eye
 
 from .conftest import LENS_BEHIND, LENS_FRONT, eye_samples
 
 
-def test_step_bound_bounds_every_instrument_point(robot, motion):
-    """No frame of the instrument travels farther along a line than the bound says."""
+def test_step_bound_bounds_every_instrument_point(any_robot):
+    """No frame of the instrument travels farther along a line than the bound says (also with
+    random offsets between SHER's axes, where roll and tilt are no longer orthogonal)."""
+    robot = any_robot
+    motion = MotionChecker(ValidityChecker(robot))
     x = eye_samples(robot, motion, 40, seed=21)
     a, b = x[:20], x[20:]
     b = a + (b - a) * np.random.default_rng(22).uniform(0.01, 1.0, (20, 1))

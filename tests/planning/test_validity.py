@@ -42,10 +42,11 @@ _PIPE = {}
 
 
 def _pipe_tree(eye):
-    if "tree" not in _PIPE:
-        _PIPE["tree"] = cKDTree(_dense(eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base,
-                                       FINE))
-    return _PIPE["tree"]
+    key = tuple(eye.light_pipe_trocar_in_base) + tuple(eye.light_pipe_tip_in_base)
+    if key not in _PIPE:
+        _PIPE[key] = cKDTree(_dense(eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base,
+                                    FINE))
+    return _PIPE[key]
 
 
 def oracle(robot, checker, q):
@@ -114,6 +115,28 @@ def test_margins_match_the_brute_force_oracle(robot, checker, probe):
             assert low <= got + 1e-12
             if got < checker.options.refine_band:
                 assert low == pytest.approx(got, abs=1e-9)
+
+
+def test_oracle_on_a_robot_with_offsets(offset_robot):
+    """Random offsets between SHER's axes change the chain, not the checks."""
+    checker = ValidityChecker(offset_robot)
+    from sheris.planning import MotionChecker
+
+    x = eye_samples(offset_robot, MotionChecker(checker), 3000, seed=14)
+    rep = checker.check_eye(x, exact=True)
+    near = np.zeros(len(x), dtype=bool)
+    for name in ("lens", "light_pipe", "line_of_sight"):
+        near |= np.abs(rep.checks[name].margin) < 1.5e-3
+    idx = np.flatnonzero(near & rep.checks["joint_limits"].ok)[:20]
+    assert len(idx) == 20
+    for i in idx:
+        truth = oracle(offset_robot, checker, rep.q[i])
+        for name, value in truth.items():
+            got = rep.checks[name].margin[i]
+            if name == "lens" and value == -1.0:
+                assert got < -checker.radii[1]
+            else:
+                assert value - 2e-5 <= got <= value + 3e-6, (i, name, got, value)
 
 
 def test_probe_covers_passing_and_failing_cases(probe):
