@@ -226,5 +226,5 @@ def _print_teleop_summary(console, session) -> None:
     rows.append(("last force feedback [N, device]",
                  " ".join(f"{v:+.3f}" for v in np.asarray(s["force_feedback"]))))
     for k, v in rows:
-        table.add_row(k, v)
+        table.add_row(escape(k), v)
     console.print(table)

@@ -227,6 +227,10 @@ class Controller:
         strictly inside them, so anything here is an internal error)."""
         robot = self.robot
         nxt = q + qd * self.config.timestep
+        # the common case in few numpy calls: within the speeds, and the next q within limits
+        if (np.abs(qd) <= robot.velocity_limit).all() and (nxt >= robot.lower).all() \
+                and (nxt <= robot.upper).all():
+            return ""
         inside = (q >= robot.lower) & (q <= robot.upper)
         bad = (np.abs(qd) > robot.velocity_limit) \
             | (inside & ((nxt < robot.lower) | (nxt > robot.upper))) \
