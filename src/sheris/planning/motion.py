@@ -158,6 +158,20 @@ class MotionChecker:
         return verdict
 
 
+    def check_motion(self, a, b) -> bool:
+        """Whether the line a -> b (5,) is valid at every node, end points included; a coarse
+        subset of the nodes first (every 8th), so that a blocked motion is usually rejected at
+        an eighth of the cost (the order OMPL's discrete motion validator follows, in two
+        rounds)."""
+        nodes, _ = self.discretise(np.vstack((a, b)))
+        coarse = np.zeros(len(nodes), dtype=bool)
+        coarse[::8] = True
+        coarse[-1] = True
+        if not self.checker.valid_eye(nodes[coarse]).all():
+            return False
+        return bool(self.checker.valid_eye(nodes[~coarse]).all())
+
+
 def _deepest(report: ValidityReport, steps: int) -> str:
     """The largest shortfall of each failing geometric check along a motion."""
     out = []

@@ -124,9 +124,7 @@ class _MotionValidator(ob.MotionValidator):
 
     def checkMotion(self, s1, s2, *last_valid):  # noqa: N802 (OMPL's name)
         self.calls += 1
-        a = self._conv.from_state(s1)[None, :]
-        b = self._conv.from_state(s2)[None, :]
-        return bool(self._motion.check_edges(a, b)[0])
+        return self._motion.check_motion(self._conv.from_state(s1), self._conv.from_state(s2))
 
 
 class _PoolSampler(ob.ValidStateSampler):

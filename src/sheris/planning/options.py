@@ -84,7 +84,7 @@ class PlanningOptions:
     length_scale: float = 0.01
     roadmap_nodes: int = 1000
     neighbours: int = 10
-    query_neighbours: int = 15
+    query_neighbours: int = 10
     simplify: bool = True
     validity: ValidityOptions = field(default_factory=ValidityOptions)
 

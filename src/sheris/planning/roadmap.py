@@ -11,7 +11,7 @@ and the verdicts are kept.
 Query: start and goal are connected to their nearest milestones with checked motions, then the
 shortest path is searched on the roadmap (Dijkstra, OMPL's path-length metric); for a lazy
 roadmap, unchecked edges on it are checked and the search repeated until the path holds. The
-path is then shortened by OMPL's ``PathSimplifier`` (deterministic passes) with sheris' motion
+path is then shortened by OMPL's ``PathSimplifier`` (a deterministic pass) with sheris' motion
 validator. OMPL's own ``PRM.solve`` is not used for queries: it grows the roadmap in a thread
 while it searches and keeps the query's states as milestones, so its answers depend on timing and
 change the roadmap; and the Python bindings cannot rebuild a ``PRM`` from loaded ``PlannerData``.
@@ -104,6 +104,7 @@ class Roadmap:
         self._tree = cKDTree(units) if len(units) else None
         self._weights = np.linalg.norm(units[self.edges[:, 0]] - units[self.edges[:, 1]], axis=1)
         self._edge_index = {(int(i), int(j)): k for k, (i, j) in enumerate(self.edges)}
+        self._csr = None
 
     # ---- building -------------------------------------------------------------------------
     @classmethod
@@ -156,7 +157,9 @@ class Roadmap:
 
     def components(self) -> int:
         """Connected components of the roadmap (edges not known to be invalid)."""
-        return connected_components(self._graph(), directed=False)[0] if self.node_count else 0
+        if not self.node_count:
+            return 0
+        return connected_components(self._graph(), directed=False)[0] - 2  # the spare rows
 
     # ---- queries --------------------------------------------------------------------------
     def query(self, start_eye, goal_eye, *, simplify: bool | None = None) -> RoadmapPath:
@@ -165,21 +168,29 @@ class Roadmap:
         goal = _checks.vector("goal_eye", goal_eye, 5)
         simplify = self.motion.options.simplify if simplify is None else simplify
         t0 = time.perf_counter()
-        report = self.motion.checker.check_eye(np.vstack((start, goal)))
-        for i, name in enumerate(("start", "goal")):
-            if not report.valid[i]:
-                return self._fail(f"invalid_{name}", f"{name} is not valid: "
-                                  + "; ".join(report.reasons(i)), t0)
-        if self.motion.check_edges(start[None], goal[None])[0]:
+        ends = np.vstack((start, goal))
+        if not self.motion.checker.valid_eye(ends).all():
+            report = self.motion.checker.check_eye(ends)
+            for i, name in enumerate(("start", "goal")):
+                if not report.valid[i]:
+                    return self._fail(f"invalid_{name}", f"{name} is not valid: "
+                                      + "; ".join(report.reasons(i)), t0)
+        # The straight line and the links to the nearest milestones, checked in one batch.
+        k = min(self.motion.options.query_neighbours, self.node_count)
+        near = [self._nearest(x, k) for x in (start, goal)]
+        a = np.vstack([start[None]] + [np.repeat(start[None], k, axis=0), self.vertices[near[1][0]]])
+        b = np.vstack([goal[None]] + [self.vertices[near[0][0]], np.repeat(goal[None], k, axis=0)])
+        ok = self.motion.check_edges(a, b, ends=False)
+        if ok[0]:
             return self._done([start, goal], (), t0, 1, simplify=False)
         links = []
-        for name, x in (("start", start), ("goal", goal)):
-            near, costs = self._connect(x)
-            if not len(near):
+        for side, name in enumerate(("start", "goal")):
+            good = ok[1 + side * k:1 + (side + 1) * k]
+            if not good.any():
                 return self._fail(f"{name}_not_connected",
-                                  f"no valid motion from the {name} to any of its "
-                                  f"{self.motion.options.query_neighbours} nearest milestones", t0)
-            links.append((near, costs))
+                                  f"no valid motion from the {name} to any of its {k} nearest "
+                                  "milestones", t0)
+            links.append((near[side][0][good], near[side][1][good]))
         rounds = 0
         while True:
             rounds += 1
@@ -192,35 +203,33 @@ class Roadmap:
         waypoints = [start] + [self.vertices[v] for v in path] + [goal]
         return self._done(waypoints, tuple(path), t0, rounds, simplify=simplify)
 
-    def _connect(self, x) -> tuple[np.ndarray, np.ndarray]:
-        """Milestones reachable from x by a valid straight motion, and their costs."""
-        k = min(self.motion.options.query_neighbours, self.node_count)
+    def _nearest(self, x, k) -> tuple[np.ndarray, np.ndarray]:
+        """The k milestones nearest x (OMPL's metric) and their distances."""
         if k == 0:
             return np.zeros(0, dtype=np.int64), np.zeros(0)
-        u = self.space.to_units(x)
-        dist, idx = self._tree.query(u, k=k)
-        idx, dist = np.atleast_1d(idx), np.atleast_1d(dist)
-        ok = self.motion.check_edges(np.repeat(x[None], len(idx), axis=0), self.vertices[idx])
-        return idx[ok], dist[ok]
+        dist, idx = self._tree.query(self.space.to_units(x), k=k)
+        return np.atleast_1d(idx), np.atleast_1d(dist)
 
-    def _graph(self, links=()) -> csr_matrix:
-        n = self.node_count
-        keep = self.edge_state != _INVALID
-        rows = [self.edges[keep, 0]]
-        cols = [self.edges[keep, 1]]
-        data = [self._weights[keep]]
-        for extra, (near, costs) in enumerate(links):
-            rows.append(np.full(len(near), n + extra))
-            cols.append(near)
-            data.append(np.maximum(costs, 1e-12))  # a zero weight would read as no edge
-        size = n + len(links)
-        return csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(size, size))
+    def _graph(self) -> csr_matrix:
+        """The roadmap's edges not known invalid, both ways, with two spare rows (start, goal)
+        for the queries; cached until an edge's verdict changes."""
+        if self._csr is None:
+            n = self.node_count
+            keep = self.edge_state != _INVALID
+            e, w = self.edges[keep], self._weights[keep]
+            self._csr = csr_matrix((np.concatenate((w, w)),
+                                    (np.concatenate((e[:, 0], e[:, 1])),
+                                     np.concatenate((e[:, 1], e[:, 0])))), shape=(n + 2, n + 2))
+        return self._csr
 
     def _search(self, links) -> list[int] | None:
         n = self.node_count
-        dist, pred = dijkstra(self._graph(links), directed=False, indices=n,
-                              return_predecessors=True)
+        (s_near, s_cost), (g_near, g_cost) = links
+        rows = np.concatenate((np.full(len(s_near), n), g_near))
+        cols = np.concatenate((s_near, np.full(len(g_near), n + 1)))
+        data = np.maximum(np.concatenate((s_cost, g_cost)), 1e-12)  # 0 would read as no edge
+        graph = self._graph() + csr_matrix((data, (rows, cols)), shape=(n + 2, n + 2))
+        dist, pred = dijkstra(graph, directed=True, indices=n, return_predecessors=True)
         if not np.isfinite(dist[n + 1]):
             return None
         path = []
@@ -239,6 +248,8 @@ class Roadmap:
             ok = self.motion.check_edges(self.vertices[e[:, 0]], self.vertices[e[:, 1]],
                                          ends=False)
             self.edge_state[todo] = np.where(ok, _VALID, _INVALID)
+            if not ok.all():
+                self._csr = None
         return bool(np.all(self.edge_state[ids] == _VALID))
 
     def _fail(self, status, message, t0, rounds=0) -> RoadmapPath:
@@ -254,15 +265,14 @@ class Roadmap:
                            t1 - t0, t2 - t1, rounds)
 
     def simplify(self, waypoints) -> np.ndarray:
-        """Shorten a valid path (K, 5) with OMPL's PathSimplifier: rope shortcutting, then
-        collapsing close vertices; both deterministic, both check every shortcut with sheris'
-        motion validator at the planner's resolution."""
+        """Shorten a valid path (K, 5) with OMPL's PathSimplifier: ``collapseCloseVertices``
+        (deterministic: it joins the closest pairs of path vertices it can) checks every shortcut
+        with sheris' motion validator at the planner's resolution. (Adding
+        ``ropeShortcutPath`` shortens paths by about 2% more for about twice the time.)"""
         states = [self.space.to_state(w) for w in waypoints]
         path = og.PathGeometric(self.space.si, states)
         with quiet_ompl():
-            simplifier = og.PathSimplifier(self.space.si)
-            simplifier.ropeShortcutPath(path)
-            simplifier.collapseCloseVertices(path)
+            og.PathSimplifier(self.space.si).collapseCloseVertices(path)
         return np.array([self.space.from_state(s) for s in path.getStates()])
 
     # ---- files ----------------------------------------------------------------------------
