@@ -165,6 +165,8 @@ def test_joint_limits_and_rcm(robot, checker):
     assert not c.ok[0] and c.parts[c.worst[0]] == "snake_yaw"
     assert c.margin[0, 5] == pytest.approx(-0.01, abs=2e-9)
     assert rep.failed(0)[0] == "joint_limits"
+    assert "joint_limits: snake_yaw short by 0.01 rad" in rep.reasons(0)
+    assert c.units[:3] == ("m", "m", "m") and c.units[3:] == ("rad",) * 4
     # a shaft that misses the trocar: the RCM error from the tool frame's line
     off = q.copy()
     off[0] += 2e-4

@@ -10,7 +10,7 @@ Input errors (NaN, wrong shapes, a target outside the eye) raise ``ValueError``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -56,6 +56,7 @@ class PlanResult:
         attempts: what was tried, in order, with its outcome.
         roadmap_nodes, roadmap_edges: of the roadmap used (0 when none).
         plan_time: wall time (s), roadmap building included.
+        start_eye, goal_eye: the ends in eye coordinates, when known (IK solutions for tips).
     """
 
     status: str
@@ -69,7 +70,6 @@ class PlanResult:
     plan_time: float = 0.0
     start_eye: np.ndarray | None = None
     goal_eye: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:

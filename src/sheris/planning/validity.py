@@ -46,6 +46,7 @@ class CheckResult:
         margin: (N,) signed margin, m (``joint_limits``: (N, 7), m or rad per joint).
         worst: (N,) index into ``parts`` of the element with the smallest margin.
         parts: names of the elements (joints, or ``shaft`` and the snake links).
+        units: the unit of each part's margin ("m", or "rad" for revolute joints).
     """
 
     name: str
@@ -53,6 +54,7 @@ class CheckResult:
     margin: np.ndarray
     worst: np.ndarray
     parts: tuple[str, ...]
+    units: tuple[str, ...]
 
     def worst_margin(self) -> np.ndarray:
         """(N,) the smallest margin of each configuration (joint limits: in that joint's unit)."""
@@ -85,8 +87,7 @@ class ValidityReport:
             c = self.checks[name]
             w = int(c.worst[i])
             m = float(c.worst_margin()[i])
-            unit = "rad" if name == "joint_limits" and w >= 3 else "m"
-            out.append(f"{name}: {c.parts[w]} short by {-m:.3g} {unit}")
+            out.append(f"{name}: {c.parts[w]} short by {-m:.3g} {c.units[w]}")
         return out
 
     def first_invalid(self) -> int | None:
@@ -161,6 +162,8 @@ class ValidityChecker:
         self.pipe_radius = eye.light_pipe_radius
         self.lower = robot.lower - options.joint_tolerance
         self.upper = robot.upper + options.joint_tolerance
+        self._joint_units = tuple("m" if j.type == "prismatic" else "rad" for j in p.joints) \
+            + ("rad", "rad")
         # Component-first copies (3, 1, 1) for the batched geometry.
         self._centre = _g.column(self.centre)[:, :, 0]
         self._lens_centre = _g.column(self.lens_centre)
@@ -228,16 +231,17 @@ class ValidityChecker:
             geo[:, lo:hi] = m
             worst[:, lo:hi] = w
         zeros = np.zeros(n, dtype=np.int64)
+        metres = ("m",) * len(self.parts)
         results = {
             "joint_limits": CheckResult("joint_limits", np.all(joint_margin >= 0.0, axis=1),
                                         joint_margin, np.argmin(joint_margin / span, axis=1),
-                                        self.robot.joint_names),
+                                        self.robot.joint_names, self._joint_units),
             "rcm": CheckResult("rcm", rcm <= o.rcm_tolerance, o.rcm_tolerance - rcm, zeros,
-                               ("shaft line",)),
-            "retina": CheckResult("retina", geo[0] >= 0.0, geo[0], zeros, ("tip",)),
+                               ("shaft line",), ("m",)),
+            "retina": CheckResult("retina", geo[0] >= 0.0, geo[0], zeros, ("tip",), ("m",)),
         }
         for k, name in enumerate(("lens", "light_pipe", "line_of_sight"), start=1):
-            results[name] = CheckResult(name, geo[k] >= 0.0, geo[k], worst[k], self.parts)
+            results[name] = CheckResult(name, geo[k] >= 0.0, geo[k], worst[k], self.parts, metres)
         valid = np.ones(n, dtype=bool)
         for c in results.values():
             valid &= c.ok
