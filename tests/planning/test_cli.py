@@ -71,6 +71,7 @@ def test_no_plan_exits_1_with_the_reason(capsys):
     (["--to-tip", "0", "0", "0.001", "0", "0", "0"], "direction: must not be zero"),
     (["--to-eye", "0.005", "0", "0", "0", "0", "--method", "RRT"], "--method"),
     (["--to-eye", "0.005", "0", "0", "0", "0", "--nodes", "1"], "--nodes"),
+    (["--to-eye", "0.005", "0", "0", "0", "0", "--method", "linear_tip"], "needs --from-tip"),
     (["--to-q", "0.001", "0", "0", "0", "0", "0", "0"], "--to-q: the shaft misses the trocar"),
     (["--to-eye", "0.005", "0", "0", "0", "0", "--roadmap", "/nonexistent/rm"], "cannot read"),
 ])

@@ -152,8 +152,16 @@ def test_load_errors_name_the_problem(robot, roadmap, tmp_path):
     with pytest.raises(ValueError, match="cannot read"):
         Roadmap.load(tmp_path / "missing", robot)
     d = roadmap.save(tmp_path / "rm")
-    (d / "graph.ompl").write_bytes(b"not a roadmap" * 8)
-    with pytest.raises(ValueError, match="roadmap: .*graph.ompl"):
+    data = (d / "graph.ompl").read_bytes()
+    for damaged in (b"not a roadmap" * 8, data[: len(data) // 2],
+                    data[:100] + b"\xff" * 40 + data[140:]):
+        (d / "graph.ompl").write_bytes(damaged)
+        with pytest.raises(ValueError, match="roadmap: .*graph.ompl is damaged"):
+            Roadmap.load(d, robot)
+    meta = json.loads((d / "roadmap.json").read_text())
+    del meta["edge_checked"]
+    (d / "roadmap.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="missing or bad field"):
         Roadmap.load(d, robot)
     d = roadmap.save(tmp_path / "rm2")
     other = Robot.from_file(_with_eye_radius(tmp_path, 0.0125))

@@ -81,6 +81,8 @@ def run(args) -> int:
         targets.append(TipTarget.of(f"--{name}-tip", values[:3], values[3:]) if kind == "tip"
                        else values)
     kinds = [k for k, _ in ends]
+    if args.method == "linear_tip" and kinds != ["tip", "tip"]:
+        raise ValueError("--method linear_tip: needs --from-tip and --to-tip")
     if kinds == ["tip", "tip"]:
         result = planner.plan_tip(targets[0], targets[1], method=args.method)
     else:
@@ -90,8 +92,7 @@ def run(args) -> int:
         if any(isinstance(e, str) for e in eyes):
             print(f"sheris plan: no plan: {next(e for e in eyes if isinstance(e, str))}")
             return 1
-        method = "auto" if args.method == "linear_tip" else args.method
-        result = planner.plan_eye(eyes[0], eyes[1], method=method)
+        result = planner.plan_eye(eyes[0], eyes[1], method=args.method)
     trajectory = None
     if result.ok and not args.no_timing:
         trajectory = planner.time(result, rate=args.rate)

@@ -17,7 +17,7 @@ while it searches and keeps the query's states as milestones, so its answers dep
 change the roadmap; and the Python bindings cannot rebuild a ``PRM`` from loaded ``PlannerData``.
 
 Files: a roadmap is a directory with ``roadmap.json`` (format ``sheris.roadmap/1``: planner,
-options, robot fingerprint, counts, edge verdicts) and ``graph.ompl`` (OMPL's
+options, robot fingerprint, counts, edge verdicts, the graph file's SHA-256) and ``graph.ompl`` (OMPL's
 ``PlannerDataStorage`` of the milestones and edges). See docs/planning.md.
 """
 
@@ -302,6 +302,7 @@ class Roadmap:
             "edges": int(keep.sum()),
             "edge_checked": [int(s == _VALID) for s in self.edge_state[keep]],
             "graph": graph.name,
+            "graph_sha256": hashlib.sha256(graph.read_bytes()).hexdigest(),
         }
         (directory / "roadmap.json").write_text(json.dumps(meta, indent=1) + "\n")
         return directory
@@ -324,28 +325,37 @@ class Roadmap:
             raise ValueError(f"roadmap: {directory} was built for other robot parameters")
         if meta.get("planner") not in PLANNERS:
             raise ValueError(f"roadmap: unknown planner {meta.get('planner')!r}")
-        options = PlanningOptions.from_dict(meta["options"])
+        try:
+            options = PlanningOptions.from_dict(meta["options"])
+            lazy, seed = bool(meta["lazy"]), int(meta["seed"])
+            nodes, edge_count = int(meta["nodes"]), int(meta["edges"])
+            checked = np.asarray(meta["edge_checked"], dtype=np.int8)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"roadmap: {meta_path}: missing or bad field ({exc})") from None
         motion = MotionChecker(ValidityChecker(robot, options.validity), options)
         space = EyeSpace(motion)
         data = ob.PlannerData(space.si)
         graph = directory / str(meta.get("graph", "graph.ompl"))
         if not graph.is_file():
             raise ValueError(f"roadmap: missing {graph}")
+        # A damaged file is caught here, before OMPL's deserialiser reads lengths from it.
+        if hashlib.sha256(graph.read_bytes()).hexdigest() != meta.get("graph_sha256"):
+            raise ValueError(f"roadmap: {graph} is damaged (its checksum does not match "
+                             f"{meta_path.name})")
         try:
             with quiet_ompl(ou.LOG_NONE):  # our error below says it once
                 loaded = ob.PlannerDataStorage().load(str(graph), data)
-        except (ValueError, RuntimeError) as exc:
+        except (ValueError, RuntimeError, MemoryError, OverflowError) as exc:
             raise ValueError(f"roadmap: {graph} is damaged ({exc})") from None
         if not loaded:
             raise ValueError(f"roadmap: {graph} could not be read")
         vertices, edges = _graph_of(space, data)
-        checked = np.asarray(meta.get("edge_checked", []), dtype=np.int8)
-        if len(vertices) != meta.get("nodes") or len(edges) != meta.get("edges") \
-                or len(checked) != len(edges):
+        if len(vertices) != nodes or len(edges) != edge_count or len(checked) != len(edges):
             raise ValueError(f"roadmap: {graph} does not match {meta_path}")
+        if not motion.checker.valid_eye(vertices).all():
+            raise ValueError(f"roadmap: {graph} holds milestones that are not valid")
         state = np.where(checked == 1, _VALID, _UNKNOWN).astype(np.int8)
-        return cls(motion, meta["planner"], vertices, edges, state, lazy=bool(meta["lazy"]),
-                   seed=int(meta["seed"]))
+        return cls(motion, meta["planner"], vertices, edges, state, lazy=lazy, seed=seed)
 
 
 class _Collector(ob.MotionValidator):
