@@ -5,10 +5,16 @@
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/vector.h>
 
+#include <cmath>
+#include <cstdint>
+#include <optional>
 #include <stdexcept>
+#include <string>
 
+#include "sheris/ik.hpp"
 #include "sheris/kinematics.hpp"
 
 namespace nb = nanobind;
@@ -24,9 +30,9 @@ using BatchIn = nb::ndarray<const double, nb::numpy, nb::shape<-1, Cols>, nb::c_
 Matrix4dRow to_matrix(const Eigen::Isometry3d& T) { return T.matrix(); }
 
 template <class T>
-nb::ndarray<nb::numpy, double> owned_array(T* data, std::initializer_list<size_t> shape) {
+nb::ndarray<nb::numpy, T> owned_array(T* data, std::initializer_list<size_t> shape) {
   nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<T*>(p); });
-  return nb::ndarray<nb::numpy, double>(data, shape, owner);
+  return nb::ndarray<nb::numpy, T>(data, shape, owner);
 }
 
 void bind_model(nb::module_& m) {
@@ -196,10 +202,200 @@ void bind_kinematics(nb::module_& m) {
         "model"_a, "q"_a, "(RCM error vector (3,) in m, its Jacobian (3x7)).");
 }
 
+// ---- inverse kinematics ------------------------------------------------------------------------
+// The Python layer validates; these re-check the targets cheaply (finite, non-zero direction)
+// and raise ValueError naming the field, so the fast path needs no numpy checks.
+
+IKOptions ik_options(double tol_position, double tol_direction, int max_iterations, int restarts,
+                     double length_scale) {
+  if (!(tol_position > 0) || !(tol_direction > 0) || !(length_scale > 0) || max_iterations < 1 ||
+      restarts < 0 || !std::isfinite(tol_position) || !std::isfinite(tol_direction) ||
+      !std::isfinite(length_scale))
+    throw std::invalid_argument("options");
+  IKOptions o;
+  o.tol_position = tol_position;
+  o.tol_direction = tol_direction;
+  o.max_iterations = max_iterations;
+  o.restarts = restarts;
+  o.length_scale = length_scale;
+  return o;
+}
+
+bool finite(const double* v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (!std::isfinite(v[i])) return false;
+  return true;
+}
+
+// A finite position and a finite, non-zero direction; "" when fine, else the bad field.
+const char* bad_target(const double* position, const double* direction) {
+  if (!finite(position, 3)) return "position";
+  if (direction) {
+    if (!finite(direction, 3)) return "direction";
+    const double n2 = direction[0] * direction[0] + direction[1] * direction[1] + direction[2] * direction[2];
+    if (!(n2 > 1e-24) || !std::isfinite(n2)) return "direction";
+  }
+  return "";
+}
+
+nb::tuple result_tuple(const IKResult& r) {
+  return nb::make_tuple(r.q, r.q_eye, static_cast<int>(r.status), r.iterations, r.position_error,
+                        r.direction_error);
+}
+
+PositionObjective objective_of(const Vector5d& weights, const Vector5d& reference,
+                               const Eigen::Vector3d& preferred_direction, double direction_weight) {
+  PositionObjective obj;
+  if (!finite(weights.data(), 5) || (weights.array() < 0).any()) throw std::invalid_argument("weights");
+  if (!finite(reference.data(), 5)) throw std::invalid_argument("reference");
+  if (!(direction_weight >= 0) || !std::isfinite(direction_weight))
+    throw std::invalid_argument("direction_weight");
+  const double n = preferred_direction.norm();
+  if (!(n > 1e-12) || !std::isfinite(n)) throw std::invalid_argument("preferred_direction");
+  obj.weights = weights;
+  obj.reference = reference;
+  obj.preferred_direction = preferred_direction / n;
+  obj.direction_weight = direction_weight;
+  return obj;
+}
+
+struct BatchOut {
+  size_t n;
+  double *q, *q_eye, *position_error, *direction_error;
+  int32_t *status, *iterations;
+  explicit BatchOut(size_t n_)
+      : n(n_), q(new double[n_ * 7]), q_eye(new double[n_ * 5]), position_error(new double[n_]),
+        direction_error(new double[n_]), status(new int32_t[n_]), iterations(new int32_t[n_]) {}
+  void store(size_t k, const IKResult& r) {
+    Eigen::Map<Vector7d>(q + 7 * k) = r.q;
+    Eigen::Map<Vector5d>(q_eye + 5 * k) = r.q_eye;
+    position_error[k] = r.position_error;
+    direction_error[k] = r.direction_error;
+    status[k] = static_cast<int32_t>(r.status);
+    iterations[k] = r.iterations;
+  }
+  nb::tuple release() {
+    return nb::make_tuple(owned_array(q, {n, 7}), owned_array(q_eye, {n, 5}),
+                          owned_array(status, {n}), owned_array(iterations, {n}),
+                          owned_array(position_error, {n}), owned_array(direction_error, {n}));
+  }
+};
+
+void check_batch(size_t n, const std::optional<BatchIn<7>>& seeds) {
+  if (seeds && seeds->shape(0) != n) throw std::invalid_argument("seeds");
+}
+
+void bind_ik(nb::module_& m) {
+  m.def("solve_ik",
+        [](const Model& model, const Eigen::Vector3d& position, const Eigen::Vector3d& direction,
+           std::optional<Vector7d> seed, double tol_position, double tol_direction,
+           int max_iterations, int restarts, double length_scale) {
+          const char* bad = bad_target(position.data(), direction.data());
+          if (*bad) throw std::invalid_argument(bad);
+          if (seed && !finite(seed->data(), 7)) throw std::invalid_argument("seed");
+          const IKOptions o = ik_options(tol_position, tol_direction, max_iterations, restarts, length_scale);
+          return result_tuple(solve_ik(model, position, direction, seed ? &*seed : nullptr, o));
+        },
+        "model"_a, "position"_a, "direction"_a, "seed"_a.none(), "tol_position"_a,
+        "tol_direction"_a, "max_iterations"_a, "restarts"_a, "length_scale"_a,
+        "5-DoF IK, target in the eye frame: (q, q_eye, status, iterations, position_error, "
+        "direction_error).");
+
+  m.def("solve_ik_position",
+        [](const Model& model, const Eigen::Vector3d& position, std::optional<Vector7d> seed,
+           const Vector5d& weights, const Vector5d& reference, const Eigen::Vector3d& preferred_direction,
+           double direction_weight, double tol_position, int max_iterations, int restarts,
+           double length_scale) {
+          if (*bad_target(position.data(), nullptr)) throw std::invalid_argument("position");
+          if (seed && !finite(seed->data(), 7)) throw std::invalid_argument("seed");
+          const PositionObjective obj = objective_of(weights, reference, preferred_direction, direction_weight);
+          const IKOptions o = ik_options(tol_position, 1.0, max_iterations, restarts, length_scale);
+          return result_tuple(solve_ik_position(model, position, seed ? &*seed : nullptr, obj, o));
+        },
+        "model"_a, "position"_a, "seed"_a.none(), "weights"_a, "reference"_a,
+        "preferred_direction"_a, "direction_weight"_a, "tol_position"_a, "max_iterations"_a,
+        "restarts"_a, "length_scale"_a, "Position-only IK with a secondary objective.");
+
+  m.def("solve_ik_batch",
+        [](const Model& model, BatchIn<3> positions, BatchIn<3> directions,
+           std::optional<BatchIn<7>> seeds, double tol_position, double tol_direction,
+           int max_iterations, int restarts, double length_scale) {
+          const size_t n = positions.shape(0);
+          if (directions.shape(0) != n) throw std::invalid_argument("directions");
+          check_batch(n, seeds);
+          const IKOptions o = ik_options(tol_position, tol_direction, max_iterations, restarts, length_scale);
+          for (size_t k = 0; k < n; ++k) {
+            const char* bad = bad_target(positions.data() + 3 * k, directions.data() + 3 * k);
+            if (*bad) throw std::invalid_argument(std::string(bad) + "s[" + std::to_string(k) + "]");
+          }
+          BatchOut out(n);
+          {
+            nb::gil_scoped_release release;
+            for (size_t k = 0; k < n; ++k) {
+              Vector7d seed;
+              if (seeds) seed = Eigen::Map<const Vector7d>(seeds->data() + 7 * k);
+              out.store(k, solve_ik(model, Eigen::Map<const Eigen::Vector3d>(positions.data() + 3 * k),
+                                    Eigen::Map<const Eigen::Vector3d>(directions.data() + 3 * k),
+                                    seeds ? &seed : nullptr, o));
+            }
+          }
+          return out.release();
+        },
+        "model"_a, "positions"_a, "directions"_a, "seeds"_a.none(), "tol_position"_a,
+        "tol_direction"_a, "max_iterations"_a, "restarts"_a, "length_scale"_a,
+        "5-DoF IK for N targets: (q (N,7), q_eye (N,5), status (N,), iterations (N,), "
+        "position_error (N,), direction_error (N,)).");
+
+  m.def("solve_ik_position_batch",
+        [](const Model& model, BatchIn<3> positions, std::optional<BatchIn<7>> seeds,
+           const Vector5d& weights, const Vector5d& reference, const Eigen::Vector3d& preferred_direction,
+           double direction_weight, double tol_position, int max_iterations, int restarts,
+           double length_scale) {
+          const size_t n = positions.shape(0);
+          check_batch(n, seeds);
+          const PositionObjective obj = objective_of(weights, reference, preferred_direction, direction_weight);
+          const IKOptions o = ik_options(tol_position, 1.0, max_iterations, restarts, length_scale);
+          for (size_t k = 0; k < n; ++k)
+            if (*bad_target(positions.data() + 3 * k, nullptr))
+              throw std::invalid_argument("positions[" + std::to_string(k) + "]");
+          BatchOut out(n);
+          {
+            nb::gil_scoped_release release;
+            for (size_t k = 0; k < n; ++k) {
+              Vector7d seed;
+              if (seeds) seed = Eigen::Map<const Vector7d>(seeds->data() + 7 * k);
+              out.store(k, solve_ik_position(model, Eigen::Map<const Eigen::Vector3d>(positions.data() + 3 * k),
+                                             seeds ? &seed : nullptr, obj, o));
+            }
+          }
+          return out.release();
+        },
+        "model"_a, "positions"_a, "seeds"_a.none(), "weights"_a, "reference"_a,
+        "preferred_direction"_a, "direction_weight"_a, "tol_position"_a, "max_iterations"_a,
+        "restarts"_a, "length_scale"_a, "Position-only IK for N targets (same tuple as solve_ik_batch).");
+
+  m.def("ik_initial_guess",
+        [](const Model& model, const Eigen::Vector3d& position, const Eigen::Vector3d& direction) {
+          const char* bad = bad_target(position.data(), direction.data());
+          if (*bad) throw std::invalid_argument(bad);
+          return ik_initial_guess(model, position, direction);
+        },
+        "model"_a, "position"_a, "direction"_a, "Analytic initial guess (eye coordinates, 5).");
+
+  m.def("dist_interval",
+        [](const Model& model, double roll, double tilt) {
+          double lo = 0, hi = 0;
+          const bool ok = dist_interval(model, roll, tilt, &lo, &hi);
+          return nb::make_tuple(ok, lo, hi);
+        },
+        "model"_a, "roll"_a, "tilt"_a, "(feasible, lo, hi): the feasible dist interval (m).");
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
   m.doc() = "sheris C++ core: kinematics of SHER + I²RIS in the eye.";
   bind_model(m);
   bind_kinematics(m);
+  bind_ik(m);
 }

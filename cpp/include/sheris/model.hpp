@@ -47,6 +47,9 @@ struct Model {
   // stages come first), and its inverse for the closed-form eye -> joint map.
   Eigen::Matrix3d stage_axes = Eigen::Matrix3d::Identity();
   Eigen::Matrix3d stage_axes_inv = Eigen::Matrix3d::Identity();
+  // The roll joint's frame before its rotation with the stages at zero (the constant start of
+  // the chain for the eye-coordinate maps).
+  Eigen::Isometry3d roll_base = Eigen::Isometry3d::Identity();
 
   int virtual_joints() const { return 2 * snake_joints; }
   // Angle of each virtual joint per unit of its snake DoF: q/(n/2) per rolling joint, halved.

@@ -19,6 +19,8 @@ from ..model import params as _params
 from ..model.eye import EyeGeometry
 from ..model.params import RobotParams
 from . import checks
+from . import ik as _ik
+from .ik import IKBatchResult, IKResult, PositionObjective
 
 #: Names of the eye coordinates, in the seed's order.
 EYE_COORDINATES = ("dist", "roll_rod", "pitch_rod", "pitch_snake", "yaw_snake")
@@ -165,6 +167,70 @@ class Robot:
         """``(e, J_e)``: e (3,) the vector from the trocar to the nearest point of the shaft
         line, base frame (m); J_e (3x7) its Jacobian ``d e / d q``."""
         return _core.rcm_error_vector(self.model, checks.vector("q", q, 7))
+
+    # ---- inverse kinematics (solvers in C++; see sheris.kinematics.ik) ----------------------
+    def solve_ik(self, position, direction, seed=None, *, tol_position: float = 1e-7,
+                 tol_direction: float = 1e-6, max_iterations: int = _ik.MAX_ITERATIONS,
+                 restarts: int = _ik.RESTARTS, length_scale: float = _ik.LENGTH_SCALE) -> IKResult:
+        """Joints that put the tip at ``position`` (m), pointing along ``direction``, both in
+        the eye frame E (5-DoF target; the roll about the tip axis is free).
+
+        Converged means: position error <= tol_position (m), direction error <= tol_direction
+        (rad), the shaft through the trocar and all 7 joints within limits. ``seed`` (robot
+        joints, 7) warm-starts the solver; by default it starts from the analytic guess
+        (:meth:`ik_initial_guess`), then up to ``restarts`` deterministic alternatives, each
+        with ``max_iterations`` model evaluations. ``length_scale`` (m) weighs position
+        against direction errors (|dp| / length_scale vs rad) in the steps and in "nearest".
+
+        Never raises for an unreachable target: the result holds the nearest reachable
+        configuration (within limits, finite) with ``converged=False`` and a status saying why.
+        Raises ValueError (naming ``position``, ``direction``, ``seed`` or the option) for a
+        wrong shape, a non-finite value or a zero direction."""
+        return _ik.solve(self.model, position, direction, seed, tol_position=tol_position,
+                         tol_direction=tol_direction, max_iterations=max_iterations,
+                         restarts=restarts, length_scale=length_scale)
+
+    def solve_ik_batch(self, positions, directions, seeds=None, *, tol_position: float = 1e-7,
+                       tol_direction: float = 1e-6, max_iterations: int = _ik.MAX_ITERATIONS,
+                       restarts: int = _ik.RESTARTS, length_scale: float = _ik.LENGTH_SCALE
+                       ) -> IKBatchResult:
+        """:meth:`solve_ik` for N targets: positions, directions (N, 3) in E, seeds (N, 7) or
+        None. Releases the GIL. A bad row raises ValueError naming its index."""
+        return _ik.solve_batch(self.model, positions, directions, seeds,
+                               tol_position=tol_position, tol_direction=tol_direction,
+                               max_iterations=max_iterations, restarts=restarts,
+                               length_scale=length_scale)
+
+    def solve_ik_position(self, position, seed=None, *, objective: PositionObjective | None = None,
+                          tol_position: float = 1e-7,
+                          max_iterations: int = _ik.MAX_ITERATIONS_POSITION,
+                          restarts: int = _ik.RESTARTS, length_scale: float = _ik.LENGTH_SCALE
+                          ) -> IKResult:
+        """Joints that put the tip at ``position`` (m, eye frame) and, with the 2 DoF left,
+        minimise ``objective`` (:class:`PositionObjective`; default: the smallest snake bend,
+        1/2 (pitch_snake² + yaw_snake²)).
+
+        Converged means: position error <= tol_position, joints within limits, shaft through
+        the trocar, and a KKT point of the objective on that set (reduced gradient ~0).
+        ``direction_error`` is 0. Errors and statuses as :meth:`solve_ik`."""
+        return _ik.solve_position(self.model, position, seed, objective=objective,
+                                  tol_position=tol_position, max_iterations=max_iterations,
+                                  restarts=restarts, length_scale=length_scale)
+
+    def solve_ik_position_batch(self, positions, seeds=None, *,
+                                objective: PositionObjective | None = None,
+                                tol_position: float = 1e-7,
+                                max_iterations: int = _ik.MAX_ITERATIONS_POSITION,
+                                restarts: int = _ik.RESTARTS,
+                                length_scale: float = _ik.LENGTH_SCALE) -> IKBatchResult:
+        """:meth:`solve_ik_position` for N targets (N, 3). Releases the GIL."""
+        return _ik.solve_position_batch(self.model, positions, seeds, objective=objective,
+                                        tol_position=tol_position, max_iterations=max_iterations,
+                                        restarts=restarts, length_scale=length_scale)
+
+    def ik_initial_guess(self, position, direction) -> np.ndarray:
+        """The 5-DoF solver's analytic starting point (eye coordinates, 5) for a target in E."""
+        return _ik.initial_guess(self.model, position, direction)
 
     def __repr__(self) -> str:
         return f"Robot({self.params.name!r}, source={self.params.source!r})"
