@@ -138,9 +138,11 @@ class MotionChecker:
             reasons=[] if bad is None else report.reasons(bad),
             max_step=float(bound.max()), status=status)
 
-    def check_edges(self, a, b, *, ends: bool = True) -> np.ndarray:
+    def check_edges(self, a, b, *, ends: bool = True, coarse_first: bool = False) -> np.ndarray:
         """(E,) bool: whether each line a[i] -> b[i] (E, 5) is valid at every node, all edges
-        in one batch; ``ends=False`` leaves out the end points (already known valid)."""
+        in one batch; ``ends=False`` leaves out the end points (already known valid).
+        ``coarse_first`` checks every 8th node of all edges first and the other nodes only of
+        the edges that passed: cheaper when many edges are blocked, the same verdicts."""
         a = np.asarray(a, dtype=float)
         b = np.asarray(b, dtype=float)
         if len(a) == 0:
@@ -150,13 +152,21 @@ class MotionChecker:
         count = n + 1 - 2 * first  # nodes checked per edge
         edge = np.repeat(np.arange(len(n)), count)
         start = np.concatenate(([0], np.cumsum(count)[:-1]))
-        s = (np.arange(int(count.sum())) - np.repeat(start, count) + first) / np.repeat(n, count)
-        ok = self.checker.valid_eye(a[edge] + s[:, None] * (b[edge] - a[edge]))
+        k = np.arange(int(count.sum())) - np.repeat(start, count)
+        s = (k + first) / np.repeat(n, count)
+        nodes = a[edge] + s[:, None] * (b[edge] - a[edge])
+        ok = np.ones(len(nodes), dtype=bool)
+        todo = np.ones(len(nodes), dtype=bool)
+        if coarse_first:
+            coarse = (k % 8) == 0
+            ok[coarse] = self.checker.valid_eye(nodes[coarse])
+            blocked = np.zeros(len(n), dtype=bool)
+            np.logical_or.at(blocked, edge[coarse], ~ok[coarse])
+            todo = ~coarse & ~blocked[edge]
+        ok[todo] = self.checker.valid_eye(nodes[todo])
         verdict = np.ones(len(n), dtype=bool)
-        has = count > 0
-        verdict[has] = np.logical_and.reduceat(ok, start[has]) if len(ok) else True
+        np.logical_and.at(verdict, edge, ok)
         return verdict
-
 
     def check_motion(self, a, b) -> bool:
         """Whether the line a -> b (5,) is valid at every node, end points included; a coarse

@@ -180,7 +180,7 @@ class Roadmap:
         near = [self._nearest(x, k) for x in (start, goal)]
         a = np.vstack([start[None]] + [np.repeat(start[None], k, axis=0), self.vertices[near[1][0]]])
         b = np.vstack([goal[None]] + [self.vertices[near[0][0]], np.repeat(goal[None], k, axis=0)])
-        ok = self.motion.check_edges(a, b, ends=False)
+        ok = self.motion.check_edges(a, b, ends=False, coarse_first=True)
         if ok[0]:
             return self._done([start, goal], (), t0, 1, simplify=False)
         links = []
