@@ -180,6 +180,18 @@ def test_joint_limits_and_rcm(robot, checker):
     assert any(line.startswith("rcm:") for line in rep.reasons(0))
 
 
+def test_insertion_keeps_the_trocar_on_the_rigid_shaft(robot, checker):
+    shallow = LENS_FRONT.copy()
+    shallow[0] = -3e-4  # the snake would bend inside the trocar
+    rep = checker.check_eye(np.vstack((LENS_FRONT, shallow)))
+    assert rep.checks["insertion"].margin == pytest.approx([LENS_FRONT[0], -3e-4])
+    assert list(rep.valid) == [True, False] and rep.failed(1) == ("insertion",)
+    assert not checker.valid_eye(shallow[None])[0]
+    deep = LENS_BEHIND.copy()
+    deep[0] = robot.params.tool.shaft_length + 1e-3
+    assert checker.check_eye(deep[None]).checks["insertion"].margin[0] == pytest.approx(-1e-3)
+
+
 def test_reasons_say_which_check_and_how_much(robot, checker):
     inside_lens = 0.5 * (LENS_FRONT + LENS_BEHIND) + np.array([0, 0, 0.05, 0, 0])
     rep = checker.check_eye(np.vstack((LENS_FRONT, inside_lens)))

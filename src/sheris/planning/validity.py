@@ -4,6 +4,8 @@ A configuration is valid when every check passes:
 
 ``joint_limits``  each joint within its limits (margin per joint, m or rad);
 ``rcm``           the shaft line passes within ``rcm_tolerance`` of the instrument trocar (m);
+``insertion``     the trocar lies on the rigid shaft, ``0 <= dist <= tool.shaft_length`` (m): the
+                  snake cannot bend inside the trocar, nor the tool mount enter the eye;
 ``retina``        the tip lies ``retina_margin`` inside the eye sphere (m);
 ``lens``          shaft and snake capsules clear the lens ellipsoid by ``lens_margin`` (m);
 ``light_pipe``    shaft and snake capsules clear the light pipe's capsule by ``light_pipe_margin``;
@@ -30,7 +32,7 @@ from ..kinematics import checks as _checks
 from . import geometry as _g
 from .options import ValidityOptions
 
-CHECKS = ("joint_limits", "rcm", "retina", "lens", "light_pipe", "line_of_sight")
+CHECKS = ("joint_limits", "rcm", "insertion", "retina", "lens", "light_pipe", "line_of_sight")
 
 _SNAKE_FIRST = 6  # index of "snake_base" in Robot.frame_names; the tip is the last frame
 _CHUNK = 2048     # configurations per pass: keeps the frame arrays in cache
@@ -160,6 +162,7 @@ class ValidityChecker:
         self.pipe_a = eye.light_pipe_trocar_in_base
         self.pipe_b = eye.light_pipe_tip_in_base
         self.pipe_radius = eye.light_pipe_radius
+        self.shaft_length = p.tool.shaft_length
         self.lower = robot.lower - options.joint_tolerance
         self.upper = robot.upper + options.joint_tolerance
         self._joint_units = tuple("m" if j.type == "prismatic" else "rad" for j in p.joints) \
@@ -197,10 +200,11 @@ class ValidityChecker:
     def valid_eye(self, q_eye) -> np.ndarray:
         """(N,) bool, the verdict of :meth:`check_eye` alone, faster: the RCM is taken to hold
         (it does by construction), and the geometric checks run only on configurations within
-        the joint limits."""
+        the joint limits and the insertion range."""
         q_eye = _checks.batch("q_eye", q_eye, 5)
         q = self._from_eye(q_eye)
-        ok = np.all(q >= self.lower, axis=1) & np.all(q <= self.upper, axis=1)
+        ok = np.all(q >= self.lower, axis=1) & np.all(q <= self.upper, axis=1) \
+            & (q_eye[:, 0] >= 0.0) & (q_eye[:, 0] <= self.shaft_length)
         idx = np.flatnonzero(ok)
         for lo in range(0, len(idx), _CHUNK):
             part = idx[lo:lo + _CHUNK]
@@ -222,6 +226,7 @@ class ValidityChecker:
         o = self.options
         joint_margin = np.minimum(q - self.lower, self.upper - q)
         span = self.upper - self.lower
+        insertion = np.minimum(q_eye[:, 0], self.shaft_length - q_eye[:, 0])
         geo = np.empty((4, n))
         worst = np.zeros((4, n), dtype=np.int64)
         for lo in range(0, n, _CHUNK):
@@ -238,6 +243,8 @@ class ValidityChecker:
                                         self.robot.joint_names, self._joint_units),
             "rcm": CheckResult("rcm", rcm <= o.rcm_tolerance, o.rcm_tolerance - rcm, zeros,
                                ("shaft line",), ("m",)),
+            "insertion": CheckResult("insertion", insertion >= 0.0, insertion, zeros,
+                                     ("shaft",), ("m",)),
             "retina": CheckResult("retina", geo[0] >= 0.0, geo[0], zeros, ("tip",), ("m",)),
         }
         for k, name in enumerate(("lens", "light_pipe", "line_of_sight"), start=1):
