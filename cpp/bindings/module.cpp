@@ -73,6 +73,8 @@ void bind_model(nb::module_& m) {
            "rolling_radius"_a, "link_length"_a, "tip_length"_a, "lower"_a, "upper"_a,
            "velocity"_a, "trocar"_a, "eye_centre"_a, "eye_radius"_a)
       .def_prop_ro("frame_count", &Model::frame_count)
+      .def_prop_ro("nbytes", [](const Model&) { return sizeof(Model); },
+                   "Memory of the model (bytes): a fixed-size struct, no tables, no heap.")
       .def_prop_ro("virtual_joints", &Model::virtual_joints)
       .def_prop_ro("trocar", [](const Model& m) { return m.trocar; })
       .def_prop_ro("eye_centre", [](const Model& m) { return m.eye_centre; })
@@ -238,10 +240,21 @@ const char* bad_target(const double* position, const double* direction) {
   return "";
 }
 
+// Read-only arrays q (7) and q_eye (5) sharing one allocation: the cheapest numpy output.
 nb::tuple result_tuple(const IKResult& r) {
-  return nb::make_tuple(r.q, r.q_eye, static_cast<int>(r.status), r.iterations, r.position_error,
+  double* data = new double[12];
+  Eigen::Map<Vector7d>{data} = r.q;
+  Eigen::Map<Vector5d>{data + 7} = r.q_eye;
+  nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  using Out = nb::ndarray<nb::numpy, const double, nb::ndim<1>>;
+  return nb::make_tuple(Out(data, {7}, owner), Out(data + 7, {5}, owner),
+                        static_cast<int>(r.status), r.iterations, r.position_error,
                         r.direction_error);
 }
+
+// Small fixed-size inputs as ndarrays: much cheaper to accept than Eigen's type caster.
+template <int N>
+using VecIn = nb::ndarray<const double, nb::numpy, nb::shape<N>, nb::c_contig, nb::device::cpu>;
 
 PositionObjective objective_of(const Vector5d& weights, const Vector5d& reference,
                                const Eigen::Vector3d& preferred_direction, double direction_weight) {
@@ -287,14 +300,18 @@ void check_batch(size_t n, const std::optional<BatchIn<7>>& seeds) {
 
 void bind_ik(nb::module_& m) {
   m.def("solve_ik",
-        [](const Model& model, const Eigen::Vector3d& position, const Eigen::Vector3d& direction,
-           std::optional<Vector7d> seed, double tol_position, double tol_direction,
-           int max_iterations, int restarts, double length_scale) {
+        [](const Model& model, VecIn<3> position, VecIn<3> direction, std::optional<VecIn<7>> seed,
+           double tol_position, double tol_direction, int max_iterations, int restarts,
+           double length_scale) {
           const char* bad = bad_target(position.data(), direction.data());
           if (*bad) throw std::invalid_argument(bad);
           if (seed && !finite(seed->data(), 7)) throw std::invalid_argument("seed");
           const IKOptions o = ik_options(tol_position, tol_direction, max_iterations, restarts, length_scale);
-          return result_tuple(solve_ik(model, position, direction, seed ? &*seed : nullptr, o));
+          Vector7d q0;
+          if (seed) q0 = Eigen::Map<const Vector7d>(seed->data());
+          return result_tuple(solve_ik(model, Eigen::Map<const Eigen::Vector3d>(position.data()),
+                                       Eigen::Map<const Eigen::Vector3d>(direction.data()),
+                                       seed ? &q0 : nullptr, o));
         },
         "model"_a, "position"_a, "direction"_a, "seed"_a.none(), "tol_position"_a,
         "tol_direction"_a, "max_iterations"_a, "restarts"_a, "length_scale"_a,
@@ -302,7 +319,7 @@ void bind_ik(nb::module_& m) {
         "direction_error).");
 
   m.def("solve_ik_position",
-        [](const Model& model, const Eigen::Vector3d& position, std::optional<Vector7d> seed,
+        [](const Model& model, VecIn<3> position, std::optional<VecIn<7>> seed,
            const Vector5d& weights, const Vector5d& reference, const Eigen::Vector3d& preferred_direction,
            double direction_weight, double tol_position, int max_iterations, int restarts,
            double length_scale) {
@@ -310,7 +327,10 @@ void bind_ik(nb::module_& m) {
           if (seed && !finite(seed->data(), 7)) throw std::invalid_argument("seed");
           const PositionObjective obj = objective_of(weights, reference, preferred_direction, direction_weight);
           const IKOptions o = ik_options(tol_position, 1.0, max_iterations, restarts, length_scale);
-          return result_tuple(solve_ik_position(model, position, seed ? &*seed : nullptr, obj, o));
+          Vector7d q0;
+          if (seed) q0 = Eigen::Map<const Vector7d>(seed->data());
+          return result_tuple(solve_ik_position(model, Eigen::Map<const Eigen::Vector3d>(position.data()),
+                                                seed ? &q0 : nullptr, obj, o));
         },
         "model"_a, "position"_a, "seed"_a.none(), "weights"_a, "reference"_a,
         "preferred_direction"_a, "direction_weight"_a, "tol_position"_a, "max_iterations"_a,

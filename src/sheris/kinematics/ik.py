@@ -215,9 +215,7 @@ def _batch_inputs(positions, directions, seeds, options):
 # ---- results ----------------------------------------------------------------------------
 
 def _result(raw) -> IKResult:
-    q, q_eye, code, iterations, position_error, direction_error = raw
-    q.flags.writeable = False
-    q_eye.flags.writeable = False
+    q, q_eye, code, iterations, position_error, direction_error = raw  # arrays are read-only
     return IKResult(q, q_eye, code == 0, iterations, position_error, direction_error,
                     STATUS_NAMES[code])
 

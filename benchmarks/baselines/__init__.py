@@ -1,0 +1,1 @@
+"""Baselines the kinematics benchmark runs side by side with sheris' C++ IK."""
