@@ -139,8 +139,11 @@ def test_oracle_on_a_robot_with_offsets(offset_robot):
                 assert value - 2e-5 <= got <= value + 3e-6, (i, name, got, value)
 
 
-def test_probe_covers_passing_and_failing_cases(probe):
-    x, exact, _ = probe
+def test_probe_covers_passing_and_failing_cases(checker, probe):
+    x, exact, fast = probe
+    # near the obstacles, the verdict-only path (grown-ellipsoid shortcut, snake ball) agrees
+    assert np.array_equal(checker.valid_eye(x), exact.valid)
+    assert np.array_equal(fast.valid, exact.valid)
     for name in ("lens", "light_pipe", "line_of_sight"):
         ok = exact.checks[name].ok
         assert ok.any() and (~ok).any(), name
@@ -213,9 +216,15 @@ def test_retina_margin_tracks_the_tip(robot, checker):
     assert (~rep.checks["retina"].ok).any()  # pushed far enough, the tip meets the retina
 
 
-def test_options_change_the_verdict(robot):
+def test_options_change_the_verdict(robot, checker, probe):
     strict = ValidityChecker(robot, ValidityOptions(lens_margin=5e-3))
     assert not strict.check_eye(LENS_FRONT[None]).checks["lens"].ok[0]
+    # no refine band: the same verdicts, every margin a lower bound of the exact one
+    x, exact, _ = probe
+    loose = ValidityChecker(robot, ValidityOptions(refine_band=0.0)).check_eye(x)
+    assert np.array_equal(loose.valid, exact.valid)
+    for name in ("lens", "light_pipe", "line_of_sight"):
+        assert np.all(loose.checks[name].margin <= exact.checks[name].margin + 1e-12)
 
 
 def test_empty_batches_and_bad_input(checker):

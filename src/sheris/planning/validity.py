@@ -175,11 +175,15 @@ class ValidityChecker:
         self._pipe_d = _g.column(self.pipe_b - self.pipe_a)
         self._pipe_e = float(np.dot(self.pipe_b - self.pipe_a, self.pipe_b - self.pipe_a))
         self._pipe_tip = _g.column(self.pipe_b)
-        # Semi-axes b_i^2 = a_i^2 + 2 R a_max + R^2 of an ellipsoid holding the lens grown by the
-        # clearance R of each capsule (its support function bounds sqrt(sum a_i^2 u_i^2) + R).
+        # An ellipsoid holding the lens grown by the clearance R of each capsule: semi-axes
+        # b_i^2 = a_i^2 + 2 R l_i + R^2 give support h_E'(u)^2 = h_E(u)^2 + 2 R sum l_i u_i^2
+        # + R^2 >= (h_E(u) + R)^2 when sum l_i u_i^2 >= h_E(u) = sqrt(sum a_i^2 u_i^2): true for
+        # l_i = (a_max^2 + a_i^2) / (2 a_max), the tangent of that concave function at the
+        # largest axis (docs/planning.md).
         need = self.radii + options.lens_margin
         a = self.lens_axes[:, None]
-        self._lens_grown = np.sqrt(a * a + 2.0 * need * a.max() + need * need)  # (3, parts-1)
+        lever = (a.max() ** 2 + a * a) / (2.0 * a.max())
+        self._lens_grown = np.sqrt(a * a + 2.0 * need * lever + need * need)  # (3, parts-1)
 
     # ---- public API ----------------------------------------------------------------------
     def check_q(self, q, *, exact: bool = False) -> ValidityReport:
@@ -208,7 +212,7 @@ class ValidityChecker:
         idx = np.flatnonzero(ok)
         for lo in range(0, len(idx), _CHUNK):
             part = idx[lo:lo + _CHUNK]
-            m, _ = self._geometry(q[part], q_eye[part, 0], 0.0)  # verdict only: no margins
+            m, _ = self._geometry(q[part], q_eye[part, 0], 0.0, verdict=True)
             ok[part] = np.all(m >= 0.0, axis=0)
         return ok
 
@@ -254,9 +258,10 @@ class ValidityChecker:
             valid &= c.ok
         return ValidityReport(q, q_eye, MappingProxyType(results), valid)
 
-    def _geometry(self, q, dist, band: float):
+    def _geometry(self, q, dist, band: float, verdict: bool = False):
         """Margins (4, n) of retina, lens, light pipe, line of sight, and the worst parts;
-        lens and light-pipe margins below ``band`` are exact, larger ones lower bounds."""
+        lens and light-pipe margins below ``band`` are exact, larger ones lower bounds.
+        ``verdict``: only the signs matter (band 0, no worst parts)."""
         o = self.options
         n = len(q)
         frames = self.robot.link_frames_batch(q)
@@ -285,7 +290,7 @@ class ValidityChecker:
             lens[close, 1:ball] = _g.ellipsoid_clearance_cheap(
                 pts[:, close, :-1], pts[:, close, 1:], lc, la) - need[1:]
         rows, cols = np.nonzero(lens[:, :ball] < band)
-        if band <= 0.0 and len(rows):
+        if verdict and len(rows):
             # Verdict only: an ellipsoid holding the lens grown by the clearance, tight across
             # the lens' equator, clears most of what the cheap bound cannot.
             grown = self._lens_grown[:, cols]
@@ -324,8 +329,12 @@ class ValidityChecker:
             - (self.radii + o.sight_margin)
 
         margins = np.empty((4, n))
-        worst = np.zeros((4, n), dtype=np.int64)
         margins[0] = retina
+        if verdict:  # the smallest margins, not which part
+            for k, m in enumerate((lens, pipe, sight), start=1):
+                margins[k] = m.min(axis=1)
+            return margins, None
+        worst = np.zeros((4, n), dtype=np.int64)
         for k, m in enumerate((lens, pipe, sight), start=1):
             w = np.argmin(m, axis=1)
             worst[k] = w
