@@ -29,7 +29,7 @@ import time
 import numpy as np
 
 from sheris import Robot
-from sheris.planning import MotionChecker, Planner, Roadmap, ValidityChecker, time_path
+from sheris.planning import Planner, Roadmap, time_path
 from sheris.planning.ompl_space import eye_bounds
 
 

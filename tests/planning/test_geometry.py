@@ -1,7 +1,6 @@
 """Distance primitives against brute force: dense sampling of the segments and surfaces."""
 
 import numpy as np
-import pytest
 
 from sheris.planning import geometry as g
 

@@ -8,7 +8,6 @@ Exit code 0 with a plan, 1 without (the reason is printed), 2 for bad input.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
