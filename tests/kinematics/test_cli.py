@@ -155,3 +155,121 @@ def test_urdf_json_inline(capsys, robot):
 def test_urdf_unwritable(capsys, tmp_path):
     err = run_error(capsys, "urdf", "-o", str(tmp_path / "no" / "dir" / "x.urdf"))
     assert "urdf" in err and "x.urdf" in err
+
+
+# ---- ik -------------------------------------------------------------------------------------
+
+TARGET = [0.0005, -0.001, -0.011]  # m in E, near the posterior pole
+DIRECTION = [0.1, -0.05, -1.0]     # not normalised on purpose
+
+
+def test_ik_json(capsys, robot):
+    d = run_json(capsys, "ik", *map(str, TARGET + DIRECTION))
+    result = robot.solve_ik(TARGET, DIRECTION)
+    assert d["converged"] is True and result.converged
+    assert d["status"] == result.status == "converged"
+    assert d["iterations"] == result.iterations
+    np.testing.assert_array_equal(list(d["q"].values()), result.q)
+    assert list(d["q"]) == list(robot.joint_names)
+    assert d["position_error"] == result.position_error
+    assert d["direction_error"] == result.direction_error
+    unit = np.array(DIRECTION) / np.linalg.norm(DIRECTION)
+    np.testing.assert_allclose(d["target"]["direction_in_eye"], unit, rtol=0, atol=1e-16)
+    # the independent check, from q by forward kinematics
+    T = robot.forward(result.q)
+    np.testing.assert_allclose(d["tip_position_in_eye"], T[:3, 3] - robot.eye.centre_in_base,
+                               atol=1e-17)
+    assert d["check"]["position_error"] <= 1e-7
+    assert d["check"]["direction_error"] <= 1e-6
+    assert d["check"]["rcm_error"] <= 1e-12
+    assert d["check"]["within_limits"] is True
+    assert 0 < d["solve_time"] < 0.1  # seconds
+
+
+def test_ik_seed_and_position_only(capsys, robot):
+    seed = robot.solve_ik(TARGET, DIRECTION).q
+    d = run_json(capsys, "ik", *map(str, TARGET + DIRECTION), "--seed", *map(str, seed))
+    np.testing.assert_array_equal(list(d["q"].values()),
+                                  robot.solve_ik(TARGET, DIRECTION, seed=seed).q)
+    assert d["seed"] == dict(zip(robot.joint_names, seed.tolist()))
+    d = run_json(capsys, "ik", *map(str, TARGET), "--position-only")
+    result = robot.solve_ik_position(TARGET)
+    np.testing.assert_array_equal(list(d["q"].values()), result.q)
+    assert d["target"]["direction_in_eye"] is None and d["check"]["direction_error"] is None
+    assert d["converged"] is True and d["check"]["position_error"] <= 1e-7
+
+
+def test_ik_readable(capsys):
+    assert main(["ik", *map(str, TARGET + DIRECTION)]) == 0
+    out = capsys.readouterr().out
+    assert "converged after" in out and "µs" in out and "within limits: True" in out
+
+
+def test_ik_unreachable_exit_1(capsys, robot):
+    argv = ["ik", "0", "0", "0.02", "0", "0", "1"]  # outside the eye
+    assert main([*argv, "--json"]) == 1
+    d = json.loads(capsys.readouterr().out)
+    assert d["converged"] is False and d["status"] == "outside_eye"
+    q = np.array(list(d["q"].values()))
+    assert np.all(np.isfinite(q)) and robot.within_limits(q)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["ik", "0", "0", "-0.011", "0", "0"], "target: expected 6 numbers (got 5"),
+    (["ik", "0", "0", "-0.011", "0", "0", "-1", "--position-only"],
+     "target: expected 3 numbers (got 6"),
+    (["ik", "0", "0", "-0.011", "0", "0", "0"], "direction: must be a non-zero finite vector"),
+    (["ik", "0", "nan", "-0.011", "0", "0", "-1"], "position: must be finite"),
+    (["ik", "0", "0", "-0.011", "0", "0", "-1", "--seed", "0", "0", "0", "0", "0", "0", "x"],
+     "seed[6]: not a number (got 'x')"),
+    (["ik", "0", "0", "-0.011", "0", "0", "-1", "--seed", "0", "0", "0", "0", "0", "0", "nan"],
+     "seed: must be finite"),
+])
+def test_ik_bad_input(capsys, argv, message):
+    err = run_error(capsys, *argv)
+    assert err.startswith("sheris ik: error: ")
+    assert message in err
+
+
+# ---- tour -----------------------------------------------------------------------------------
+
+def test_tour_json(capsys, robot):
+    d = run_json(capsys, "tour")
+    assert d["robot"]["name"] == robot.params.name
+    assert len(d["solves"]) >= 3
+    R = robot.eye.radius
+    for s in d["solves"]:
+        p = np.array(s["position_in_eye"])
+        assert np.linalg.norm(p) == pytest.approx(R - d["depth_inside_retina"], abs=1e-15)
+        np.testing.assert_allclose(s["direction_in_eye"], p / np.linalg.norm(p), atol=1e-15)
+        assert s["converged"] is True, s
+        q = np.array(list(s["q"].values()))
+        T = robot.forward(q)
+        assert np.linalg.norm(robot.eye.to_eye(T[:3, 3]) - p) <= 1e-7
+        assert np.arccos(min(1.0, T[:3, 2] @ s["direction_in_eye"])) <= 1e-6 + 1e-8
+        assert robot.to_eye(q)[1] <= 1e-12 and robot.within_limits(q)
+        assert s["solve_time"] > 0
+    assert d["batch"]["converged"] == d["batch"]["targets"] == len(d["solves"])
+    assert d["batch"]["time_per_target"] == pytest.approx(d["batch"]["time"] / len(d["solves"]))
+
+
+def test_tour_readable(capsys):
+    assert main(["tour"]) == 0
+    out = capsys.readouterr().out
+    assert "IK: targets 1.0 mm inside the retina" in out
+    assert out.count("converged") >= 6 and "per target" in out
+
+
+def test_ik_seed_count_is_an_argparse_error(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["ik", "0", "0", "-0.011", "0", "0", "-1", "--seed", "0", "0"])
+    assert info.value.code == 2
+    assert "--seed" in capsys.readouterr().err
+
+
+def test_ik_with_another_parameter_file(capsys, offset_robot):
+    d = run_json(capsys, "--robot", offset_robot.params.source, "ik",
+                 *map(str, TARGET + DIRECTION))
+    np.testing.assert_array_equal(list(d["q"].values()),
+                                  offset_robot.solve_ik(TARGET, DIRECTION).q)
+    assert d["converged"] is True and d["check"]["position_error"] <= 1e-7

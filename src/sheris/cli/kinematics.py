@@ -205,6 +205,14 @@ def fk_data(robot, q) -> dict:
     }
 
 
+def _render_q(con: Console, q: dict, within_limits: bool) -> None:
+    items = [f"{k} {_joint_value('m' if i < 3 else 'rad', v)}" for i, (k, v) in enumerate(q.items())]
+    con.print("q: " + ", ".join(items[:3]))
+    con.print("   " + ", ".join(items[3:5]))
+    con.print("   " + ", ".join(items[5:])
+              + ("" if within_limits else "  [red](outside the limits)[/red]"))
+
+
 def _render_eye_coordinates(con: Console, d: dict) -> None:
     e = d["eye_coordinates"]
     con.print(f"Eye coordinates: dist {e['dist'] * MM:+.4f} mm, "
@@ -213,12 +221,7 @@ def _render_eye_coordinates(con: Console, d: dict) -> None:
 
 
 def _render_fk(con: Console, d: dict) -> None:
-    items = [f"{k} {_joint_value('m' if i < 3 else 'rad', v)}"
-             for i, (k, v) in enumerate(d["q"].items())]
-    con.print("q: " + ", ".join(items[:3]))
-    con.print("   " + ", ".join(items[3:5]))
-    con.print("   " + ", ".join(items[5:])
-              + ("" if d["within_limits"] else "  [red](outside the limits)[/red]"))
+    _render_q(con, d["q"], d["within_limits"])
     con.print(f"Tip in base B: {_mm(d['tip_position_in_base'])}")
     depth = d["tip_depth_inside_eye"]
     con.print(f"Tip in eye E:  {_mm(d['tip_position_in_eye'])}  ({abs(depth) * MM:.4f} mm "
@@ -250,6 +253,11 @@ def _unit(field: str, v) -> np.ndarray:
     return v / n
 
 
+def _angle(a, b) -> float:
+    """Angle between two vectors (rad), accurate near 0 (unlike arccos of the dot product)."""
+    return float(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b)))
+
+
 def _solution(robot, result, position_in_eye, direction_in_eye) -> dict:
     q = np.asarray(result.q, dtype=float)
     tip = robot.forward(q)
@@ -264,8 +272,8 @@ def _solution(robot, result, position_in_eye, direction_in_eye) -> dict:
         "check": {  # recomputed from q by forward kinematics, independent of the solver
             "position_error": float(np.linalg.norm(robot.eye.to_eye(tip[:3, 3]) -
                                                    position_in_eye)),
-            "direction_error": (None if direction_in_eye is None else
-                                float(np.arccos(np.clip(tip[:3, 2] @ direction_in_eye, -1, 1)))),
+            "direction_error": (None if direction_in_eye is None else _angle(tip[:3, 2],
+                                                                               direction_in_eye)),
             "rcm_error": rcm_error, "within_limits": robot.within_limits(q, 1e-12)},
     }
 
@@ -291,24 +299,20 @@ def ik_data(robot, position_in_eye, direction_in_eye=None, seed=None) -> dict:
 
 def _render_ik(con: Console, d: dict) -> None:
     target = d["target"]
-    con.print(f"Target in E: {_mm(target['position_in_eye'])}"
-              + ("" if target["direction_in_eye"] is None
-                 else f", direction {_vec(target['direction_in_eye'])}"))
+    con.print(f"Target in E: {_mm(target['position_in_eye'])}")
+    if target["direction_in_eye"] is not None:
+        con.print(f"  direction {_vec(target['direction_in_eye'])}")
     style = "green" if d["converged"] else "red"
     con.print(f"[{style}]{d['status']}[/{style}] after {d['iterations']} iterations, "
               f"{d['solve_time'] * 1e6:.1f} µs ({d['solve_time_note']})")
-    t = Table(title_justify="left")
-    t.add_column("joint")
-    t.add_column("value", justify="right")
-    for i, (name, v) in enumerate(d["q"].items()):
-        t.add_row(name, _joint_value("m" if i < 3 else "rad", v))
-    con.print(t)
     c = d["check"]
-    con.print(f"Residuals: position {d['position_error']:.3e} m, direction "
-              f"{d['direction_error']:.3e} rad; by forward kinematics: position "
-              f"{c['position_error']:.3e} m"
-              + ("" if c["direction_error"] is None else f", direction {c['direction_error']:.3e} rad")
-              + f", RCM {c['rcm_error']:.3e} m, within limits: {c['within_limits']}")
+    _render_q(con, d["q"], c["within_limits"])
+    con.print(f"Solver residuals: position {d['position_error']:.3e} m, direction "
+              f"{d['direction_error']:.3e} rad")
+    con.print(f"From q by forward kinematics: position {c['position_error']:.3e} m"
+              + ("" if c["direction_error"] is None
+                 else f", direction {c['direction_error']:.3e} rad"))
+    con.print(f"  RCM error {c['rcm_error']:.3e} m, within limits: {c['within_limits']}")
 
 
 def cmd_ik(args) -> int:
@@ -322,7 +326,9 @@ def cmd_ik(args) -> int:
         target = _numbers("target", args.target, (6,))
         position, direction = target[:3], target[3:]
     seed = None if args.seed is None else _numbers("seed", args.seed, (7,))
-    return _emit(args, ik_data(robot, position, direction, seed), _render_ik)
+    data = ik_data(robot, position, direction, seed)
+    _emit(args, data, _render_ik)
+    return 0 if data["converged"] else 1
 
 
 # ---- urdf -----------------------------------------------------------------------------------
@@ -386,18 +392,20 @@ def _render_tour(con: Console, d: dict) -> None:
     _render_info(con, d["robot"])
     con.rule(f"[bold]IK: targets {d['depth_inside_retina'] * MM:.1f} mm inside the retina, "
              "tip pointing at it[/bold]")
-    t = Table(caption=f"position target in E; times: {d['timing_note']} (single Python call)")
-    for col in ("polar", "azimuth", "target (mm)", "status", "iter.", "pos. err (m)",
-                "dir. err (rad)", "RCM (m)", "snake yaw, pitch", "time"):
-        t.add_column(col, justify="left" if col in ("status", "target (mm)") else "right")
+    t = Table(box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True, show_edge=False,
+              caption=f"Target at (polar, azimuth) in E. Errors recomputed from q by forward "
+                      f"kinematics. Times: {d['timing_note']}, one Python call each.")
+    for col in ("polar", "azim.", "status", "iter.", "|Δp| m", "∠ rad", "RCM m",
+                "yaw", "pitch", "time µs"):
+        t.add_column(col, justify="left" if col == "status" else "right")
     for s in d["solves"]:
         style = "green" if s["converged"] else "red"
-        q = list(s["q"].values())
+        q, c = list(s["q"].values()), s["check"]
         t.add_row(f"{s['polar'] * DEG:.0f}°", f"{s['azimuth'] * DEG:.0f}°",
-                  _mm(s["position_in_eye"])[1:-4], f"[{style}]{s['status']}[/{style}]",
-                  str(s["iterations"]), f"{s['check']['position_error']:.1e}",
-                  f"{s['check']['direction_error']:.1e}", f"{s['check']['rcm_error']:.1e}",
-                  f"{q[5] * DEG:+.1f}°, {q[6] * DEG:+.1f}°", f"{s['solve_time'] * 1e6:.1f} µs")
+                  f"[{style}]{s['status']}[/{style}]", str(s["iterations"]),
+                  f"{c['position_error']:.0e}", f"{c['direction_error']:.0e}",
+                  f"{c['rcm_error']:.0e}", f"{q[5] * DEG:+.1f}°", f"{q[6] * DEG:+.1f}°",
+                  f"{s['solve_time'] * 1e6:.1f}")
     con.print(t)
     b = d["batch"]
     con.print(f"Batch: {b['targets']} targets in one call, {b['time'] * 1e6:.1f} µs "
@@ -407,7 +415,9 @@ def _render_tour(con: Console, d: dict) -> None:
 def cmd_tour(args) -> int:
     from .main import load_robot
 
-    return _emit(args, tour_data(load_robot(args)), _render_tour)
+    data = tour_data(load_robot(args))
+    _emit(args, data, _render_tour)
+    return 0 if all(s["converged"] for s in data["solves"]) else 1
 
 
 # ---- registration ---------------------------------------------------------------------------
@@ -426,7 +436,8 @@ def register(subparsers) -> None:
     p.add_argument("q", nargs="*", metavar="Q",
                    help="the 7 joints: sher_x sher_y sher_z (m), sher_roll sher_tilt snake_yaw "
                         "snake_pitch (rad); put -- first if a value starts with -")
-    p = add("ik", cmd_ik, "inverse kinematics of a tip target in the eye frame E")
+    p = add("ik", cmd_ik, "inverse kinematics of a tip target in the eye frame E (exit code 1 "
+                          "when it does not converge)")
     p.add_argument("target", nargs="*", metavar="X",
                    help="X Y Z DX DY DZ: tip position in E (m) and pointing direction; "
                         "X Y Z only with --position-only")
@@ -435,4 +446,5 @@ def register(subparsers) -> None:
                    help="position target; the 2 free DoF keep the snake bend small")
     p = add("urdf", cmd_urdf, "the URDF generated from the parameter file")
     p.add_argument("-o", "--output", metavar="FILE", help="write to FILE instead of stdout")
-    add("tour", cmd_tour, "a short tour: the reference robot and eye, IK of retina targets")
+    add("tour", cmd_tour, "a short tour: the reference robot and eye, IK of retina targets "
+                          "(exit code 1 if one does not converge)")
