@@ -7,9 +7,12 @@ STAMP := $(VENV)/.sheris-installed
 BUILD_DEPS := scikit-build-core>=0.10 nanobind>=2.4 cmeel-eigen>=3.4
 SOURCES := pyproject.toml CMakeLists.txt $(shell find cpp -name '*.cpp' -o -name '*.hpp')
 
-.PHONY: demo test install bench clean
+.PHONY: demo tour test install bench clean
 
 demo: $(STAMP)
+	mkdir -p out && $(VENV)/bin/sheris evaluate -o out/evaluation.html
+
+tour: $(STAMP)
 	$(VENV)/bin/sheris tour
 
 test: $(STAMP)
