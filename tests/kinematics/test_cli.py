@@ -273,3 +273,12 @@ def test_ik_with_another_parameter_file(capsys, offset_robot):
     np.testing.assert_array_equal(list(d["q"].values()),
                                   offset_robot.solve_ik(TARGET, DIRECTION).q)
     assert d["converged"] is True and d["check"]["position_error"] <= 1e-7
+
+
+def test_negative_numbers_in_exponent_notation(capsys, robot):
+    q = [1e-3, -2e-3, -1.5E-2, -0.1, 0.2, -3e-1, 0.0]
+    d = run_json(capsys, "fk", *(format(v, "e") for v in q))
+    assert list(d["q"].values()) == q
+    d = run_json(capsys, "ik", "-5e-4", "1e-3", "-1.1e-2", "0", "0", "-1", "--seed",
+                 *(format(v, "e") for v in q))
+    assert list(d["seed"].values()) == q

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from pathlib import Path
 
@@ -25,6 +26,8 @@ TOUR_TARGETS_DEG = ((180.0, 0.0), (160.0, 210.0), (150.0, 180.0), (150.0, 270.0)
                     (165.0, 100.0), (140.0, 240.0))
 #: Tour targets lie this far inside the retina (m), the tip pointing outward at it.
 TOUR_DEPTH = 0.001
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$")
+
 #: Timings are the median of this many identical calls.
 TIMING_REPEATS = 21
 
@@ -426,6 +429,8 @@ def register(subparsers) -> None:
     """Add ``info``, ``fk``, ``ik``, ``urdf`` and ``tour`` to the ``sheris`` command line."""
     def add(name, func, help_text):
         p = subparsers.add_parser(name, help=help_text, description=help_text)
+        # Read "-1e-3" as a number, not an option (argparse < 3.13 knows only "-1" and "-.5").
+        p._negative_number_matcher = _NEGATIVE_NUMBER
         p.add_argument("--json", action="store_true", help="machine-readable JSON, SI units")
         p.set_defaults(func=func)
         return p
@@ -435,7 +440,7 @@ def register(subparsers) -> None:
                           "coordinates, RCM error")
     p.add_argument("q", nargs="*", metavar="Q",
                    help="the 7 joints: sher_x sher_y sher_z (m), sher_roll sher_tilt snake_yaw "
-                        "snake_pitch (rad); put -- first if a value starts with -")
+                        "snake_pitch (rad)")
     p = add("ik", cmd_ik, "inverse kinematics of a tip target in the eye frame E (exit code 1 "
                           "when it does not converge)")
     p.add_argument("target", nargs="*", metavar="X",
