@@ -3,6 +3,9 @@ coupling matrix; variants of the snake checked against Pinocchio."""
 
 from __future__ import annotations
 
+import re
+import shutil
+import subprocess
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -137,6 +140,23 @@ def test_pinocchio_reads_inertias(robot):
             assert mass == 0.0
         else:
             assert mass > 0.0, name
+
+
+def test_check_urdf_accepts_it(any_robot, tmp_path):
+    """urdfdom's check_urdf (Debian liburdfdom-tools; .ci/run installs it) parses the file, the
+    loader ROS tools use, and sees the tree of the convention."""
+    binary = shutil.which("check_urdf")
+    if binary is None:
+        pytest.skip("check_urdf not installed (Debian package liburdfdom-tools)")
+    path = write_urdf(any_robot.params, tmp_path / "robot.urdf")
+    run = subprocess.run([binary, str(path)], capture_output=True, text=True, timeout=30)
+    assert run.returncode == 0, run.stderr
+    assert "Successfully Parsed XML" in run.stdout
+    assert "root Link: base has 1 child(ren)" in run.stdout
+    links = re.findall(r"child\(\d+\):\s+(\S+)", run.stdout)
+    n = any_robot.params.snake.joint_count
+    assert len(links) == 5 + 2 + 2 + 2 * n + 1  # SHER, tool + snake base, dummies, snake, tip
+    assert links[-1] == "tip"
 
 
 def test_write_urdf(robot, tmp_path):
