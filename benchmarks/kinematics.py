@@ -198,7 +198,7 @@ def report(out: dict) -> None:
     t.add_row("IK position-only success rate", f"{out['ik_position_success']:.4%}", "", "", "")
     t.add_row("model memory (bytes)", f"{out['model_bytes']}", "", "",
               f"< 1 MB {ok('model_bytes')}")
-    Console().print(t)
+    Console(width=120).print(t)
 
 
 def main(argv=None) -> int:

@@ -1,5 +1,6 @@
 // Shared pieces of the IK solvers: the shaft and snake in eye coordinates, the feasible set,
 // its projection, the active sets, and the initial guess.
+#include <Eigen/SVD>
 #include <cmath>
 
 #include "chain.hpp"
@@ -240,22 +241,45 @@ DistLimits dist_limits(const Model& m, const Eval& ev) {
   return lim;
 }
 
+ActiveRows active_rows(const Eval& ev, const DistLimits& lim, const ActiveSet& act, double L) {
+  ActiveRows rows;
+  rows.C.setZero(8, 5);
+  rows.rhs.setZero(8);
+  for (int j = 1; j < 5; ++j) {
+    if (!act.fixed[j]) continue;
+    rows.C(rows.m, j) = 1.0;
+    rows.rhs[rows.m++] = act.target[j] - ev.x[j];
+  }
+  for (int c = 0; c < 4; ++c) {
+    if (!act.held[c]) continue;
+    rows.C.row(rows.m) = lim.row.row(c);
+    rows.C(rows.m, 0) *= L;
+    rows.rhs[rows.m++] = act.change[c];
+  }
+  rows.C.conservativeResize(rows.m, 5);
+  rows.rhs.conservativeResize(rows.m);
+  return rows;
+}
+
 Reduction reduce(const Eval& ev, const DistLimits& lim, const ActiveSet& act, double L) {
   Reduction red;
-  red.T.setZero(5, 5);
-  for (int j = 1; j < 5; ++j)
-    if (act.fixed[j]) red.offset[j] = act.target[j] - ev.x[j];
-  const Row5d row = act.tie >= 0 ? Row5d(lim.row.row(act.tie)) : Row5d::Zero();
-  if (act.tie < 0) red.T(0, red.n++) = 1.0;
-  for (int j = 1; j < 5; ++j) {
-    if (act.fixed[j]) continue;
-    red.T(j, red.n) = 1.0;
-    if (act.tie >= 0) red.T(0, red.n) = -row[j] / (row[0] * L);  // the limit's value stays put
-    ++red.n;
+  const ActiveRows rows = active_rows(ev, lim, act, L);
+  if (rows.m == 0) {
+    red.n = 5;
+    red.T = Matrix5d::Identity();
+    return red;
   }
-  if (act.tie >= 0)  // and changes by tie_change, the fixed angles' offsets folded in
-    red.offset[0] = (act.tie_change - row.tail<4>().dot(red.offset.tail<4>())) / (row[0] * L);
-  red.T.conservativeResize(5, red.n);
+  Eigen::JacobiSVD<Eigen::Matrix<double, Eigen::Dynamic, 5, 0, 8, 5>> svd(
+      rows.C, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const auto& sig = svd.singularValues();
+  int rank = 0;
+  for (int i = 0; i < sig.size(); ++i)
+    if (sig[i] > 1e-9 * sig[0]) ++rank;
+  const Matrix5d V = svd.matrixV();
+  for (int i = 0; i < rank; ++i)
+    red.offset += V.col(i) * (svd.matrixU().col(i).dot(rows.rhs) / sig[i]);
+  red.n = 5 - rank;
+  red.T = V.rightCols(red.n);
   return red;
 }
 
@@ -278,17 +302,13 @@ ActiveSet descent_active_set(const Model& m, const Box& box, const Eval& ev, con
   const double tol = kBoundTol * L;
   if (x[0] > db.lo + tol && x[0] < db.hi - tol) return act;  // dist inside: the fast path
   const DistLimits lim = dist_limits(m, ev);
-  double push_best = 0;
   for (int c = 0; c < 4; ++c) {
     const double change = lim.row.row(c) * move;
-    if (!(std::abs(lim.row(c, 0)) > 1e-9)) continue;  // dist cannot hold this limit
     const bool at_lo = lim.value[c] <= lim.lo[c] + tol && change < 0;
     const bool at_hi = lim.value[c] >= lim.hi[c] - tol && change > 0;
-    const double push = std::abs(change) / lim.row.row(c).norm();
-    if ((at_lo || at_hi) && push > push_best) {
-      push_best = push;
-      act.tie = c;
-      act.tie_change = (at_lo ? lim.lo[c] : lim.hi[c]) - lim.value[c];
+    if (at_lo || at_hi) {
+      act.held[c] = true;
+      act.change[c] = (at_lo ? lim.lo[c] : lim.hi[c]) - lim.value[c];
     }
   }
   return act;

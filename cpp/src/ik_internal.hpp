@@ -97,17 +97,30 @@ struct DistLimits {
 };
 DistLimits dist_limits(const Model& m, const Eval& ev);
 
-// Constraints held during a step: angles j fixed on target[j]; dist following limit `tie`
-// (-1: none) so that its value changes by tie_change (landing on the limit).
+// Constraints held during a step: angles j fixed on target[j]; dist limits c held, their value
+// changing by change[c] over the step (to land on the limit).
 struct ActiveSet {
   bool fixed[5] = {false, false, false, false, false};
   Vector5d target = Vector5d::Zero();
-  int tie = -1;
-  double tie_change = 0;
-  bool any() const { return tie >= 0 || fixed[1] || fixed[2] || fixed[3] || fixed[4]; }
+  bool held[4] = {false, false, false, false};
+  Eigen::Vector4d change = Eigen::Vector4d::Zero();
+  bool any() const {
+    for (int j = 1; j < 5; ++j)
+      if (fixed[j]) return true;
+    return held[0] || held[1] || held[2] || held[3];
+  }
 };
 
-// The step's parametrisation dx = T d + offset (scaled) for an active set.
+// The held constraints as rows C dx = rhs (dx scaled), from the limits linearised at ev.
+struct ActiveRows {
+  int m = 0;
+  Eigen::Matrix<double, Eigen::Dynamic, 5, 0, 8, 5> C;
+  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 8, 1> rhs;
+};
+ActiveRows active_rows(const Eval& ev, const DistLimits& lim, const ActiveSet& act, double L);
+
+// The step's parametrisation dx = T d + offset (scaled) that keeps the active set: T an
+// orthonormal basis of the null space of the rows, offset their minimum-norm solution.
 struct Reduction {
   int n = 0;
   MatrixRxN<5> T;

@@ -152,23 +152,18 @@ Reduction position_reduction(const Model& m, const Box& box, const Eval& ev, con
         changed = true;
       }
     }
-    if (act.tie < 0) {
-      const Vector5d move = unscaled(dx, L);
-      double worst = 0;
-      for (int c = 0; c < 4; ++c) {
-        if (!(std::abs(lim.row(c, 0)) > 1e-9)) continue;  // dist cannot hold this limit
-        const double change = lim.row.row(c) * move, next = lim.value[c] + change;
-        const double slack_lo = lim.value[c] - lim.lo[c], slack_hi = lim.hi[c] - lim.value[c];
-        const bool low = next < lim.lo[c] && slack_lo <= L * near(change / L);
-        const bool high = next > lim.hi[c] && slack_hi <= L * near(change / L);
-        const double over = low ? lim.lo[c] - next : high ? next - lim.hi[c] : 0.0;
-        if (over > worst) {
-          worst = over;
-          act.tie = c;
-          act.tie_change = low ? -slack_lo : slack_hi;
-        }
+    const Vector5d move = unscaled(dx, L);
+    for (int c = 0; c < 4; ++c) {
+      if (act.held[c]) continue;
+      const double change = lim.row.row(c) * move, next = lim.value[c] + change;
+      const double slack_lo = lim.value[c] - lim.lo[c], slack_hi = lim.hi[c] - lim.value[c];
+      const bool low = next < lim.lo[c] && slack_lo <= L * near(change / L);
+      const bool high = next > lim.hi[c] && slack_hi <= L * near(change / L);
+      if (low || high) {
+        act.held[c] = true;
+        act.change[c] = low ? -slack_lo : slack_hi;
+        changed = true;
       }
-      changed |= act.tie >= 0;
     }
     if (!changed) break;
   }
@@ -210,13 +205,9 @@ bool restore(const Model& m, const Box& box, const ActiveSet& step_set, const Ve
       }
     }
     const DistLimits lim = dist_limits(m, ev);
-    act.tie_change = 0;
-    if (act.tie < 0) {
-      for (int c = 0; c < 4 && act.tie < 0; ++c) {
-        if (!(std::abs(lim.row(c, 0)) > 1e-9)) continue;
-        if (lim.value[c] <= lim.lo[c] + kActiveTol * L || lim.value[c] >= lim.hi[c] - kActiveTol * L)
-          act.tie = c;
-      }
+    for (int c = 0; c < 4; ++c) {
+      act.change[c] = 0;
+      act.held[c] |= lim.value[c] <= lim.lo[c] + kActiveTol * L || lim.value[c] >= lim.hi[c] - kActiveTol * L;
     }
     const Reduction red = reduce(ev, lim, act, L);
     if (red.n < 3) return false;
@@ -245,11 +236,11 @@ bool restore(const Model& m, const Box& box, const ActiveSet& step_set, const Ve
   return s.theta * L <= zone;
 }
 
-// Newton step of the objective along the null space. Z^T W Z comes from forward differences
-// of the reduced gradient of the Lagrangian, T^T (grad f + A^T lambda), between points on the
-// manifold of the active set (dist put back on its tied limit at each point), so that the
-// curvature of the position constraint and of a tied stage limit both count (k extra
-// evaluations).
+// Newton step of the objective along the null space, with the reduced Hessian of the
+// Lagrangian Z^T W Z from forward differences of grad f + A^T lambda + C^T mu along Z (k extra
+// evaluations): lambda and mu the least-squares multipliers of the position and of the held
+// constraints C, so that the curvature of both counts (a held stage limit is curved in the
+// shaft angles).
 Vector5d newton_step(const Model& m, const Eval& ev, const PositionState& s, const Reduction& red,
                      const NullSpace& ns, const ActiveSet& act, const Vector3d& p_target,
                      const PositionObjective& obj, double L, int& evals) {
@@ -257,29 +248,28 @@ Vector5d newton_step(const Model& m, const Eval& ev, const PositionState& s, con
   if (k == 0) return red.T * ns.dY + red.offset;
   constexpr double h = 1e-6;  // scaled units
   const MatrixN Z = ns.V.rightCols(k);
-  double tie_value = 0;
-  if (act.tie >= 0) tie_value = dist_limits(m, ev).value[act.tie] + act.tie_change;
-  // The reduced Lagrangian gradient at x (with dist on the tied limit), in the free variables.
+  const ActiveRows rows = active_rows(ev, dist_limits(m, ev), act, L);
+  Eigen::Matrix<double, 5, Eigen::Dynamic, 0, 5, 11> Kt(5, 3 + rows.m);
+  Kt << s.A.transpose(), rows.C.transpose();
+  Eigen::JacobiSVD<decltype(Kt)> svd(Kt, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  svd.setThreshold(1e-9);
+  const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 11, 1> nu = svd.solve(Vector5d(-s.g));
+  const Vector3d lambda = nu.head<3>();
+  auto gradient = [&](const Eval& e, const PositionState& st) {
+    Vector5d G = st.g + st.A.transpose() * lambda;
+    if (rows.m) G += active_rows(e, dist_limits(m, e), act, L).C.transpose() * nu.tail(rows.m);
+    return G;
+  };
+  const Vector5d G0 = gradient(ev, s);
+  MatrixN WZ(red.n, k);
   Eval ev_h;
   PositionState s_h;
-  auto reduced_gradient = [&](Vector5d x) {
-    Shaft sh = shaft_at(m, x[1], x[2]);
-    if (act.tie == 0) x[0] = tie_value;
-    else if (act.tie > 0) x[0] = (tie_value - sh.stage_a[act.tie - 1]) / sh.stage_b[act.tie - 1];
-    evaluate(m, x, sh, ev_h);
+  for (int j = 0; j < k; ++j) {
+    evaluate(m, ev.x + unscaled(h * (red.T * Z.col(j)), L), ev_h);
     position_state(ev_h, p_target, obj, L, s_h);
     ++evals;
-    ActiveSet here = act;
-    here.tie_change = 0;
-    for (int j = 1; j < 5; ++j) here.target[j] = x[j];
-    const Reduction r = reduce(ev_h, dist_limits(m, ev_h), here, L);
-    return VectorN(r.T.transpose() * (s_h.g + s_h.A.transpose() * ns.lambda));
-  };
-  const VectorN G0 = act.tie >= 0 ? reduced_gradient(ev.x)
-                                  : VectorN(red.T.transpose() * (s.g + s.A.transpose() * ns.lambda));
-  MatrixN WZ(red.n, k);
-  for (int j = 0; j < k; ++j)
-    WZ.col(j) = (reduced_gradient(ev.x + unscaled(h * (red.T * Z.col(j)), L)) - G0) / h;
+    WZ.col(j) = red.T.transpose() * ((gradient(ev_h, s_h) - G0) / h);
+  }
   MatrixN ZWZ = Z.transpose() * WZ;
   ZWZ = 0.5 * (ZWZ + ZWZ.transpose()).eval();
   Eigen::SelfAdjointEigenSolver<MatrixN> eig(ZWZ);
@@ -371,18 +361,24 @@ IKResult solve_ik_position(const Model& m, const Vector3d& position_in_eye, cons
   const Box box = box_of(m);
   const Vector3d p = position_in_eye + m.eye_centre;
   // Starts: the seed, the straight tool toward the target (the default objective's optimum
-  // whenever a straight tool reaches it), then bent alternatives.
+  // whenever a straight tool reaches it), then the snake bent about 40 degrees four ways
+  // around that line (targets a straight tool cannot reach), then bent toward the eye centre.
   const Vector3d inward = (m.eye_centre - m.trocar).normalized();
   const Vector3d toward = (p - m.trocar).norm() > 1e-9 ? Vector3d((p - m.trocar).normalized()) : inward;
-  const int n = std::min((seed ? 1 : 0) + 3, 1 + std::max(o.restarts, 0));
+  Vector3d side = toward.cross(Vector3d::UnitZ());
+  if (side.norm() < 1e-6) side = toward.cross(Vector3d::UnitX());
+  side.normalize();
+  const Vector3d side2 = toward.cross(side);
+  const Vector3d bends[5] = {toward + 0.8 * side, toward - 0.8 * side, toward + 0.8 * side2,
+                             toward - 0.8 * side2, inward};
+  const int n = std::min((seed ? 1 : 0) + 6, 1 + std::max(o.restarts, 0));
   auto start = [&](int k, Vector5d& x, Shaft& sh) {
     if (seed && k == 0) {
       x = eye_of_seed(m, *seed);
       return false;
     }
     if (seed) --k;
-    x = k == 0 ? guess(m, box, p, toward, 0.0, sh)
-               : k == 1 ? guess(m, box, p, inward, 1.0, sh) : guess(m, box, p, -toward, 0.5, sh);
+    x = k == 0 ? guess(m, box, p, toward, 0.0, sh) : guess(m, box, p, bends[k - 1].normalized(), 1.0, sh);
     return true;
   };
   auto run = [&](const Vector5d& x, const Shaft& sh, RunOutcome& out) {
