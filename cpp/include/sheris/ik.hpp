@@ -1,8 +1,8 @@
 // Inverse kinematics of SHER + I²RIS for tip targets inside the eye (docs/kinematics.md, "IK").
 //
-// Both solvers work in eye coordinates x = q_eye = (dist, roll_rod, pitch_rod, pitch_snake,
-// yaw_snake), where the shaft passes through the trocar by construction, so the RCM needs no
-// task of its own. The feasible set is the joint box of roll, tilt and the snake, plus an
+// Both solvers (ik.cpp, ik_position.cpp; shared parts in ik_core.cpp) work in eye coordinates
+// x = q_eye = (dist, roll_rod, pitch_rod, pitch_snake, yaw_snake), where the shaft passes through
+// the trocar by construction, so the RCM needs no task of its own. The feasible set is the joint box of roll, tilt and the snake, plus an
 // interval of dist for the given shaft angles: the trocar lies on the rigid shaft
 // (0 <= dist <= shaft_length) and the stages, which are affine in dist, stay within their
 // limits. Every iterate stays in this set, so the returned q is always within limits.
@@ -58,8 +58,9 @@ struct PositionObjective {
 };
 
 // Position-only target (m, in E): minimises the objective over the configurations that put the
-// tip there, within limits. tol_direction is unused; options.tol_optimality-like stationarity
-// is judged on the reduced gradient (see ik.cpp).
+// tip there, within limits (a KKT point: the objective's gradient along the motions that keep
+// the tip in place below 1e-10, see ik_position.cpp). tol_direction is unused; the Python API
+// gives it a larger budget (200 evaluations per start) than the 5-DoF solver.
 IKResult solve_ik_position(const Model& model, const Eigen::Vector3d& position_in_eye,
                            const Vector7d* seed, const PositionObjective& objective,
                            const IKOptions& options);
