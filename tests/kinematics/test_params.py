@@ -90,9 +90,9 @@ def test_coplanar_stage_axes(reference_text, write_params):
     path = write_params(text)
     with pytest.raises(ParameterError) as info:
         Robot.from_file(path)
-    assert info.value.field == "joints"
+    assert info.value.field == "joints[0:3].axis"
     assert "coplanar" in str(info.value)
-    assert str(path) in str(info.value)
+    assert info.value.value == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]
 
 
 def test_invalid_toml(reference_text, write_params):

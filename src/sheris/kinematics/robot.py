@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
-from ..geometry import origin_matrix
+from ..geometry import origin_matrix, rotation_rpy
 from ..model import params as _params
 from ..model.eye import EyeGeometry
 from ..model.params import RobotParams
@@ -47,16 +47,27 @@ def _core_model(p: RobotParams, eye: EyeGeometry) -> _core.Model:
     )
 
 
+def _check_stage_axes(p: RobotParams) -> None:
+    # The closed-form eye -> joint map inverts the stages' axes (in B): they must span 3-D.
+    R = np.eye(3)
+    axes = []
+    for joint in p.joints[:3]:
+        R = R @ rotation_rpy(joint.origin.rpy)
+        axes.append(R @ np.array(joint.axis))
+    if abs(np.linalg.det(np.array(axes))) < 1e-9:
+        raise _params.ParameterError(
+            "joints[0:3].axis", "the three stage axes (in the base frame) must not be coplanar",
+            [np.round(a, 12).tolist() for a in axes])
+
+
 class Robot:
     """SHER + I²RIS in the eye. Build with :meth:`reference` or :meth:`from_file`."""
 
     def __init__(self, params: RobotParams):
         self.params = params
         self.eye = EyeGeometry.from_params(params.eye)
-        try:
-            self.model = _core_model(params, self.eye)
-        except ValueError as exc:  # an inconsistent chain (for instance coplanar stage axes)
-            raise _params.ParameterError("joints", str(exc), params.source) from None
+        _check_stage_axes(params)
+        self.model = _core_model(params, self.eye)
         limits = params.limits
         self.lower = np.array([lim.lower for lim in limits])
         self.upper = np.array([lim.upper for lim in limits])
