@@ -71,3 +71,21 @@ def test_limit_arrays_read_only(robot):
     for a in (robot.lower, robot.upper, robot.velocity_limit, robot.acceleration_limit):
         with pytest.raises(ValueError):
             a[0] = 1.0
+
+
+def test_checks_exact_at_the_edges():
+    # The finiteness test sums the vector: a finite sum that overflows must still pass, and
+    # +inf and -inf (whose sum is NaN) or a lone NaN must still fail, single and batched.
+    from sheris.kinematics import checks
+    huge = np.array([1.7e308, 1.7e308, -1e308, 1e308, 0.0, 1e-320, -0.0])
+    np.testing.assert_array_equal(checks.vector("q", huge, 7), huge)
+    np.testing.assert_array_equal(checks.batch("q", huge[None], 7), huge[None])
+    for bad in ([np.inf, -np.inf], [np.nan, 0.0], [1.7e308, np.nan], [-np.inf, 1.0]):
+        v = np.zeros(7)
+        v[:2] = bad
+        with pytest.raises(ValueError, match=r"^q: must be finite"):
+            checks.vector("q", v, 7)
+        rows = np.zeros((3, 7))
+        rows[1] = v
+        with pytest.raises(ValueError, match=r"^q\[1\]: must be finite"):
+            checks.batch("q", rows, 7)

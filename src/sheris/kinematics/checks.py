@@ -1,6 +1,13 @@
-"""Input checks shared by the kinematics API: shapes and finiteness, with the field named."""
+"""Input checks shared by the kinematics API: shapes and finiteness, with the field named.
+
+They sit on every single call, so the finiteness test is the cheapest exact one: a sum of
+floats is finite only if every term is (inf and NaN propagate), and the rare finite input
+whose sum overflows falls through to the element-wise test.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -13,7 +20,8 @@ def vector(name: str, value, length: int) -> np.ndarray:
         raise ValueError(f"{name}: expected {length} numbers (got {value!r})") from None
     if a.shape != (length,):
         raise ValueError(f"{name}: expected shape ({length},) (got shape {a.shape}: {value!r})")
-    if not np.all(np.isfinite(a)):
+    # math.isfinite on a Python sum costs ~0.2 µs; np.all(np.isfinite(a)) ~2 µs.
+    if not math.isfinite(sum(a.tolist())) and not np.isfinite(a).all():
         raise ValueError(f"{name}: must be finite (got {a.tolist()!r})")
     return a
 
@@ -26,8 +34,7 @@ def batch(name: str, value, length: int) -> np.ndarray:
         raise ValueError(f"{name}: expected an (N, {length}) array of numbers") from None
     if a.ndim != 2 or a.shape[1] != length:
         raise ValueError(f"{name}: expected shape (N, {length}) (got shape {a.shape})")
-    bad = ~np.all(np.isfinite(a), axis=1)
-    if bad.any():
-        i = int(np.argmax(bad))
+    if not np.isfinite(a).all():  # the row-wise search only when there is a bad row to name
+        i = int(np.argmax(~np.all(np.isfinite(a), axis=1)))
         raise ValueError(f"{name}[{i}]: must be finite (got {a[i].tolist()!r})")
     return a
