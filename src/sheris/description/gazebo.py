@@ -25,6 +25,7 @@ from pathlib import Path
 from ..model.params import RobotParams
 from .coupling import virtual_joints
 from .urdf import to_urdf
+from .xmlfmt import num
 
 #: Inertial given to links that have none (kg, kg m²): negligible, but non-zero for Gazebo.
 DUMMY_MASS = 1e-6
@@ -35,11 +36,6 @@ FT_RATE = 1000.0
 #: ros2_control hardware plugin of Gazebo Sim and its Gazebo system plugin.
 HARDWARE_PLUGIN = "gz_ros2_control/GazeboSimSystem"
 GAZEBO_PLUGIN = ("gz_ros2_control-system", "gz_ros2_control::GazeboSimROS2ControlPlugin")
-
-
-def _num(x: float) -> str:
-    x = float(x)
-    return str(int(x)) if x.is_integer() and abs(x) < 1e15 else repr(x)
 
 
 def _param(parent: ET.Element, name: str, value) -> None:
@@ -62,9 +58,9 @@ def _add_missing_inertials(robot: ET.Element) -> None:
             continue
         inertial = ET.SubElement(link, "inertial")
         ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
-        ET.SubElement(inertial, "mass", value=_num(DUMMY_MASS))
-        ET.SubElement(inertial, "inertia", ixx=_num(DUMMY_INERTIA), ixy="0", ixz="0",
-                      iyy=_num(DUMMY_INERTIA), iyz="0", izz=_num(DUMMY_INERTIA))
+        ET.SubElement(inertial, "mass", value=num(DUMMY_MASS))
+        ET.SubElement(inertial, "inertia", ixx=num(DUMMY_INERTIA), ixy="0", ixz="0",
+                      iyy=num(DUMMY_INERTIA), iyz="0", izz=num(DUMMY_INERTIA))
 
 
 def _add_ros2_control(robot: ET.Element, params: RobotParams) -> None:
@@ -73,15 +69,15 @@ def _add_ros2_control(robot: ET.Element, params: RobotParams) -> None:
     for name, lim in zip(params.joint_names, params.limits):
         joint = ET.SubElement(control, "joint", name=name)
         command = ET.SubElement(joint, "command_interface", name="velocity")
-        _param(command, "min", _num(-lim.velocity))
-        _param(command, "max", _num(lim.velocity))
+        _param(command, "min", num(-lim.velocity))
+        _param(command, "max", num(lim.velocity))
         position = ET.SubElement(joint, "state_interface", name="position")
         _param(position, "initial_value", "0.0")
         ET.SubElement(joint, "state_interface", name="velocity")
     for v in virtual_joints(params):
         joint = ET.SubElement(control, "joint", name=v.name, mimic="true")
         _param(joint, "mimic", v.master)
-        _param(joint, "multiplier", _num(v.multiplier))
+        _param(joint, "multiplier", num(v.multiplier))
         ET.SubElement(joint, "state_interface", name="position")
         ET.SubElement(joint, "state_interface", name="velocity")
 
@@ -92,7 +88,7 @@ def _add_ft_sensor(robot: ET.Element) -> None:
     ET.SubElement(gazebo, "preserveFixedJoint").text = "true"
     sensor = ET.SubElement(gazebo, "sensor", name="tool_force_torque", type="force_torque")
     ET.SubElement(sensor, "always_on").text = "true"
-    ET.SubElement(sensor, "update_rate").text = _num(FT_RATE)
+    ET.SubElement(sensor, "update_rate").text = num(FT_RATE)
     ET.SubElement(sensor, "visualize").text = "false"
     ET.SubElement(sensor, "topic").text = "tool/wrench"
     ft = ET.SubElement(sensor, "force_torque")
@@ -128,7 +124,7 @@ def controllers_yaml(params: RobotParams, update_rate: float = 1000.0) -> str:
     """ros2_control controller manager configuration: a joint state broadcaster and a
     ``JointGroupVelocityController`` over the 7 joints (commands in m/s and rad/s)."""
     joints = "\n".join(f"      - {name}" for name in params.joint_names)
-    return (f"controller_manager:\n  ros__parameters:\n    update_rate: {_num(update_rate)}\n"
+    return (f"controller_manager:\n  ros__parameters:\n    update_rate: {num(update_rate)}\n"
             "    joint_state_broadcaster:\n"
             "      type: joint_state_broadcaster/JointStateBroadcaster\n"
             "    velocity_controller:\n"

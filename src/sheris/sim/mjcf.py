@@ -25,6 +25,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..description.coupling import virtual_joints
+from ..description.xmlfmt import num, vec
 from ..geometry import origin_matrix
 from ..kinematics.robot import Robot
 from .options import SimOptions
@@ -67,17 +68,6 @@ COLOURS = {
 }
 
 
-def _num(x: float) -> str:
-    x = float(x)
-    if x.is_integer() and abs(x) < 1e15:
-        return str(int(x))
-    return repr(x)
-
-
-def _vec(v) -> str:
-    return " ".join(_num(x) for x in np.asarray(v, dtype=float).ravel())
-
-
 def _quat(R) -> str:
     """MuJoCo quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
     R = np.asarray(R, dtype=float)
@@ -94,17 +84,17 @@ def _quat(R) -> str:
         q[1 + i] = 0.25 * s
         q[1 + j] = (R[j, i] + R[i, j]) / s
         q[1 + k] = (R[k, i] + R[i, k]) / s
-    return _vec(q)
+    return vec(q)
 
 
 def _inertial(body: ET.Element, mass: float, inertia: float) -> None:
-    ET.SubElement(body, "inertial", pos="0 0 0", mass=_num(mass), diaginertia=_vec([inertia] * 3))
+    ET.SubElement(body, "inertial", pos="0 0 0", mass=num(mass), diaginertia=vec([inertia] * 3))
 
 
 def _cylinder(body: ET.Element, name: str, radius: float, length: float, material: str) -> None:
     if length > 0.0:
-        ET.SubElement(body, "geom", name=name, type="cylinder", size=_num(radius),
-                      fromto=_vec([0, 0, 0, 0, 0, length]), material=material)
+        ET.SubElement(body, "geom", name=name, type="cylinder", size=num(radius),
+                      fromto=vec([0, 0, 0, 0, 0, length]), material=material)
 
 
 def _retina_mesh(asset: ET.Element, radius: float, polar_from: float) -> None:
@@ -128,40 +118,40 @@ def _retina_mesh(asset: ET.Element, radius: float, polar_from: float) -> None:
     last = 1 + (rings - 1) * sectors
     for j in range(sectors):
         faces.append((last + j, last + (j + 1) % sectors, 0))
-    ET.SubElement(asset, "mesh", name="retina", vertex=_vec(verts),
+    ET.SubElement(asset, "mesh", name="retina", vertex=vec(verts),
                   face=" ".join(f"{a} {b} {c}" for a, b, c in faces), inertia="shell")
 
 
 def _eye(world: ET.Element, asset: ET.Element, robot: Robot, options: SimOptions) -> None:
     eye = robot.eye
     centre = eye.centre_in_base
-    body = ET.SubElement(world, "body", name="eye", pos=_vec(centre))
+    body = ET.SubElement(world, "body", name="eye", pos=vec(centre))
     if options.eye_rotation:
         ET.SubElement(body, "joint", name="eye_orbit", type="ball",
-                      stiffness=_num(options.eye_stiffness), damping=_num(options.eye_damping))
+                      stiffness=num(options.eye_stiffness), damping=num(options.eye_damping))
         _inertial(body, EYE_MASS, 0.4 * EYE_MASS * eye.radius ** 2)
     ET.SubElement(body, "site", name="eye_centre", pos="0 0 0", size="0.0002")
-    ET.SubElement(body, "geom", name="sclera", type="sphere", size=_num(eye.radius),
+    ET.SubElement(body, "geom", name="sclera", type="sphere", size=num(eye.radius),
                   material="sclera", group=str(TRANSLUCENT_GROUP))
     # Retina: from just behind the trocars (the ora serrata) to the posterior pole.
     polar = math.acos(float(eye.to_eye(eye.instrument_trocar_in_base)[2]) / eye.radius)
     _retina_mesh(asset, 0.997 * eye.radius, polar + 0.15)
     ET.SubElement(body, "geom", name="retina", type="mesh", mesh="retina", material="retina")
-    ET.SubElement(body, "geom", name="lens", type="ellipsoid", size=_vec(eye.lens_semi_axes),
-                  pos=_vec(eye.lens_centre_in_base - centre), material="lens",
+    ET.SubElement(body, "geom", name="lens", type="ellipsoid", size=vec(eye.lens_semi_axes),
+                  pos=vec(eye.lens_centre_in_base - centre), material="lens",
                   group=str(TRANSLUCENT_GROUP))
     pipe_trocar = eye.light_pipe_trocar_in_base - centre
     direction = eye.light_pipe_direction
-    ET.SubElement(body, "geom", name="light_pipe", type="capsule", size=_num(eye.light_pipe_radius),
-                  fromto=_vec(np.concatenate([pipe_trocar - 0.015 * direction,
+    ET.SubElement(body, "geom", name="light_pipe", type="capsule", size=num(eye.light_pipe_radius),
+                  fromto=vec(np.concatenate([pipe_trocar - 0.015 * direction,
                                               eye.light_pipe_tip_in_base - centre])),
                   material="light_pipe")
     for name, point in (("instrument_trocar", eye.instrument_trocar_in_base - centre),
                         ("light_pipe_trocar", pipe_trocar)):
         normal = point / np.linalg.norm(point)
-        ET.SubElement(body, "site", name=name, pos=_vec(point), size="0.0002")
+        ET.SubElement(body, "site", name=name, pos=vec(point), size="0.0002")
         ET.SubElement(body, "geom", name=f"{name}_hub", type="cylinder", size="0.0011",
-                      fromto=_vec(np.concatenate([point - 0.0001 * normal,
+                      fromto=vec(np.concatenate([point - 0.0001 * normal,
                                                   point + 0.0004 * normal])),
                       material="trocar")
 
@@ -172,23 +162,23 @@ def _sher(world: ET.Element, robot: Robot, options: SimOptions) -> ET.Element:
     parent = world
     for joint in p.joints:
         T = origin_matrix(joint.origin)
-        body = ET.SubElement(parent, "body", name=f"{joint.name}_link", pos=_vec(T[:3, 3]),
+        body = ET.SubElement(parent, "body", name=f"{joint.name}_link", pos=vec(T[:3, 3]),
                              quat=_quat(T[:3, :3]))
         kv = KV_PRISMATIC if joint.type == "prismatic" else KV_REVOLUTE
         ET.SubElement(body, "joint", name=joint.name,
                       type="slide" if joint.type == "prismatic" else "hinge",
-                      axis=_vec(joint.axis), range=_vec([joint.limits.lower, joint.limits.upper]),
-                      armature=_num(kv * options.actuator_lag))
+                      axis=vec(joint.axis), range=vec([joint.limits.lower, joint.limits.upper]),
+                      armature=num(kv * options.actuator_lag))
         _inertial(body, LINK_MASS, LINK_INERTIA)
         parent = body
     T = origin_matrix(p.tool.mount)
-    tool = ET.SubElement(parent, "body", name="tool", pos=_vec(T[:3, 3]), quat=_quat(T[:3, :3]))
+    tool = ET.SubElement(parent, "body", name="tool", pos=vec(T[:3, 3]), quat=_quat(T[:3, :3]))
     _inertial(tool, LINK_MASS, LINK_INERTIA)
     # The tool holder: a short dark sleeve behind S0, so the shaft is seen to come from SHER.
     ET.SubElement(tool, "geom", name="holder", type="cylinder", size="0.003",
                   fromto="0 0 -0.012 0 0 0", material="holder")
     _cylinder(tool, "shaft", p.tool.shaft_radius, p.tool.shaft_length, "shaft")
-    ET.SubElement(tool, "site", name="snake_base", pos=_vec([0, 0, p.tool.shaft_length]),
+    ET.SubElement(tool, "site", name="snake_base", pos=vec([0, 0, p.tool.shaft_length]),
                   size="0.0002")
     return tool
 
@@ -200,9 +190,9 @@ def _snake_dofs(parent: ET.Element, robot: Robot, options: SimOptions, nested: b
     for name, axis, lim in ((snake.yaw_name, (0, 1, 0), snake.yaw),
                             (snake.pitch_name, (1, 0, 0), snake.pitch)):
         child = ET.SubElement(body if nested else parent, "body", name=f"{name}_dof")
-        ET.SubElement(child, "joint", name=name, type="hinge", axis=_vec(axis),
-                      range=_vec([lim.lower, lim.upper]),
-                      armature=_num(KV_SNAKE * options.actuator_lag))
+        ET.SubElement(child, "joint", name=name, type="hinge", axis=vec(axis),
+                      range=vec([lim.lower, lim.upper]),
+                      armature=num(KV_SNAKE * options.actuator_lag))
         _inertial(child, VIRTUAL_MASS, VIRTUAL_INERTIA)
         body = child
 
@@ -221,7 +211,7 @@ def _snake_links(robot: Robot) -> list[tuple[str, float]]:
 
 
 def _tip_geoms(body: ET.Element, robot: Robot) -> None:
-    ET.SubElement(body, "geom", name="tip", type="sphere", size=_num(robot.params.snake.radius),
+    ET.SubElement(body, "geom", name="tip", type="sphere", size=num(robot.params.snake.radius),
                   material="tip")
     ET.SubElement(body, "site", name="tip", pos="0 0 0", size="0.0002")
 
@@ -229,24 +219,24 @@ def _tip_geoms(body: ET.Element, robot: Robot) -> None:
 def _coupled_snake(tool: ET.Element, equality: ET.Element, robot: Robot) -> None:
     p = robot.params
     snake_base = ET.SubElement(tool, "body", name="snake_base",
-                               pos=_vec([0, 0, p.tool.shaft_length]))
+                               pos=vec([0, 0, p.tool.shaft_length]))
     _inertial(snake_base, VIRTUAL_MASS, VIRTUAL_INERTIA)
     parent = snake_base
     masters = {p.snake.yaw_name: p.snake.yaw, p.snake.pitch_name: p.snake.pitch}
     for v, (link, length) in zip(virtual_joints(p), _snake_links(robot)):
-        body = ET.SubElement(parent, "body", name=link, pos=_vec([0, 0, v.offset]))
+        body = ET.SubElement(parent, "body", name=link, pos=vec([0, 0, v.offset]))
         lim = masters[v.master]
-        ET.SubElement(body, "joint", name=v.name, type="hinge", axis=_vec(v.axis),
-                      range=_vec([lim.lower * v.multiplier, lim.upper * v.multiplier]),
-                      armature=_num(VIRTUAL_ARMATURE))
+        ET.SubElement(body, "joint", name=v.name, type="hinge", axis=vec(v.axis),
+                      range=vec([lim.lower * v.multiplier, lim.upper * v.multiplier]),
+                      armature=num(VIRTUAL_ARMATURE))
         _inertial(body, VIRTUAL_MASS, VIRTUAL_INERTIA)
         _cylinder(body, f"{link}_geom", p.snake.radius, length, "snake")
         ET.SubElement(equality, "joint", joint1=v.name, joint2=v.master,
-                      polycoef=_vec([0, v.multiplier, 0, 0, 0]), solref=EQUALITY_SOLREF,
+                      polycoef=vec([0, v.multiplier, 0, 0, 0]), solref=EQUALITY_SOLREF,
                       solimp=EQUALITY_SOLIMP)
         parent = body
     tip = ET.SubElement(parent, "body", name="tip",
-                        pos=_vec([0, 0, p.snake.link_length + p.snake.tip_length]))
+                        pos=vec([0, 0, p.snake.link_length + p.snake.tip_length]))
     _inertial(tip, VIRTUAL_MASS, VIRTUAL_INERTIA)
     _tip_geoms(tip, robot)
 
@@ -264,14 +254,14 @@ def _cameras(world: ET.Element, robot: Robot) -> None:
     c = robot.eye.centre_in_base
     r = robot.eye.radius
     # Microscope: straight above the eye looking down the visual axis (+z); image x = base x.
-    ET.SubElement(world, "camera", name="microscope", pos=_vec(c + [0, 0, 5.0 * r]),
+    ET.SubElement(world, "camera", name="microscope", pos=vec(c + [0, 0, 5.0 * r]),
                   xyaxes="1 0 0 0 1 0", fovy="30")
     # Side view from -y, level with the upper eye, framing the eye and the shaft above it.
-    ET.SubElement(world, "camera", name="side", pos=_vec(c + [0, -9.0 * r, 0.8 * r]),
+    ET.SubElement(world, "camera", name="side", pos=vec(c + [0, -9.0 * r, 0.8 * r]),
                   xyaxes="1 0 0 0 0 1", fovy="24")
-    ET.SubElement(world, "light", name="microscope_light", pos=_vec(c + [0, 0, 6.0 * r]),
+    ET.SubElement(world, "light", name="microscope_light", pos=vec(c + [0, 0, 6.0 * r]),
                   dir="0 0 -1", directional="false", diffuse="0.7 0.7 0.7", castshadow="false")
-    ET.SubElement(world, "light", name="side_light", pos=_vec(c + [0, -8.0 * r, 4.0 * r]),
+    ET.SubElement(world, "light", name="side_light", pos=vec(c + [0, -8.0 * r, 4.0 * r]),
                   dir="0 1 -0.4", directional="true", diffuse="0.4 0.4 0.4", castshadow="false")
 
 
@@ -283,8 +273,8 @@ def _actuators(root: ET.Element, robot: Robot) -> None:
     for name, kind, vmax in zip(robot.joint_names, kinds, robot.velocity_limit):
         kv = gains[kind]
         fmax = FORCE_MARGIN * kv * vmax
-        ET.SubElement(actuator, "velocity", name=f"{name}_velocity", joint=name, kv=_num(kv),
-                      ctrlrange=_vec([-vmax, vmax]), forcerange=_vec([-fmax, fmax]))
+        ET.SubElement(actuator, "velocity", name=f"{name}_velocity", joint=name, kv=num(kv),
+                      ctrlrange=vec([-vmax, vmax]), forcerange=vec([-fmax, fmax]))
 
 
 def to_mjcf(robot: Robot, options: SimOptions | None = None) -> str:
@@ -294,7 +284,7 @@ def to_mjcf(robot: Robot, options: SimOptions | None = None) -> str:
     root = ET.Element("mujoco", model=f"{robot.params.name}_eye")
     root.append(ET.Comment(f" generated by sheris from {robot.params.source}; do not edit "))
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    opt = ET.SubElement(root, "option", timestep=_num(options.timestep), gravity="0 0 0",
+    opt = ET.SubElement(root, "option", timestep=num(options.timestep), gravity="0 0 0",
                         integrator="implicitfast")
     if options.snake_model == "coupled":
         opt.set("tolerance", COUPLED_TOLERANCE)
@@ -304,25 +294,25 @@ def to_mjcf(robot: Robot, options: SimOptions | None = None) -> str:
     ET.SubElement(visual, "map", znear="0.002", zfar="50")
     ET.SubElement(visual, "quality", shadowsize="0")
     ET.SubElement(visual, "headlight", ambient="0.35 0.35 0.35", diffuse="0.3 0.3 0.3")
-    ET.SubElement(root, "statistic", center=_vec(robot.eye.centre_in_base), extent="0.1")
+    ET.SubElement(root, "statistic", center=vec(robot.eye.centre_in_base), extent="0.1")
     default = ET.SubElement(root, "default")
     ET.SubElement(default, "geom", contype="0", conaffinity="0")
     ET.SubElement(default, "joint", solreflimit=LIMIT_SOLREF, solimplimit=LIMIT_SOLIMP)
     asset = ET.SubElement(root, "asset")
     for name, rgba in COLOURS.items():
-        ET.SubElement(asset, "material", name=name, rgba=_vec(rgba), specular="0.3")
+        ET.SubElement(asset, "material", name=name, rgba=vec(rgba), specular="0.3")
     world = ET.SubElement(root, "worldbody")
     _cameras(world, robot)
     tool = _sher(world, robot, options)
     equality = ET.Element("equality")
     if options.snake_model == "coupled":
         _snake_dofs(ET.SubElement(tool, "body", name="snake_dofs",
-                                  pos=_vec([0, 0, robot.params.tool.shaft_length])),
+                                  pos=vec([0, 0, robot.params.tool.shaft_length])),
                     robot, options, nested=False)
         _coupled_snake(tool, equality, robot)
     else:
         _snake_dofs(ET.SubElement(tool, "body", name="snake_dofs",
-                                  pos=_vec([0, 0, robot.params.tool.shaft_length])),
+                                  pos=vec([0, 0, robot.params.tool.shaft_length])),
                     robot, options, nested=True)
         _kinematic_snake(world, robot)
     _eye(world, asset, robot, options)
