@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 
+import mujoco
 import numpy as np
 
 from ..description.coupling import virtual_joints
@@ -69,21 +70,9 @@ COLOURS = {
 
 
 def _quat(R) -> str:
-    """MuJoCo quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    R = np.asarray(R, dtype=float)
-    t = np.trace(R)
-    if t > 0.0:
-        s = 2.0 * math.sqrt(1.0 + t)
-        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
-    else:
-        i = int(np.argmax(np.diag(R)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-        q = [0.0] * 4
-        q[0] = (R[k, j] - R[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (R[j, i] + R[i, j]) / s
-        q[1 + k] = (R[k, i] + R[i, k]) / s
+    """MuJoCo quaternion (w, x, y, z) of a rotation matrix."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.asarray(R, dtype=float).ravel())
     return vec(q)
 
 
