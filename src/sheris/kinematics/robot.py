@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import _core
+from ..description.coupling import virtual_joints
 from ..geometry import origin_matrix, rotation_rpy
 from ..model import params as _params
 from ..model.eye import EyeGeometry
@@ -95,11 +96,8 @@ class Robot:
     @cached_property
     def frame_names(self) -> tuple[str, ...]:
         """Names of the frames :meth:`link_frames` returns, in order."""
-        names = [j.name for j in self.params.joints] + ["tool", "snake_base"]
-        for k in range(1, self.params.snake.joint_count + 1):
-            kind = "yaw" if k % 2 else "pitch"
-            names += [f"snake_{kind}_{k:02d}a", f"snake_{kind}_{k:02d}b"]
-        return tuple(names + ["tip"])
+        virtual = [v.name for v in virtual_joints(self.params)]  # as the URDF names them
+        return (*(j.name for j in self.params.joints), "tool", "snake_base", *virtual, "tip")
 
     # ---- joint space -------------------------------------------------------------------------
     def within_limits(self, q, tol: float = 0.0) -> bool:
