@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sheris.force import FbgSensor
-from sheris.force.geometry import ShaftKinematics
+from sheris.force.geometry import ShaftGeometry, ShaftKinematics
 from sheris.force.params import SEGMENT_GRATINGS
 
 from .conftest import PM
@@ -61,6 +61,19 @@ def test_geometry_against_link_frames_and_to_eye(any_robot, samples):
         np.testing.assert_allclose(g.R_base_snake_base[i], S[:3, :3], atol=1e-14)
         np.testing.assert_allclose(g.snake_base_in_base[i], S[:3, 3], atol=1e-15)
         assert g.dist[i] == pytest.approx(any_robot.to_eye(q[i])[0][0], abs=1e-15)
+
+
+def test_geometry_is_read_only_and_leaves_the_caller_s_arrays_alone(robot):
+    dist = np.array([0.005, 0.012])
+    g = ShaftGeometry.straight(robot.params.snake.length, dist)
+    assert dist.flags.writeable  # a rig's positions stay the caller's to change
+    dist[0] = 0.007
+    assert g.dist[0] == 0.005
+    q = np.tile(straight_q(robot), (2, 1))
+    for geometry in (g, ShaftKinematics(robot).geometry(q)):
+        for name in ("tip_in_snake_base", "R_snake_base_tip", "R_base_snake_base",
+                     "snake_base_in_base", "dist"):
+            assert not getattr(geometry, name).flags.writeable, name
 
 
 def straight_q(robot, dist=0.010):

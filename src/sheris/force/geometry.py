@@ -14,14 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import checks
+from ..model.eye import _frozen
 
 SNAKE_BASE = "snake_base"
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)

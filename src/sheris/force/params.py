@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from ..model.eye import _frozen
 from ..model.fields import ParameterError, Table, check_vector
 
 SECTION = "force_sensor"
@@ -19,12 +20,6 @@ SEGMENTS = ("I", "II", "III")
 #: Interrogator order is fibre by fibre: grating k of segment j is shift ``3 * k + j``.
 SEGMENT_GRATINGS = ((0, 3, 6), (1, 4, 7), (2, 5, 8))
 GRATINGS = 9
-
-
-def _frozen(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 def check_matrix(field: str, value: Any) -> np.ndarray:
