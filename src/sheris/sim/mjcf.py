@@ -2,14 +2,14 @@
 
 Two snake models, both with the 7 actuated joints velocity-controlled (``<velocity>`` actuators,
 ``ctrlrange`` = the speed limits, ``forcerange`` bounding the drive, joint ``range`` = the
-position limits):
+position limits) and the two snake DoF as hinges at the snake base on a side branch (as in
+the URDF), carrying their actuators and inertia:
 
-- ``"kinematic"`` (default, the lean one): the snake DoF are two hinges at the snake base that
-  carry the actuators and the inertia; the 2n virtual joints are not integrated but placed
+- ``"kinematic"`` (default, the lean one): the 2n virtual joints are not integrated but placed
   exactly from the kinematics core (``Robot.link_frames``) as mocap bodies, so every virtual
   joint equals ``q / n`` to rounding and the tip is the core's tip.
-- ``"coupled"`` (the baseline): the 2n virtual hinges are simulated, each tied to its DoF (a
-  master hinge on a side branch, as in the URDF) by a stiff joint equality constraint.
+- ``"coupled"`` (the baseline): the 2n virtual hinges are simulated, each tied to its DoF's
+  hinge by a stiff joint equality constraint.
 
 The eye is one body (fixed, or on a ball joint with a rotational spring when the eye may turn
 in its orbit): sclera, retina cap, lens, light pipe, trocars. Contact with the tissue is not
@@ -172,18 +172,18 @@ def _sher(world: ET.Element, robot: Robot, options: SimOptions) -> ET.Element:
     return tool
 
 
-def _snake_dofs(parent: ET.Element, robot: Robot, options: SimOptions, nested: bool) -> None:
-    """The two snake DoF as hinges at the snake base (``nested``: pitch after yaw)."""
+def _snake_dofs(tool: ET.Element, robot: Robot, options: SimOptions) -> None:
+    """The two snake DoF as hinges at the snake base, on a side branch (as in the URDF)."""
     snake = robot.params.snake
-    body = parent
+    branch = ET.SubElement(tool, "body", name="snake_dofs",
+                           pos=vec([0, 0, robot.params.tool.shaft_length]))
     for name, axis, lim in ((snake.yaw_name, (0, 1, 0), snake.yaw),
                             (snake.pitch_name, (1, 0, 0), snake.pitch)):
-        child = ET.SubElement(body if nested else parent, "body", name=f"{name}_dof")
-        ET.SubElement(child, "joint", name=name, type="hinge", axis=vec(axis),
+        body = ET.SubElement(branch, "body", name=f"{name}_dof")
+        ET.SubElement(body, "joint", name=name, type="hinge", axis=vec(axis),
                       range=vec([lim.lower, lim.upper]),
                       armature=num(KV_SNAKE * options.actuator_lag))
-        _inertial(child, VIRTUAL_MASS, VIRTUAL_INERTIA)
-        body = child
+        _inertial(body, VIRTUAL_MASS, VIRTUAL_INERTIA)
 
 
 def _snake_links(robot: Robot) -> list[tuple[str, float]]:
@@ -294,15 +294,10 @@ def to_mjcf(robot: Robot, options: SimOptions | None = None) -> str:
     _cameras(world, robot)
     tool = _sher(world, robot, options)
     equality = ET.Element("equality")
+    _snake_dofs(tool, robot, options)
     if options.snake_model == "coupled":
-        _snake_dofs(ET.SubElement(tool, "body", name="snake_dofs",
-                                  pos=vec([0, 0, robot.params.tool.shaft_length])),
-                    robot, options, nested=False)
         _coupled_snake(tool, equality, robot)
     else:
-        _snake_dofs(ET.SubElement(tool, "body", name="snake_dofs",
-                                  pos=vec([0, 0, robot.params.tool.shaft_length])),
-                    robot, options, nested=True)
         _kinematic_snake(world, robot)
     _eye(world, asset, robot, options)
     if len(equality):
