@@ -79,13 +79,14 @@ class SensorLog:
         R_base_tip = rows[:, _COLUMNS["tip_pose"]].reshape(-1, 4, 4)[:, :3, :3]
         tip_force_in_tip = np.einsum("nji,nj->ni", R_base_tip,
                                      rows[:, _COLUMNS["tip_force_in_base"]])
+        geometry = self._sensor.kinematics.geometry(q)
         # The sensor model puts the sclera contact on the shaft at the nominal trocar; where it
         # sees the trocar beyond the snake base (only at the very edge of the shaft, or with
         # the eye turned) the shaft carries no sclera force for it.
-        dist = self._sensor.robot.to_eye_batch(q)[0][:, 0]
-        sclera = np.where(dist[:, None] < 0.0, 0.0, rows[:, _COLUMNS["sclera_force_in_base"]])
-        rows[:, FBG] = self._sensor.wavelength_shifts_batch(
-            q, tip_force_in_tip, sclera,
+        sclera = np.where(geometry.dist[:, None] < 0.0, 0.0,
+                          rows[:, _COLUMNS["sclera_force_in_base"]])
+        rows[:, FBG] = self._sensor.shifts_from_geometry(
+            geometry, tip_force_in_tip, sclera,
             temperature_change=self._temperature, noise=self._noise, rng=self._rng)
         self._done = self._n
 
