@@ -98,6 +98,22 @@ def test_drift_beyond_the_limit_is_flagged(sensor, estimator, case):
     np.testing.assert_allclose(e.sclera_force_in_base[1], e.sclera_force_in_base[0], atol=1e-12)
 
 
+def test_a_faulty_grating_is_not_read_as_drift(robot, sensor, estimator):
+    """The common mode of a segment with a faulty grating is unknown: its two good gratings'
+    lateral signal must not raise DRIFT, while a real drift elsewhere still does."""
+    q = robot.from_eye([0.004, 0.0, 0.0, 0.0, 0.0])
+    x_s = estimator.kinematics.geometry(q).R_base_snake_base[0, :, 0]
+    big = sensor.wavelength_shifts(q, TIP, 0.15 * x_s)  # M_y: fibre 0 +1, fibres 1, 2 -1/2
+    rows = np.tile(big, (2, 1))
+    rows[:, 2] = np.nan  # segment III (gratings 2, 5, 8) loses fibre 0
+    assert abs(np.mean(np.nan_to_num(rows[0, [2, 5, 8]]))) > estimator.params.estimator.drift_limit
+    t = 1.1 * estimator.params.estimator.drift_limit / sensor.params.temperature_coefficient
+    rows[1] += sensor.wavelength_shifts(q, np.zeros(3), np.zeros(3), temperature_change=[t, 0, 0])
+    e = estimate(estimator, q, rows)
+    assert e.status[0] & Status.NONFINITE and not e.status[0] & Status.DRIFT
+    assert e.status[1] & Status.DRIFT
+
+
 def test_trocar_outside_the_segment_layout(robot, sensor, estimator):
     # barely inserted: the trocar is distal of segment I, which the sclera then loads
     shallow = robot.from_eye([0.001, 0.1, -0.2, 0.2, 0.5])

@@ -82,7 +82,9 @@ def solve(m: ReadoutModel, shifts: np.ndarray, g: ShaftGeometry, sigma: float,
     seg_bad = segment_faults(bad)
     x = np.where(bad, 0.0, shifts - m.calibration.bias)
     common = x @ m.segment_means
-    status |= np.where((np.abs(common) > s.drift_limit).any(axis=1), int(Status.DRIFT), 0)
+    # a faulty grating leaves its segment's common mode unknown, not drifting
+    drift = (np.abs(common) > s.drift_limit) & ~seg_bad
+    status |= np.where(drift.any(axis=1), int(Status.DRIFT), 0)
     y = x @ m.W  # (n, 6): y_I, y_II, y_III as (along x_S, along y_S) pairs
 
     # ---- geometry: lateral basis e (toward the tip's offset), e⊥; levers --------------------
