@@ -235,12 +235,30 @@ def test_batch_statuses(robot):
     (dict(max_iterations=2.5), "max_iterations"),
     (dict(restarts=-1), "restarts"),
     (dict(length_scale=-1.0), "length_scale"),
+    (dict(direction=None), "direction"),
+    (dict(max_iterations=True), "max_iterations"),  # bools are not counts or tolerances
+    (dict(tol_position=True), "tol_position"),
+    (dict(max_iterations=2**31), "max_iterations"),  # beyond the core's C int
+    (dict(restarts=2**40), "restarts"),
 ])
 def test_bad_input_names_the_field(robot, kwargs, field):
     args = dict(position=[0.0, 0.0, -0.005], direction=[0.0, 0.0, -1.0])
     args.update(kwargs)
     with pytest.raises(ValueError, match=f"^{field}"):
         robot.solve_ik(**args)
+
+
+def test_bad_options_of_the_other_entry_points(robot):
+    with pytest.raises(ValueError,
+                       match=r"^max_iterations: must be an integer in \[1, 2147483647\] \(got True\)"):
+        robot.solve_ik_position([0.0, 0.0, -0.005], max_iterations=True)
+    with pytest.raises(ValueError, match=r"^restarts: .* \(got 2147483648\)"):
+        robot.solve_ik_batch([[0.0, 0.0, -0.005]], [[0.0, 0.0, -1.0]], restarts=2**31)
+    with pytest.raises(ValueError,
+                       match=r"^direction: expected shape \(3,\) \(got shape \(\): None\)"):
+        robot.ik_initial_guess([0.0, 0.0, -0.005], None)
+    assert robot.solve_ik([0.0, 0.0, -0.005], [0.0, 0.0, -1.0], max_iterations=2**31 - 1,
+                          restarts=np.int64(2), tol_position=np.float32(1e-7)).converged
 
 
 def test_bad_batch_rows_name_the_index(robot):
@@ -275,6 +293,8 @@ def test_bad_objective_names_the_field():
         PositionObjective(direction_weight=1.0)
     with pytest.raises(ValueError, match="^direction_weight"):
         PositionObjective(preferred_direction=[0, 0, 1], direction_weight=-2.0)
+    with pytest.raises(ValueError, match=r"^direction_weight: .*\(got True\)"):
+        PositionObjective(preferred_direction=[0, 0, 1], direction_weight=True)
 
 
 def test_bad_objective_type(robot):

@@ -40,6 +40,8 @@ MAX_ITERATIONS_POSITION = 200
 RESTARTS = 5
 #: Position errors count as |dp| / LENGTH_SCALE against direction errors in rad (m).
 LENGTH_SCALE = 0.005
+#: The core takes the iteration counts as C ints.
+_INT_MAX = 2**31 - 1
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -138,7 +140,8 @@ class PositionObjective:
             raise ValueError(f"weights: must be >= 0 (got {weights.tolist()!r})")
         reference = checks.vector("reference", self.reference, 5)
         w = self.direction_weight
-        if not isinstance(w, (int, float, np.floating, np.integer)) or not np.isfinite(w) or w < 0:
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(w) or w < 0:
             raise ValueError(f"direction_weight: must be a finite number >= 0 (got {w!r})")
         if self.preferred_direction is None:
             if w > 0:
@@ -177,14 +180,15 @@ def _check_options(tol_position, tol_direction, max_iterations, restarts, length
                 or not np.isfinite(v) or v <= 0:
             raise ValueError(f"{name}: must be a finite number > 0 (got {v!r})")
     for name, v, least in (("max_iterations", max_iterations, 1), ("restarts", restarts, 0)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < least:
-            raise ValueError(f"{name}: must be an integer >= {least} (got {v!r})")
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) \
+                or not least <= v <= _INT_MAX:
+            raise ValueError(f"{name}: must be an integer in [{least}, {_INT_MAX}] (got {v!r})")
 
 
-def _explain(position, direction, seed, options) -> None:
+def _explain(position, direction, seed, options, *, with_direction: bool = True) -> None:
     """Raise the ValueError that names the bad input; return if every input is fine."""
     checks.vector("position", position, 3)
-    if direction is not None:
+    if with_direction:
         _direction("direction", direction)
     if seed is not None:
         checks.vector("seed", seed, 7)
@@ -235,6 +239,8 @@ def solve(model, position, direction, seed=None, *, tol_position=1e-7, tol_direc
     """5-DoF IK (see :meth:`sheris.Robot.solve_ik`)."""
     options = (tol_position, tol_direction, max_iterations, restarts, length_scale)
     try:
+        if bool in map(type, options):  # nanobind would read True as 1
+            raise TypeError
         p = np.asarray(position, dtype=float)
         d = np.asarray(direction, dtype=float)
         s = None if seed is None else np.asarray(seed, dtype=float)
@@ -252,12 +258,14 @@ def solve_position(model, position, seed=None, *, objective=None, tol_position=1
     objective = _objective(objective)
     options = (tol_position, 1.0, max_iterations, restarts, length_scale)
     try:
+        if bool in map(type, options):  # nanobind would read True as 1
+            raise TypeError
         p = np.asarray(position, dtype=float)
         s = None if seed is None else np.asarray(seed, dtype=float)
         raw = _core.solve_ik_position(model, p, s, *objective._core_args(), tol_position,
                                       max_iterations, restarts, length_scale)
     except (TypeError, ValueError):
-        _explain(position, None, seed, options)
+        _explain(position, None, seed, options, with_direction=False)
         raise
     return _result(raw)
 
