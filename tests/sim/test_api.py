@@ -69,6 +69,16 @@ def test_on_frame_is_called_at_the_frame_rate(sim):
     np.testing.assert_allclose(calls, np.arange(6) * 0.04, atol=1e-12)
 
 
+def test_frames_keep_the_time_base_when_the_period_is_not_whole_steps(sim):
+    """30 Hz on 1 ms steps: frame k at the step nearest k / 30 s, so a run of 1 s gives 31
+    frames ending at 1 s (not frames every 33 ms, drifting 1 % behind the video's clock)."""
+    calls = []
+    sim.run(1.0, on_frame=lambda s: calls.append(s.time), frame_rate=30.0, record=False)
+    assert len(calls) == 31
+    assert np.abs(np.array(calls) - np.arange(31) / 30.0).max() <= 0.5e-3 + 1e-12
+    assert calls[-1] == pytest.approx(1.0)
+
+
 def test_realtime_pacing_follows_the_wall_clock(robot, q_start):
     sim = Simulation(robot, SimOptions(realtime=True))
     sim.reset(q_start)

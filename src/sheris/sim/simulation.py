@@ -159,7 +159,8 @@ class Simulation:
         ``controller(state) -> qd`` (7,) is called every control period
         (``SimOptions.control_rate``) with the current :class:`SimState`, and its output is
         commanded (a bad output raises ``ValueError`` naming the joint). ``on_frame(sim)`` is
-        called at the start and every ``1 / frame_rate`` s (for rendering video). Returns the
+        called at the step nearest each multiple of ``1 / frame_rate`` s from the start (for
+        rendering video: the frames keep the video's time base on average). Returns the
         samples from the start to the end of the run, both included, when ``record``, else
         None. Paced to the wall clock when ``SimOptions.realtime``."""
         steps = self.steps_for(duration)
@@ -167,13 +168,14 @@ class Simulation:
             raise ValueError(f"controller: expected a callable state -> qd (got {controller!r})")
         if on_frame is not None and not callable(on_frame):
             raise ValueError(f"on_frame: expected a callable sim -> None (got {on_frame!r})")
-        frame_steps = 0
+        next_frame = math.inf  # step of the next frame (none without on_frame)
         if on_frame is not None:
             if isinstance(frame_rate, bool) or not isinstance(frame_rate, (int, float)) or \
                     not 0.0 < frame_rate <= 1.0 / self.options.timestep:
                 raise ValueError(f"frame_rate: expected a rate in (0, 1/timestep] Hz "
                                  f"(got {frame_rate!r})")
-            frame_steps = max(1, round(1.0 / (frame_rate * self.options.timestep)))
+            frame_period = 1.0 / (frame_rate * self.options.timestep)  # steps, >= 1
+            frames = next_frame = 0
         control_steps = self._control_steps if controller is not None else 0
         # Without a controller, still return every 10 ms (pacing, frames).
         idle_steps = max(1, round(0.01 / self.options.timestep))
@@ -183,10 +185,12 @@ class Simulation:
         while done < steps:
             if control_steps and done % control_steps == 0:
                 self.command_velocity(controller(self.state()))
-            if frame_steps and done % frame_steps == 0:
+            if next_frame == done:
                 on_frame(self)
-            n = steps - done
-            for period in (control_steps, frame_steps, idle_steps):
+                frames += 1
+                next_frame = max(done + 1, int(frames * frame_period + 0.5))
+            n = min(steps, next_frame) - done
+            for period in (control_steps, idle_steps):
                 if period:
                     n = min(n, period - done % period)
             self.step(n)
@@ -195,7 +199,7 @@ class Simulation:
                 ahead = (self.time - t0) - (time.perf_counter() - wall0)
                 if ahead > 0.0:
                     time.sleep(ahead)
-        if frame_steps and done % frame_steps == 0:
+        if next_frame == done:
             on_frame(self)
         return self._log.stop(self._meta()) if record else None
 
