@@ -91,7 +91,7 @@ class ForceEstimator:
         self.robot = robot
         self.params = params
         self.calibration = calibration or params.calibration
-        self.lever_I = float(params.segment_positions[0]) + robot.params.snake.length
+        self.lever_I = params.nominal_lever_I(robot.params.snake.length)
         self.model = ReadoutModel(params, self.calibration, self.lever_I)
         self.kinematics = ShaftKinematics(robot)
 
@@ -127,10 +127,7 @@ class ForceEstimator:
         return self._run(x, lambda lo, hi: _rows(geometry, lo, hi), n_averaged, dead_gratings)
 
     def _run(self, x, geometry_rows, n_averaged, dead_gratings) -> ForceEstimate:
-        if isinstance(n_averaged, bool) or not isinstance(n_averaged, (int, np.integer)) \
-                or n_averaged < 1:
-            raise ValueError(f"n_averaged: expected an integer >= 1 (got {n_averaged!r})")
-        sigma = max(self.params.noise_std / np.sqrt(n_averaged), SIGMA_FLOOR)
+        sigma = max(self.params.averaged_noise_std(n_averaged), SIGMA_FLOOR)
         dead = dead_mask(dead_gratings)
         parts = [solve(self.model, x[lo:lo + CHUNK], geometry_rows(lo, lo + CHUNK), sigma, dead)
                  for lo in range(0, len(x), CHUNK)]

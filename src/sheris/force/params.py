@@ -139,6 +139,19 @@ class SensorParams:
         """Δl, segment II to segment III (m)."""
         return float(self.segment_positions[2] - self.segment_positions[1])
 
+    def nominal_lever_I(self, snake_length: float) -> float:
+        """Segment I's nominal lever arm (m): segment I to the tip of the straight snake of
+        ``snake_length`` (m), at which K_I's load is the lateral force."""
+        return float(self.segment_positions[0]) + snake_length
+
+    def averaged_noise_std(self, n_averaged) -> float:
+        """Noise std (m) of the mean of ``n_averaged`` interrogator samples,
+        ``noise_std / sqrt(n_averaged)``; ValueError unless it is an integer >= 1."""
+        if isinstance(n_averaged, bool) or not isinstance(n_averaged, (int, np.integer)) \
+                or n_averaged < 1:
+            raise ValueError(f"n_averaged: expected an integer >= 1 (got {n_averaged!r})")
+        return self.noise_std / float(np.sqrt(n_averaged))
+
 
 def from_section(data: Any, path: str = SECTION) -> SensorParams:
     """Validate a parsed ``[force_sensor]`` table."""

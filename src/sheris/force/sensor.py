@@ -91,7 +91,7 @@ class FbgSensor:
         self.robot = robot
         self.params = params
         self.calibration = calibration or params.calibration
-        self.lever_I = float(params.segment_positions[0]) + robot.params.snake.length
+        self.lever_I = params.nominal_lever_I(robot.params.snake.length)
         self.kinematics = ShaftKinematics(robot)
 
     @classmethod
@@ -136,9 +136,7 @@ class FbgSensor:
         f_tip = _rows("tip_force_in_tip", tip_force_in_tip, n, 3)
         f_sclera = _rows("sclera_force_in_base", sclera_force_in_base, n, 3)
         dT = _per_segment("temperature_change", temperature_change, n)
-        if isinstance(n_averaged, bool) or not isinstance(n_averaged, (int, np.integer)) \
-                or n_averaged < 1:
-            raise ValueError(f"n_averaged: expected an integer >= 1 (got {n_averaged!r})")
+        sigma = self.params.averaged_noise_std(n_averaged)
         loads = segment_loads(self.params, self.lever_I, geometry, f_tip, f_sclera)
         shifts = np.empty((n, 9))
         cal = self.calibration
@@ -148,6 +146,6 @@ class FbgSensor:
         shifts += cal.bias
         if noise:
             rng = np.random.default_rng(rng)
-            shifts += rng.normal(0.0, self.params.noise_std / np.sqrt(n_averaged), shifts.shape)
+            shifts += rng.normal(0.0, sigma, shifts.shape)
         limit = self.params.saturation
         return np.clip(shifts, -limit, limit)
