@@ -26,6 +26,7 @@ so the numbers carry the load of the moment.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import statistics
 import time
@@ -98,9 +99,8 @@ def accuracy(robot, sensor, estimator, n, rng) -> dict:
 def _along_lever(estimator, shifts, q) -> np.ndarray:
     """The estimator's along-lever tip component for every sample (no observability cut)."""
     params = estimator.params
-    huge = type(params.estimator)(**{**params.estimator.__dict__, "axial_std_limit": 1e9})
-    loose = ForceEstimator(estimator.robot, type(params)(**{**params.__dict__,
-                                                            "estimator": huge}))
+    huge = dataclasses.replace(params.estimator, axial_std_limit=1e9)
+    loose = ForceEstimator(estimator.robot, dataclasses.replace(params, estimator=huge))
     e = loose.estimate(shifts, q, n_averaged=AVERAGED)
     return np.sum(e.tip_force_in_tip * e.lever_direction_in_tip, 1)
 

@@ -80,7 +80,7 @@ class Calibration:
 
 @dataclass(frozen=True)
 class EstimatorSettings:
-    """Thresholds of the estimator (SI).
+    """Thresholds of the estimator (SI); their values are in the parameter file only.
 
     Attributes:
         axial_std_limit: the tip force component along segment I's lever arm is reported only
@@ -94,11 +94,11 @@ class EstimatorSettings:
             than this many std is flagged.
     """
 
-    axial_std_limit: float = 1e-3
-    depth_force_threshold: float = 5e-3
-    axial_force_bound: float = 5e-2
-    drift_limit: float = 3e-10
-    mismatch_sigma: float = 5.0
+    axial_std_limit: float
+    depth_force_threshold: float
+    axial_force_bound: float
+    drift_limit: float
+    mismatch_sigma: float
 
     @classmethod
     def from_table(cls, t: Table) -> EstimatorSettings:
