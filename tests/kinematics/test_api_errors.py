@@ -89,3 +89,9 @@ def test_checks_exact_at_the_edges():
         rows[1] = v
         with pytest.raises(ValueError, match=r"^q\[1\]: must be finite"):
             checks.batch("q", rows, 7)
+
+
+@pytest.mark.parametrize("tol", [-1e-9, np.nan, np.inf, "x", None, True])
+def test_within_limits_bad_tolerance(robot, tol):
+    with pytest.raises(ValueError, match=r"^tol: must be a finite number >= 0 \(got "):
+        robot.within_limits(np.zeros(7), tol)

@@ -12,6 +12,16 @@ import math
 import numpy as np
 
 
+def number(name: str, value, *, positive: bool) -> float:
+    """A finite real number (Python or numpy, not bool), > 0 if ``positive`` else >= 0;
+    ValueError naming ``name`` and the value otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or not (value > 0 if positive else value >= 0):
+        raise ValueError(f"{name}: must be a finite number {'>' if positive else '>='} 0 "
+                         f"(got {value!r})")
+    return float(value)
+
+
 def vector(name: str, value, length: int) -> np.ndarray:
     """A finite float vector of ``length``; ValueError naming ``name`` and the value otherwise."""
     try:

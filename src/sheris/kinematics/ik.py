@@ -139,10 +139,7 @@ class PositionObjective:
         if np.any(weights < 0):
             raise ValueError(f"weights: must be >= 0 (got {weights.tolist()!r})")
         reference = checks.vector("reference", self.reference, 5)
-        w = self.direction_weight
-        if isinstance(w, bool) or not isinstance(w, (int, float, np.floating, np.integer)) \
-                or not np.isfinite(w) or w < 0:
-            raise ValueError(f"direction_weight: must be a finite number >= 0 (got {w!r})")
+        w = checks.number("direction_weight", self.direction_weight, positive=False)
         if self.preferred_direction is None:
             if w > 0:
                 raise ValueError("preferred_direction: needed when direction_weight > 0 (got None)")
@@ -176,9 +173,7 @@ def _direction(name: str, value) -> np.ndarray:
 def _check_options(tol_position, tol_direction, max_iterations, restarts, length_scale) -> None:
     for name, v in (("tol_position", tol_position), ("tol_direction", tol_direction),
                     ("length_scale", length_scale)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
-                or not np.isfinite(v) or v <= 0:
-            raise ValueError(f"{name}: must be a finite number > 0 (got {v!r})")
+        checks.number(name, v, positive=True)
     for name, v, least in (("max_iterations", max_iterations, 1), ("restarts", restarts, 0)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) \
                 or not least <= v <= _INT_MAX:

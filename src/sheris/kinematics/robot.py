@@ -101,8 +101,10 @@ class Robot:
 
     # ---- joint space -------------------------------------------------------------------------
     def within_limits(self, q, tol: float = 0.0) -> bool:
-        """Whether q (7,) lies within the position limits, widened by ``tol``."""
+        """Whether q (7,; m, rad) lies within the position limits, widened by ``tol`` >= 0
+        (m for the stages, rad for the rotations)."""
         q = checks.vector("q", q, 7)
+        tol = checks.number("tol", tol, positive=False)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
 
     # ---- forward kinematics -----------------------------------------------------------------
