@@ -3,15 +3,13 @@
 import json
 
 import numpy as np
-import ompl.base as ob
-import ompl.geometric as og
 import pytest
 
 from sheris import Robot
 from sheris.model.params import reference_path
 from sheris.planning import MotionChecker, PlanningOptions, Roadmap
-from sheris.planning.ompl_space import EyeSpace, quiet_ompl
-from sheris.planning.roadmap import _graph_of
+from sheris.planning.ompl_space import EyeSpace
+from sheris.planning.roadmap import _graph_of, grow
 
 from .conftest import LENS_BEHIND, LENS_FRONT, eye_samples
 
@@ -28,20 +26,9 @@ def test_batched_edge_checks_equal_checks_inside_ompl(motion, planner):
     edges in one batch afterwards gives the roadmap OMPL builds checking each as it goes."""
     nodes, seed = 100, 5
     built = Roadmap.build(motion, nodes, planner=planner, seed=seed)
-    space = EyeSpace(motion)
+    space = EyeSpace(motion)  # its motion validator checks each connection as PRM makes it
     space.use_pool_sampler(np.random.default_rng(seed))
-    with quiet_ompl():
-        prm = og.PRMstar(space.si) if planner == "PRMstar" else og.PRM(space.si)
-        if planner == "PRM":
-            prm.setMaxNearestNeighbors(motion.options.neighbours)
-        pdef = ob.ProblemDefinition(space.si)
-        pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(space.si))
-        prm.setProblemDefinition(pdef)
-        prm.setup()
-        prm.growRoadmapPtc(ob.PlannerTerminationCondition(lambda: prm.milestoneCount() >= nodes))
-        data = ob.PlannerData(space.si)
-        prm.getPlannerData(data)
-    vertices, edges = _graph_of(space, data)
+    vertices, edges = _graph_of(space, grow(space, planner, nodes))
     assert space.validator.calls >= len(edges)  # OMPL asked sheris for every connection
     assert np.array_equal(vertices, built.vertices)
     assert np.array_equal(edges, built.edges)
@@ -146,6 +133,14 @@ def test_build_rejects_bad_arguments(motion):
         Roadmap.build(motion, 1)
     with pytest.raises(ValueError, match="planner"):
         Roadmap.build(motion, 10, planner="RRT")
+
+
+def test_save_errors_name_the_directory(roadmap, tmp_path):
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(ValueError, match="roadmap: cannot create .*a_file"):
+        roadmap.save(tmp_path / "a_file")
+    with pytest.raises(ValueError, match="roadmap: cannot create .*a_file/rm"):
+        roadmap.save(tmp_path / "a_file" / "rm")
 
 
 def test_load_errors_name_the_problem(robot, roadmap, tmp_path):

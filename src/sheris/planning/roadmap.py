@@ -120,21 +120,8 @@ class Roadmap:
         t0 = time.perf_counter()
         space = EyeSpace(motion)
         space.use_pool_sampler(np.random.default_rng(seed))
-        collector = _Collector(space.si)
-        space.si.setMotionValidator(collector)  # accept now, check every edge in one batch after
-        with quiet_ompl():
-            prm = og.PRMstar(space.si) if planner == "PRMstar" else og.PRM(space.si)
-            if planner == "PRM":
-                prm.setMaxNearestNeighbors(motion.options.neighbours)
-            pdef = ob.ProblemDefinition(space.si)
-            pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(space.si))
-            prm.setProblemDefinition(pdef)
-            prm.setup()
-            prm.growRoadmapPtc(ob.PlannerTerminationCondition(
-                lambda: prm.milestoneCount() >= nodes))
-            data = ob.PlannerData(space.si)
-            prm.getPlannerData(data)
-        vertices, edges = _graph_of(space, data)
+        space.si.setMotionValidator(_Collector(space.si))  # accept now, check in one batch after
+        vertices, edges = _graph_of(space, grow(space, planner, nodes))
         if lazy:
             state = np.full(len(edges), _UNKNOWN, dtype=np.int8)
         else:
@@ -279,7 +266,10 @@ class Roadmap:
     def save(self, directory) -> Path:
         """Write the roadmap to ``directory`` (created): roadmap.json + graph.ompl."""
         directory = Path(directory)
-        directory.mkdir(parents=True, exist_ok=True)
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ValueError(f"roadmap: cannot create {directory}: {exc.strerror}") from None
         keep = self.edge_state != _INVALID
         data = ob.PlannerData(self.space.si)
         states = [self.space.to_state(v) for v in self.vertices]  # one State per vertex
@@ -304,7 +294,11 @@ class Roadmap:
             "graph": graph.name,
             "graph_sha256": hashlib.sha256(graph.read_bytes()).hexdigest(),
         }
-        (directory / "roadmap.json").write_text(json.dumps(meta, indent=1) + "\n")
+        meta_path = directory / "roadmap.json"
+        try:
+            meta_path.write_text(json.dumps(meta, indent=1) + "\n")
+        except OSError as exc:
+            raise ValueError(f"roadmap: cannot write {meta_path}: {exc.strerror}") from None
         return directory
 
     @classmethod
@@ -363,6 +357,26 @@ class _Collector(ob.MotionValidator):
 
     def checkMotion(self, s1, s2, *last_valid):  # noqa: N802 (OMPL's name)
         return True
+
+
+def grow(space: EyeSpace, planner: str, nodes: int):
+    """OMPL's ``planner`` ("PRM", k = ``neighbours`` nearest, or "PRMstar") grown on ``space``
+    until it has ``nodes`` milestones; its ``PlannerData``. Connections are checked by the
+    space's motion validator."""
+    si = space.si
+    with quiet_ompl():
+        prm = og.PRMstar(si) if planner == "PRMstar" else og.PRM(si)
+        if planner == "PRM":
+            prm.setMaxNearestNeighbors(space.motion.options.neighbours)
+        pdef = ob.ProblemDefinition(si)
+        pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+        prm.setProblemDefinition(pdef)
+        prm.setup()
+        prm.growRoadmapPtc(ob.PlannerTerminationCondition(lambda: prm.milestoneCount() >= nodes))
+        data = ob.PlannerData(si)
+        prm.getPlannerData(data)
+    data.decoupleFromPlanner()  # its own copies of the states: prm is freed on return
+    return data
 
 
 def _graph_of(space: EyeSpace, data) -> tuple[np.ndarray, np.ndarray]:
