@@ -4,7 +4,8 @@ planner's failure across the lens."""
 import numpy as np
 import pytest
 
-from sheris.planning import MotionChecker, PlanningOptions, ValidityChecker, linear_eye
+from sheris.planning import (MotionChecker, PlanningOptions, ValidityChecker, ValidityOptions,
+                             linear_eye)
 
 from .conftest import LENS_BEHIND, LENS_FRONT, eye_samples
 
@@ -54,6 +55,8 @@ def test_check_edges_agrees_with_check_path(robot, motion):
     paths = np.array([motion.check_path(np.vstack((p, q))).valid for p, q in zip(a, b)])
     assert np.array_equal(edges, paths)
     assert np.array_equal(motion.check_edges(a, b, ends=False), edges)  # ends are valid here
+    assert np.array_equal(motion.check_edges(a, b, coarse_first=True), edges)
+    assert [motion.check_motion(p, q) for p, q in zip(a, b)] == list(paths)  # OMPL's validator
     assert edges.any() and (~edges).any()
 
 
@@ -79,7 +82,11 @@ def test_valid_line_reports_margins(motion):
     assert res.q.shape == (len(res.q_eye), 7)
 
 
-def test_bad_motion_input(motion):
+def test_bad_motion_input(checker, motion):
+    with pytest.raises(ValueError, match="options: expected PlanningOptions"):
+        MotionChecker(checker, {"max_step": 1e-4})
+    with pytest.raises(ValueError, match="options.validity: differs"):
+        MotionChecker(checker, PlanningOptions(validity=ValidityOptions(lens_margin=1e-3)))
     with pytest.raises(ValueError, match="start_eye"):
         linear_eye(motion, [0.0] * 4, LENS_BEHIND)
     with pytest.raises(ValueError, match="goal_eye: must be finite"):

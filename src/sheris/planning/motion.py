@@ -84,7 +84,13 @@ class MotionChecker:
 
     def __init__(self, checker: ValidityChecker, options: PlanningOptions | None = None):
         self.checker = checker
-        self.options = options = options or PlanningOptions(validity=checker.options)
+        self.options = options = PlanningOptions(validity=checker.options) if options is None \
+            else options
+        if not isinstance(options, PlanningOptions):
+            raise ValueError(f"options: expected PlanningOptions (got {options!r})")
+        if options.validity != checker.options:
+            # roadmap files record options.validity: it must be what the checker applies
+            raise ValueError("options.validity: differs from the checker's ValidityOptions")
         p = checker.robot.params
         self.snake_length = p.snake.length
         self.lever_yaw, self.lever_pitch = _snake_levers(p)
@@ -169,17 +175,11 @@ class MotionChecker:
         return verdict
 
     def check_motion(self, a, b) -> bool:
-        """Whether the line a -> b (5,) is valid at every node, end points included; a coarse
-        subset of the nodes first (every 8th), so that a blocked motion is usually rejected at
-        an eighth of the cost (the order OMPL's discrete motion validator follows, in two
-        rounds)."""
-        nodes, _ = self.discretise(np.vstack((a, b)))
-        coarse = np.zeros(len(nodes), dtype=bool)
-        coarse[::8] = True
-        coarse[-1] = True
-        if not self.checker.valid_eye(nodes[coarse]).all():
-            return False
-        return bool(self.checker.valid_eye(nodes[~coarse]).all())
+        """Whether the line a -> b (5,) is valid at every node, end points included: one edge
+        of :meth:`check_edges`, coarse nodes first, so that a blocked motion is usually
+        rejected at an eighth of the cost (the order OMPL's discrete motion validator follows,
+        in two rounds)."""
+        return bool(self.check_edges(a[None], b[None], coarse_first=True)[0])
 
 
 def _deepest(report: ValidityReport, steps: int) -> str:
