@@ -126,3 +126,13 @@ def test_bad_input(capsys, files, tmp_path):
                                                   "-o", str(tmp_path / "c.json"))
     assert "--perturb" in run_error(capsys, "force", "simulate", "rig", "-o", out,
                                     "--perturb", "-1")
+
+
+def test_unwritable_output_is_a_one_line_error(capsys, files, tmp_path):
+    f = {k: str(v) for k, v in files.items()}
+    nowhere = tmp_path / "missing-dir"
+    for argv in (("force", "simulate", "samples", "--count", "3", "-o", str(nowhere / "s.csv")),
+                 ("force", "calibrate", f["rig.csv"], "-o", str(nowhere / "c.json")),
+                 ("force", "estimate", f["samples.csv"], "-o", str(nowhere / "e.csv"))):
+        assert "cannot write: No such file or directory" in run_error(capsys, *argv), argv
+    assert not nowhere.exists()

@@ -111,10 +111,14 @@ def to_document(calibration: Calibration, *, report: FitReport | None = None,
 
 
 def save_calibration(path, calibration: Calibration, **kwargs) -> Path:
-    """Write a calibration file (JSON, ``format = sheris.force_calibration/1``)."""
+    """Write a calibration file (JSON, ``format = sheris.force_calibration/1``);
+    ``ParameterError`` naming the file when it cannot be written."""
     path = Path(path)
-    path.write_text(json.dumps(to_document(calibration, **kwargs), indent=2) + "\n",
-                    encoding="utf-8")
+    text = json.dumps(to_document(calibration, **kwargs), indent=2) + "\n"
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError("file", f"cannot write: {exc.strerror}", str(path)) from None
     return path
 
 

@@ -76,11 +76,14 @@ def write_csv(path, header, columns) -> Path:
     """Write columns (each (rows,) numbers or strings) under ``header``."""
     path = Path(path)
     rows = zip(*columns)
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for r in rows:
-            w.writerow([_cell(v) for v in r])
+    try:
+        with path.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for r in rows:
+                w.writerow([_cell(v) for v in r])
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot write: {exc.strerror}") from None
     return path
 
 
