@@ -82,7 +82,7 @@ def _tool(robot, args):
 
 def _simulate(args) -> int:
     from sheris.cli.main import load_robot
-    from sheris.force import ForceEstimator, csvio
+    from sheris.force import csvio
     from sheris.force.campaign import (random_configurations, random_loads, rig_campaign,
                                        rig_validation)
 
@@ -104,9 +104,9 @@ def _simulate(args) -> int:
     q = random_configurations(robot, rng, count)
     tip, sclera = random_loads(rng, count)
     dT = rng.normal(0.0, args.temperature, (count, 3)) if args.temperature else 0.0
-    shifts = tool.wavelength_shifts_batch(q, tip, sclera, temperature_change=dT,
-                                          noise=not args.noise_free, rng=rng, n_averaged=n_avg)
-    geometry = ForceEstimator.from_robot(robot).kinematics.geometry(q)
+    geometry = tool.kinematics.geometry(q)
+    shifts = tool.shifts_from_geometry(geometry, tip, sclera, temperature_change=dT,
+                                       noise=not args.noise_free, rng=rng, n_averaged=n_avg)
     z = geometry.shaft_axis_in_base
     lateral = sclera - np.sum(sclera * z, axis=1)[:, None] * z
     truth = np.column_stack([tip, lateral, geometry.dist])
