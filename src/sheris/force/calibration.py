@@ -122,7 +122,7 @@ def save_calibration(path, calibration: Calibration, **kwargs) -> Path:
     return path
 
 
-def calibration_from_document(doc, source: str = "<dict>") -> Calibration:
+def calibration_from_document(doc) -> Calibration:
     """Validate a parsed calibration document; ``ParameterError`` names the bad field."""
     t = Table(doc, "")
     fmt = t.string("format")
@@ -156,4 +156,4 @@ def load_calibration(path) -> Calibration:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ParameterError("file", f"not valid JSON: {exc}", str(path)) from None
-    return calibration_from_document(doc, source=str(path))
+    return calibration_from_document(doc)
