@@ -113,7 +113,8 @@ class Robot:
         return _core.forward(self.model, checks.vector("q", q, 7))
 
     def forward_batch(self, q) -> np.ndarray:
-        """Tip poses (N x 4 x 4) for configurations q (N x 7). Releases the GIL."""
+        """Tip poses (N x 4 x 4) in the base frame for configurations q (N x 7; m, rad).
+        Releases the GIL."""
         return _core.forward_batch(self.model, checks.batch("q", q, 7))
 
     def link_frames(self, q) -> np.ndarray:
@@ -132,7 +133,7 @@ class Robot:
         return _core.jacobian(self.model, checks.vector("q", q, 7))
 
     def jacobian_batch(self, q) -> np.ndarray:
-        """Tip Jacobians (N x 6 x 7)."""
+        """Tip Jacobians (N x 6 x 7) for q (N x 7), as :meth:`jacobian`."""
         return _core.jacobian_batch(self.model, checks.batch("q", q, 7))
 
     # ---- eye coordinates --------------------------------------------------------------------
@@ -156,15 +157,16 @@ class Robot:
         return _core.from_eye(self.model, checks.vector("q_eye", q_eye, 5))
 
     def from_eye_batch(self, q_eye) -> np.ndarray:
-        """Robot joints (N x 7) for eye coordinates (N x 5)."""
+        """Robot joints (N x 7; m, rad) for eye coordinates (N x 5; m, rad)."""
         return _core.from_eye_batch(self.model, checks.batch("q_eye", q_eye, 5))
 
     def from_eye_jacobian(self, q_eye) -> np.ndarray:
-        """``d q / d q_eye`` (7x5): joint velocities for eye-coordinate velocities."""
+        """``d q / d q_eye`` (7x5) at eye coordinates q_eye (5; m, rad): joint velocities
+        (m/s, rad/s) for eye-coordinate velocities."""
         return _core.from_eye_jacobian(self.model, checks.vector("q_eye", q_eye, 5))
 
     def eye_jacobian(self, q) -> np.ndarray:
-        """``d q_eye / d q`` (5x7) at robot joints q."""
+        """``d q_eye / d q`` (5x7) at robot joints q (7; m, rad)."""
         return _core.eye_jacobian(self.model, checks.vector("q", q, 7))
 
     def tip_jacobian_eye(self, q_eye) -> np.ndarray:
@@ -176,7 +178,7 @@ class Robot:
 
     def rcm_error_vector(self, q) -> tuple[np.ndarray, np.ndarray]:
         """``(e, J_e)``: e (3,) the vector from the trocar to the nearest point of the shaft
-        line, base frame (m); J_e (3x7) its Jacobian ``d e / d q``."""
+        line, base frame (m), at joints q (7; m, rad); J_e (3x7) its Jacobian ``d e / d q``."""
         return _core.rcm_error_vector(self.model, checks.vector("q", q, 7))
 
     # ---- inverse kinematics (solvers in C++; see sheris.kinematics.ik) ----------------------
@@ -188,9 +190,10 @@ class Robot:
 
         Converged means: position error <= tol_position (m), direction error <= tol_direction
         (rad), the shaft through the trocar and all 7 joints within limits. ``seed`` (robot
-        joints, 7) warm-starts the solver; by default it starts from the analytic guess
-        (:meth:`ik_initial_guess`), then up to ``restarts`` deterministic alternatives, each
-        with ``max_iterations`` model evaluations. ``length_scale`` (m) weighs position
+        joints, 7) is the first start; then come the analytic guess (:meth:`ik_initial_guess`)
+        and the guess with the snake bend scaled by 0.5, 0, -1 and 1.5, each run given
+        ``max_iterations`` model evaluations, until one converges: at most ``1 + restarts``
+        starts (with the default 5: all of them). ``length_scale`` (m) weighs position
         against direction errors (|dp| / length_scale vs rad) in the steps and in "nearest".
 
         Never raises for an unreachable target: the result holds the nearest reachable
@@ -223,7 +226,9 @@ class Robot:
 
         Converged means: position error <= tol_position, joints within limits, shaft through
         the trocar, and a KKT point of the objective on that set (reduced gradient ~0).
-        ``direction_error`` is 0. Errors and statuses as :meth:`solve_ik`."""
+        ``direction_error`` is 0. Starts, until one converges: the seed, the straight tool
+        toward the target, the snake bent about 40° four ways around it, bent toward the eye
+        centre; at most ``1 + restarts`` of them. Errors and statuses as :meth:`solve_ik`."""
         return _ik.solve_position(self.model, position, seed, objective=objective,
                                   tol_position=tol_position, max_iterations=max_iterations,
                                   restarts=restarts, length_scale=length_scale)

@@ -27,6 +27,8 @@ class EyeGeometry:
         centre_in_base: eye centre (origin of E).
         radius: sphere radius; the retina lies on it.
         retina_margin: the tip stays at least this far inside the sphere.
+        limbus_radius: radius of the limbus, the circle about +z of E on the sphere where the
+            cornea ends.
         instrument_trocar_in_base: the remote centre of motion (RCM).
         light_pipe_trocar_in_base: the 10 o'clock sclerotomy.
         lens_centre_in_base, lens_semi_axes: the lens keep-out ellipsoid (axes along B's).
@@ -72,6 +74,7 @@ class EyeGeometry:
 
     @property
     def instrument_trocar_in_eye(self) -> np.ndarray:
+        """The instrument trocar (RCM) in the eye frame E (m)."""
         return self.instrument_trocar_in_base - self.centre_in_base
 
     def to_eye(self, p_in_base) -> np.ndarray:
