@@ -105,5 +105,8 @@ def test_bad_timing_input(robot):
         time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), rate=0.0)
     with pytest.raises(ValueError, match="ramp_time"):
         time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), ramp_time=-1.0)
+    for bad in (float("nan"), "1000", None):
+        with pytest.raises(ValueError, match=r"rate: must be a finite number > 0 \(got "):
+            time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), rate=bad)
     with pytest.raises(ValueError, match=r"waypoints\[1\]: must be finite"):
         time_path(robot, np.vstack((LENS_FRONT, [np.nan] * 5)))

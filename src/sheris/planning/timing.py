@@ -91,12 +91,8 @@ def time_path(robot, waypoints_eye, *, rate: float = 1000.0,
     w = _checks.batch("waypoints", waypoints_eye, 5)
     if len(w) == 0:
         raise ValueError("waypoints: expected at least one configuration")
-    rate = _checks.vector("rate", [rate], 1)[0]
-    if rate <= 0.0:
-        raise ValueError(f"rate: must be > 0 Hz (got {rate!r})")
-    ramp_time = _checks.vector("ramp_time", [ramp_time], 1)[0]
-    if ramp_time < 0.0:
-        raise ValueError(f"ramp_time: must be >= 0 s (got {ramp_time!r})")
+    rate = _checks.number("rate", rate, positive=True)
+    ramp_time = _checks.number("ramp_time", ramp_time, positive=False)
     segments, start = [], 0.0
     for a, b in zip(w[:-1], w[1:]):
         if np.max(np.abs(b - a)) < 1e-15:
