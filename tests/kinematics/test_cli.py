@@ -205,6 +205,13 @@ def test_ik_readable(capsys):
     assert "converged after" in out and "µs" in out and "within limits: True" in out
 
 
+def test_ik_readable_position_only(capsys):
+    assert main(["ik", *map(str, TARGET), "--position-only"]) == 0
+    out = capsys.readouterr().out
+    assert "converged after" in out and "within limits: True" in out
+    assert "direction" not in out  # no direction target, so no direction residual
+
+
 def test_ik_unreachable_exit_1(capsys, robot):
     argv = ["ik", "0", "0", "0.02", "0", "0", "1"]  # outside the eye
     assert main([*argv, "--json"]) == 1

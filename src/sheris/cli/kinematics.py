@@ -310,8 +310,9 @@ def _render_ik(con: Console, d: dict) -> None:
               f"{d['solve_time'] * 1e6:.1f} µs ({d['solve_time_note']})")
     c = d["check"]
     _render_q(con, d["q"], c["within_limits"])
-    con.print(f"Solver residuals: position {d['position_error']:.3e} m, direction "
-              f"{d['direction_error']:.3e} rad")
+    con.print(f"Solver residuals: position {d['position_error']:.3e} m"
+              + ("" if target["direction_in_eye"] is None  # position-only: no direction
+                 else f", direction {d['direction_error']:.3e} rad"))
     con.print(f"From q by forward kinematics: position {c['position_error']:.3e} m"
               + ("" if c["direction_error"] is None
                  else f", direction {c['direction_error']:.3e} rad"))
