@@ -48,9 +48,32 @@ def test_sim_writes_the_gazebo_urdf(tmp_path, capsys):
 @pytest.mark.parametrize("args, field", [
     (["--duration", "-1"], "duration"), (["--duration", "0.0005"], "duration"),
     (["--radius", "0"], "radius"), (["--control-rate", "300"], "control_rate"),
-    (["--video", "out.avi"], "path")])
+    (["--video", "out.avi"], "path"), (["--video", "clips.mp4"], "path"),
+    (["--video", "missing/out.mp4"], "--video"), (["--record", "missing/run.npz"], "--record"),
+    (["--frames", "taken"], "--frames"), (["--frames", "taken/frames"], "--frames"),
+    (["--gazebo-urdf", "missing/sher.urdf"], "--gazebo-urdf")])
 def test_sim_bad_input_is_one_line_exit_2(args, field, capsys, tmp_path, monkeypatch):
+    """Bad numbers, and output files that cannot be written (a missing directory, a file where
+    a directory is wanted, a directory where a file is), before any run."""
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "taken").write_text("a file")
+    (tmp_path / "clips.mp4").mkdir()
     assert main(["sim", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("sheris sim: error:") and field in err and err.count("\n") == 1
+    assert not (tmp_path / "missing").exists()
+
+
+def test_sim_video_failing_mid_run_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
+    """ffmpeg opens its output at the first frame: an error there (a broken pipe, a full disk)
+    is reported like the others, not as a traceback."""
+    from sheris.sim import render
+
+    def broken(self, image):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(render.VideoWriter, "add", broken)
+    video = tmp_path / "out.mp4"
+    assert main(["sim", "--duration", "0.1", "--size", "32", "32", "--video", str(video)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"sheris sim: error: --video: cannot write: Broken pipe (got {str(video)!r})\n"

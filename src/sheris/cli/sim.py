@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,16 @@ def register(subparsers) -> None:
     p.set_defaults(func=_sim)
 
 
+@contextmanager
+def _writing(option: str, path):
+    """An output file's OSError as a one-line error naming the option and the path."""
+    try:
+        yield
+    except OSError as exc:
+        reason = (exc.strerror or str(exc)).splitlines()[0]  # ffmpeg's errors run on
+        raise ValueError(f"{option}: cannot write: {reason} (got {str(path)!r})") from None
+
+
 def _sim(args) -> int:
     from .main import load_robot
 
@@ -54,7 +65,8 @@ def _sim(args) -> int:
     if args.gazebo_urdf:
         from ..description.gazebo import write_gazebo_urdf
 
-        path = write_gazebo_urdf(robot.params, args.gazebo_urdf)
+        with _writing("--gazebo-urdf", args.gazebo_urdf):
+            path = write_gazebo_urdf(robot.params, args.gazebo_urdf)
         _print(args, {"gazebo_urdf": str(path), "joints": list(robot.joint_names)})
         return 0
     from ..sim import SimOptions, Simulation
@@ -66,36 +78,43 @@ def _sim(args) -> int:
                          realtime=args.realtime)
     sim = Simulation(robot, options)
     sim.steps_for(args.duration)  # a bad duration fails before any file is opened
+    if args.record and not Path(args.record).parent.is_dir():  # fail before the run, not after
+        raise ValueError(f"--record: cannot write: no such directory (got {args.record!r})")
     q0 = start_configuration(robot)
     sim.reset(q0)
     controller = CircleController(robot, robot.forward(q0)[:3, 3], radius=args.radius,
                                   period=args.period)
     if args.frames:
-        Path(args.frames).mkdir(parents=True, exist_ok=True)
+        with _writing("--frames", args.frames):
+            Path(args.frames).mkdir(parents=True, exist_ok=True)
     renderer = writer = None
     on_frame = None
     if args.video or args.frames:
         width, height = args.size
         renderer = SceneRenderer(sim, width=width, height=height)
-        writer = VideoWriter(args.video, fps=args.fps) if args.video else None
+        with _writing("--video", args.video):
+            writer = VideoWriter(args.video, fps=args.fps) if args.video else None
         count = [0]
 
         def on_frame(s):
             image = renderer.views()
-            if writer:
-                writer.add(image)
+            if writer:  # ffmpeg opens the file at the first frame: errors show up here
+                with _writing("--video", args.video):
+                    writer.add(image)
             if args.frames:
-                save_png(Path(args.frames) / f"frame_{count[0]:05d}.png", image)
+                with _writing("--frames", args.frames):
+                    save_png(Path(args.frames) / f"frame_{count[0]:05d}.png", image)
             count[0] += 1
     wall0 = time.perf_counter()
     try:
         rec = sim.run(args.duration, controller, record=True, on_frame=on_frame,
                       frame_rate=args.fps)
     finally:
-        if writer:
-            writer.close()
         if renderer:
             renderer.close()
+        if writer:
+            with _writing("--video", args.video):
+                writer.close()
     wall = time.perf_counter() - wall0
     reference = np.array([controller.reference(t)[0] for t in rec.t])
     tip_error = np.linalg.norm(rec.tip_pose[:, :3, 3] - reference, axis=1)
@@ -114,7 +133,8 @@ def _sim(args) -> int:
         "video_frames": writer.frames if writer else 0,
     }
     if args.record:
-        summary["record"] = str(rec.save(args.record))
+        with _writing("--record", args.record):
+            summary["record"] = str(rec.save(args.record))
     _print(args, summary)
     return 0
 

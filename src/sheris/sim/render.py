@@ -74,6 +74,8 @@ class VideoWriter:
         self.path = Path(path)
         if self.path.suffix.lower() != ".mp4":
             raise ValueError(f"path: the video must be an .mp4 file (got {str(path)!r})")
+        if self.path.is_dir():  # ffmpeg would fail only at the first frame
+            raise ValueError(f"path: is a directory (got {str(path)!r})")
         self._writer = imageio.get_writer(self.path, fps=fps, codec="libx264", quality=7,
                                           macro_block_size=2, ffmpeg_log_level="error")
         self.frames = 0
