@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "sheris/control.hpp"
 #include "sheris/ik.hpp"
 #include "sheris/kinematics.hpp"
 
@@ -411,11 +412,166 @@ void bind_ik(nb::module_& m) {
         "model"_a, "roll"_a, "tilt"_a, "(feasible, lo, hi): the feasible dist interval (m).");
 }
 
+
+// ---- the controller's QP data ------------------------------------------------------------------
+// One call per control cycle builds the QP in the workspace; Python keeps read-only views of its
+// arrays (made once), hands them to ProxQP and gives the solution back for the command check.
+
+ControlParams control_params(const nb::dict& d) {
+  ControlParams p;
+  struct Number { const char* name; double ControlParams::*field; };
+  static const Number numbers[] = {
+      {"eye_radius", &ControlParams::eye_radius}, {"retina_margin", &ControlParams::retina_margin},
+      {"pipe_radius", &ControlParams::pipe_radius}, {"shaft_radius", &ControlParams::shaft_radius},
+      {"snake_radius", &ControlParams::snake_radius}, {"timestep", &ControlParams::timestep},
+      {"position_gain", &ControlParams::position_gain},
+      {"direction_gain", &ControlParams::direction_gain},
+      {"max_tip_speed", &ControlParams::max_tip_speed},
+      {"max_tip_angular_speed", &ControlParams::max_tip_angular_speed},
+      {"direction_length", &ControlParams::direction_length}, {"damping", &ControlParams::damping},
+      {"posture_weight", &ControlParams::posture_weight},
+      {"posture_gain", &ControlParams::posture_gain}, {"rcm_weight", &ControlParams::rcm_weight},
+      {"rcm_gain", &ControlParams::rcm_gain}, {"rcm_tolerance", &ControlParams::rcm_tolerance},
+      {"rcm_eta", &ControlParams::rcm_eta}, {"retina_eta", &ControlParams::retina_eta},
+      {"lens_eta", &ControlParams::lens_eta}, {"light_pipe_eta", &ControlParams::light_pipe_eta},
+      {"lens_clearance", &ControlParams::lens_clearance},
+      {"light_pipe_clearance", &ControlParams::light_pipe_clearance},
+      {"joint_margin", &ControlParams::joint_margin}, {"joint_eta", &ControlParams::joint_eta},
+      {"speed_fraction", &ControlParams::speed_fraction},
+      {"slack_weight", &ControlParams::slack_weight},
+      {"reference_speed", &ControlParams::reference_speed},
+      {"relaxed_slack", &ControlParams::relaxed_slack}};
+  struct Vector { const char* name; Eigen::Vector3d ControlParams::*field; };
+  static const Vector vectors[] = {{"eye_centre", &ControlParams::eye_centre},
+                                   {"lens_centre", &ControlParams::lens_centre},
+                                   {"lens_semi_axes", &ControlParams::lens_semi_axes},
+                                   {"pipe_trocar", &ControlParams::pipe_trocar},
+                                   {"pipe_tip", &ControlParams::pipe_tip}};
+  size_t used = 0;
+  auto require = [&](const char* name) {
+    if (!d.contains(name)) throw std::invalid_argument(std::string("control parameters: missing ") + name);
+    ++used;
+    return d[name];
+  };
+  for (const Number& n : numbers) p.*(n.field) = nb::cast<double>(require(n.name));
+  for (const Vector& v : vectors) p.*(v.field) = nb::cast<Eigen::Vector3d>(require(v.name));
+  p.position_task = nb::cast<bool>(require("position_task"));
+  if (used != d.size()) throw std::invalid_argument("control parameters: unknown keys");
+  return p;
+}
+
+template <class Matrix>
+nb::ndarray<nb::numpy, const double> view_of(const Matrix& a) {
+  if (a.cols() == 1) return nb::ndarray<nb::numpy, const double>(a.data(), {size_t(a.rows())});
+  return nb::ndarray<nb::numpy, const double>(a.data(), {size_t(a.rows()), size_t(a.cols())});
+}
+
+nb::tuple clearance_tuple(const Clearances& c) {
+  return nb::make_tuple(c.rcm_error, c.retina, c.lens, c.light_pipe);
+}
+
+using QIn = nb::ndarray<const double, nb::numpy, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+void check_workspace(const ControlModel& model, const ControlWorkspace& ws) {
+  if (ws.model != &model) throw std::invalid_argument("workspace: made for another ControlModel");
+}
+
+void bind_control(nb::module_& m) {
+  nb::class_<ControlModel>(m, "ControlModel",
+                           "Immutable data of the controller's QP: the kinematic model, the eye's "
+                           "keep-outs, the configuration (SI units).")
+      .def("__init__",
+           [](ControlModel* self, const Model& model, const nb::dict& params) {
+             new (self) ControlModel(model, control_params(params));
+           },
+           "model"_a, "params"_a)
+      .def_prop_ro("snake_points", [](const ControlModel& c) { return c.snake_points; })
+      .def_prop_ro("speed", [](const ControlModel& c) { return c.speed; })
+      .def_prop_ro("lower_soft", [](const ControlModel& c) { return c.lower_soft; })
+      .def_prop_ro("upper_soft", [](const ControlModel& c) { return c.upper_soft; });
+
+  nb::class_<ControlWorkspace>(m, "ControlWorkspace",
+                               "Mutable per-controller QP data: H, g, C, u, lower, upper (views, "
+                               "rewritten by control_qp), the rows A, b in joint speeds.")
+      .def(nb::init<const ControlModel&>(), "model"_a, nb::keep_alive<1, 2>())
+      .def_prop_ro("H", [](const ControlWorkspace& w) { return view_of(w.H); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("g", [](const ControlWorkspace& w) { return view_of(w.g); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("C", [](const ControlWorkspace& w) { return view_of(w.C); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("u", [](const ControlWorkspace& w) { return view_of(w.u); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("lower", [](const ControlWorkspace& w) { return view_of(w.lower); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("upper", [](const ControlWorkspace& w) { return view_of(w.upper); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("A", [](const ControlWorkspace& w) { return view_of(w.A); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("b", [](const ControlWorkspace& w) { return view_of(w.b); }, nb::rv_policy::reference_internal);
+
+  m.def("control_qp",
+        [](const ControlModel& model, ControlWorkspace& ws, QIn q, VecIn<3> position,
+           std::optional<VecIn<3>> direction, VecIn<3> velocity, VecIn<3> angular_velocity) {
+          check_workspace(model, ws);
+          QPStatus status = QPStatus::QNotFinite;
+          if (q.shape(0) == kJoints) {
+            ControlTarget t;
+            t.position_in_eye = Eigen::Map<const Eigen::Vector3d>(position.data());
+            t.velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(velocity.data());
+            t.angular_velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(angular_velocity.data());
+            t.has_direction = direction.has_value();
+            if (direction) t.direction_in_eye = Eigen::Map<const Eigen::Vector3d>(direction->data());
+            status = control_qp(model, Eigen::Map<const Vector7d>(q.data()), t, ws);
+          }
+          const Clearances& c = ws.clearances;
+          return nb::make_tuple(static_cast<int>(status), c.rcm_error, c.retina, c.lens,
+                                c.light_pipe, ws.position_error, ws.direction_error);
+        },
+        "model"_a, "workspace"_a, "q"_a, "position"_a, "direction"_a.none(), "velocity"_a,
+        "angular_velocity"_a,
+        "Builds the cycle's QP in the workspace: (status, rcm_error, retina, lens, light_pipe, "
+        "position_error, direction_error); status 0 ok, 1 q not 7 finite numbers, 2 target not "
+        "finite, 3 QP data not finite.");
+
+  m.def("control_command",
+        [](const ControlModel& model, QIn q, QIn x) {
+          if (q.shape(0) != kJoints) throw std::invalid_argument("q");
+          const Command c = control_command(model, Eigen::Map<const Vector7d>(q.data()), x.data(),
+                                            static_cast<int>(x.shape(0)));
+          double* data = new double[kJoints + kGroups];  // qd and slack, one allocation
+          Eigen::Map<Vector7d>{data} = c.qd;
+          Eigen::Map<Eigen::Vector4d>{data + kJoints} = c.slack;
+          nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+          using Out = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
+          return nb::make_tuple(static_cast<int>(c.status), Out(data, {kJoints}, owner),
+                                Out(data + kJoints, {kGroups}, owner), c.relaxed_mask, c.joint);
+        },
+        "model"_a, "q"_a, "x"_a,
+        "The command from a QP solution x: (status, qd (7,), slack (4,) m/s, relaxed_mask, "
+        "joint); status 0 ok, 1 relaxed, 2 x not finite, 3 speed fault, 4 position fault (qd "
+        "then the offending command, never to be sent).");
+
+  m.def("control_velocity_bounds",
+        [](const ControlModel& model, const Vector7d& q) {
+          Vector7d lo, hi;
+          velocity_bounds(model, q, lo, hi);
+          return nb::make_tuple(lo, hi);
+        },
+        "model"_a, "q"_a, "The joint speed box (lo, hi) at q (m/s, rad/s).");
+
+  m.def("control_clearances",
+        [](const ControlModel& model, nb::ndarray<const double, nb::numpy, nb::shape<-1, 4, 4>, nb::c_contig, nb::device::cpu> frames,
+           const Eigen::Vector3d& e) {
+          const int n = static_cast<int>(frames.shape(0));
+          std::vector<Eigen::Isometry3d> F(n);
+          for (int k = 0; k < n; ++k) F[k].matrix() = Eigen::Map<const Matrix4dRow>(frames.data() + 16 * k);
+          return clearance_tuple(clearances_from_frames(model, F.data(), n, e));
+        },
+        "model"_a, "frames"_a, "rcm_error_vector"_a,
+        "(rcm_error, retina, lens, light_pipe) in m from link frames (F x 4 x 4) and the RCM "
+        "error vector.");
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
-  m.doc() = "sheris C++ core: kinematics of SHER + I²RIS in the eye.";
+  m.doc() = "sheris C++ core: kinematics of SHER + I²RIS in the eye, the controller's QP data.";
   bind_model(m);
   bind_kinematics(m);
   bind_ik(m);
+  bind_control(m);
 }

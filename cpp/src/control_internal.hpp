@@ -1,0 +1,59 @@
+// Internals of the controller's QP data (control_points.cpp, control_rows.cpp, control_qp.cpp).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+
+#include "sheris/control.hpp"
+
+namespace sheris {
+namespace control_detail {
+
+using Eigen::Vector3d;
+
+// Gradients divide by a distance; below this the direction is arbitrary anyway (never NaN).
+constexpr double kTinyDistance = 1e-12;  // m
+constexpr double kTinySquare = 1e-30;
+constexpr double kPi = 3.14159265358979323846;
+
+// Link frames and point-velocity data at q, from the chain of kinematics.cpp (no allocation:
+// tp's vectors are sized for the model).
+void tool_points(const ControlModel& m, const Vector7d& q, ToolPoints& tp);
+
+// Velocity Jacobian (3x7, base frame) of snake point i (0 the snake base ... the tip), and of
+// the tool frame's origin S0; of tool_points(model, q).
+Matrix3x7d snake_point_jacobian(const ControlModel& m, const ToolPoints& tp, int i);
+Matrix3x7d tool_origin_jacobian(const ControlModel& m, const ToolPoints& tp);
+
+// The tip's geometric Jacobian [v; w] (6x7), as jacobian() in kinematics.cpp.
+Matrix6x7d tip_jacobian(const ControlModel& m, const ToolPoints& tp);
+
+// Distances of every snake point to the retina (depth inside the sphere), the lens (the lower
+// bound a_min (|(p - c) / a| - 1)) and the light pipe's axis segment.
+void snake_distances(const ControlModel& m, const ToolPoints& tp,
+                     std::vector<std::array<double, 3>>& dist);
+// Gradient of snake point i's distance of a kind (0 retina, 1 lens, 2 light pipe).
+Vector3d distance_gradient(const ControlModel& m, const Vector3d& p, int kind);
+
+// The shaft inside the eye: the segment from its point nearest the trocar to the snake base,
+// with its lens bound and light-pipe distance and where they are attained.
+struct ShaftClearance {
+  Vector3d a, b;                         // the segment (a == b before the snake base passes)
+  double lens = 0;                       // lens bound of the segment
+  Vector3d lens_point, lens_gradient;    // its minimiser on the segment, the gradient there
+  double pipe = 0;                       // segment-segment distance to the light pipe's axis
+  Vector3d pipe_point, pipe_on_axis;     // the closest points
+};
+ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e);
+
+Clearances clearances_of(const ControlModel& m, const std::vector<std::array<double, 3>>& dist,
+                         const ShaftClearance& shaft, const Vector3d& e);
+
+// The 18 rows A qd <= b (A, b in ws) and the clearances.
+void constraint_rows(const ControlModel& m, const Vector3d& e, const Matrix3x7d& J_e,
+                     ControlWorkspace& ws);
+
+inline double clamp01(double x) { return std::min(1.0, std::max(0.0, x)); }
+
+}  // namespace control_detail
+}  // namespace sheris

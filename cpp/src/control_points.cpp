@@ -1,0 +1,212 @@
+// Points along the tool, their velocity Jacobians and their distances to the eye's keep-outs.
+//
+// Snake point i: 0 the snake base S, then each virtual joint's rotation point, the last the
+// tip (the origins of link frames 6... of forward_frames). A point's velocity Jacobian is the
+// sum of the twists of the joints before it; the snake's columns use prefix sums of the
+// virtual joints' axes, W = sum w_k and M = sum w_k x o_k, as jacobian() does for the tip:
+// column = ratio (W x p - M). Exact, and O(1) per point.
+#include <stdexcept>
+
+#include "chain.hpp"
+#include "control_internal.hpp"
+
+namespace sheris {
+namespace control_detail {
+
+using Eigen::Matrix3d;
+
+void tool_points(const ControlModel& m, const Vector7d& q, ToolPoints& tp) {
+  detail::SherChain chain;
+  detail::sher_chain(m.kin, q, chain);
+  const Eigen::Isometry3d& tilt = chain.frame[kSherJoints - 1];
+  const Eigen::Isometry3d S0 = tilt * m.kin.mount;  // as forward_frames: frame 5
+  const Eigen::Isometry3d S = detail::snake_base_from_tilt(m.kin, tilt);
+  tp.R_base_tool = S0.linear();
+  tp.tool_origin = S0.translation();
+  for (int j = 0; j < kSherJoints; ++j) {
+    tp.axis[j] = chain.axis[j];
+    tp.axis_point[j] = chain.frame[j].translation();
+  }
+  Matrix3d R = S.linear();
+  Vector3d p = S.translation();
+  Vector3d W[2] = {Vector3d::Zero(), Vector3d::Zero()};
+  Vector3d M[2] = {Vector3d::Zero(), Vector3d::Zero()};
+  tp.snake[0] = p;
+  tp.W[0] = {W[0], W[1]};
+  tp.M[0] = {M[0], M[1]};
+  int i = 0;
+  detail::walk_snake(m.kin, q[5], q[6], R, p,
+                     [&](int kind, const Matrix3d& Rj, const Vector3d& pj) {
+                       const Vector3d w = Rj.col(kind == 0 ? 1 : 0);
+                       W[kind] += w;
+                       M[kind] += w.cross(pj);
+                       ++i;
+                       tp.snake[i] = pj;
+                       tp.W[i] = {W[0], W[1]};
+                       tp.M[i] = {M[0], M[1]};
+                     });
+  ++i;
+  tp.snake[i] = p;
+  tp.W[i] = {W[0], W[1]};
+  tp.M[i] = {M[0], M[1]};
+  tp.R_base_tip = R;
+}
+
+namespace {
+// SHER's columns at point p: a stage moves it along its axis, a revolute joint about its axis.
+void sher_columns(const ControlModel& m, const ToolPoints& tp, const Vector3d& p, Matrix3x7d& J) {
+  for (int j = 0; j < kSherJoints; ++j) {
+    const Vector3d& a = tp.axis[j];
+    if (m.kin.type[j] == JointType::Prismatic)
+      J.col(j) = a;
+    else
+      J.col(j) = a.cross(p - tp.axis_point[j]);
+  }
+}
+}  // namespace
+
+Matrix3x7d snake_point_jacobian(const ControlModel& m, const ToolPoints& tp, int i) {
+  Matrix3x7d J;
+  const Vector3d& p = tp.snake[i];
+  sher_columns(m, tp, p, J);
+  const double r = m.kin.virtual_ratio();
+  for (int kind = 0; kind < 2; ++kind)
+    J.col(5 + kind) = r * (tp.W[i][kind].cross(p) - tp.M[i][kind]);
+  return J;
+}
+
+Matrix3x7d tool_origin_jacobian(const ControlModel& m, const ToolPoints& tp) {
+  Matrix3x7d J;
+  sher_columns(m, tp, tp.tool_origin, J);
+  J.col(5).setZero();
+  J.col(6).setZero();
+  return J;
+}
+
+Matrix6x7d tip_jacobian(const ControlModel& m, const ToolPoints& tp) {
+  const int tip = m.snake_points - 1;
+  Matrix6x7d J;
+  J.topRows<3>() = snake_point_jacobian(m, tp, tip);
+  for (int j = 0; j < kSherJoints; ++j)
+    J.block<3, 1>(3, j) = m.kin.type[j] == JointType::Prismatic ? Vector3d::Zero() : tp.axis[j];
+  const double r = m.kin.virtual_ratio();
+  for (int kind = 0; kind < 2; ++kind) J.block<3, 1>(3, 5 + kind) = r * tp.W[tip][kind];
+  return J;
+}
+
+void snake_distances(const ControlModel& m, const ToolPoints& tp,
+                     std::vector<std::array<double, 3>>& dist) {
+  const ControlParams& c = m.p;
+  for (int i = 0; i < m.snake_points; ++i) {
+    const Vector3d& p = tp.snake[i];
+    dist[i][0] = c.eye_radius - (p - c.eye_centre).norm();
+    dist[i][1] = m.a_min * ((p - c.lens_centre).cwiseProduct(m.inv_axes).norm() - 1.0);
+    Vector3d rel = p - c.pipe_trocar;
+    rel -= clamp01(rel.dot(m.pipe_d_over_len2)) * m.pipe_d;
+    dist[i][2] = rel.norm();
+  }
+}
+
+Vector3d distance_gradient(const ControlModel& m, const Vector3d& p, int kind) {
+  const ControlParams& c = m.p;
+  if (kind == 0) {  // toward the eye's centre
+    const Vector3d rel = p - c.eye_centre;
+    return rel * (-1.0 / std::max(rel.norm(), kTinyDistance));
+  }
+  if (kind == 1) {  // of a_min |s|, s = (p - c) / a: a_min s / (a |s|)
+    const Vector3d s = (p - c.lens_centre).cwiseProduct(m.inv_axes);
+    return s.cwiseProduct(m.lens_scale) / std::max(s.norm(), kTinyDistance);
+  }
+  Vector3d rel = p - c.pipe_trocar;  // away from the light pipe's axis
+  rel -= clamp01(rel.dot(m.pipe_d_over_len2)) * m.pipe_d;
+  return rel / std::max(rel.norm(), kTinyDistance);
+}
+
+namespace {
+// Closest points of the segments [p0, p1] and [q0, q1] (Ericson, Real-Time Collision
+// Detection, 5.1.9); returns the distance.
+double segment_segment(const Vector3d& p0, const Vector3d& p1, const Vector3d& q0,
+                       const Vector3d& q1, Vector3d& cp, Vector3d& cq) {
+  const Vector3d d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
+  const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
+  double s = 0, t = 0;
+  if (a <= kTinySquare && e <= kTinySquare) {
+    s = t = 0;
+  } else if (a <= kTinySquare) {
+    t = clamp01(f / e);
+  } else {
+    const double cc = d1.dot(r);
+    if (e <= kTinySquare) {
+      s = clamp01(-cc / a);
+    } else {
+      const double b = d1.dot(d2), denom = a * e - b * b;
+      s = denom > kTinySquare ? clamp01((b * f - cc * e) / denom) : 0.0;
+      t = (b * s + f) / e;
+      if (t < 0) {
+        t = 0;
+        s = clamp01(-cc / a);
+      } else if (t > 1) {
+        t = 1;
+        s = clamp01((b - cc) / a);
+      }
+    }
+  }
+  cp = p0 + s * d1;
+  cq = q0 + t * d2;
+  return (cp - cq).norm();
+}
+}  // namespace
+
+ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e) {
+  const ControlParams& c = m.p;
+  ShaftClearance sh;
+  sh.b = tp.snake[0];
+  sh.a = m.kin.trocar + e;  // the shaft line's point nearest the trocar
+  if (tp.R_base_tool.col(2).dot(sh.b - sh.a) <= 0.0) sh.a = sh.b;
+  // Lens: in coordinates scaled by the semi-axes the ellipsoid is the unit sphere; the
+  // segment's point nearest its centre minimises the bound.
+  const Vector3d sa = (sh.a - c.lens_centre).cwiseProduct(m.inv_axes);
+  const Vector3d sd = (sh.b - c.lens_centre).cwiseProduct(m.inv_axes) - sa;
+  const double dd = sd.squaredNorm();
+  const double t = dd < kTinySquare ? 0.0 : clamp01(-sa.dot(sd) / dd);
+  const Vector3d sp = sa + t * sd;
+  const double r = sp.norm();
+  sh.lens = m.a_min * (r - 1.0);
+  sh.lens_point = c.lens_centre + sp.cwiseProduct(c.lens_semi_axes);
+  sh.lens_gradient = m.a_min * sp.cwiseProduct(m.inv_axes) / std::max(r, kTinyDistance);
+  sh.pipe = segment_segment(sh.a, sh.b, c.pipe_trocar, c.pipe_tip, sh.pipe_point, sh.pipe_on_axis);
+  return sh;
+}
+
+Clearances clearances_of(const ControlModel& m, const std::vector<std::array<double, 3>>& dist,
+                         const ShaftClearance& shaft, const Vector3d& e) {
+  std::array<double, 3> lo = dist[0];
+  for (int i = 1; i < m.snake_points; ++i)
+    for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], dist[i][k]);
+  const ControlParams& c = m.p;
+  Clearances out;
+  out.rcm_error = e.norm();
+  out.retina = lo[0];
+  out.lens = std::min(lo[1] - c.snake_radius, shaft.lens - c.shaft_radius);
+  out.light_pipe = std::min(lo[2] - c.snake_radius, shaft.pipe - c.shaft_radius) - c.pipe_radius;
+  return out;
+}
+
+}  // namespace control_detail
+
+Clearances clearances_from_frames(const ControlModel& m, const Eigen::Isometry3d* frames,
+                                  int frame_count, const Eigen::Vector3d& e) {
+  using namespace control_detail;
+  if (frame_count != m.kin.frame_count()) throw std::invalid_argument("frames");
+  constexpr int kTool = kSherJoints, kSnakeBase = kSherJoints + 1;
+  ToolPoints tp;
+  tp.R_base_tool = frames[kTool].linear();
+  tp.tool_origin = frames[kTool].translation();
+  tp.snake.resize(m.snake_points);
+  for (int i = 0; i < m.snake_points; ++i) tp.snake[i] = frames[kSnakeBase + i].translation();
+  std::vector<std::array<double, 3>> dist(m.snake_points);
+  snake_distances(m, tp, dist);
+  return clearances_of(m, dist, shaft_clearance(m, tp, e), e);
+}
+
+}  // namespace sheris
