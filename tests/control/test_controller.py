@@ -2,15 +2,21 @@
 under adversarial targets no constraint is ever violated, no command leaves the limits, and
 nothing is NaN."""
 
+import functools
+
 import numpy as np
 import pytest
 
 from sheris.control import ControllerConfig, Controller, TipTarget
-from sheris.control.constraints import ConstraintModel
-
 from .plant import KinematicPlant, aimed, tip_in_eye
+from .reference_rows import ReferenceRows
 
 TOL = 1e-9  # numerical slack of the discrete loop's linearisation
+
+
+@functools.lru_cache(maxsize=8)
+def _oracle(robot, config) -> ReferenceRows:
+    return ReferenceRows(robot, config)
 
 
 @pytest.fixture(scope="module")
@@ -20,9 +26,8 @@ def controller(robot):
 
 def _check_state(robot, controller, q):
     c = controller.config
-    model = ConstraintModel(robot, c)
     e, _ = robot.rcm_error_vector(q)
-    cl = model.clearances(robot.link_frames(q), e)
+    cl = _oracle(robot, c).clearances(robot.link_frames(q), e)  # (rcm, retina, lens, pipe)
     assert cl.rcm_error <= c.rcm_tolerance + TOL
     assert cl.retina >= robot.eye.retina_margin - TOL
     assert cl.lens >= c.lens_clearance - TOL

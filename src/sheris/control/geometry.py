@@ -1,10 +1,9 @@
-"""Clearances to the eye's keep-outs and their gradients, for the controller's constraints.
+"""The controller's keep-out measures for recorded paths (reports), vectorised in numpy.
 
 Pure functions of points in the base frame B (m) and the :class:`~sheris.model.eye.EyeGeometry`.
-Each clearance is in m and negative once the keep-out is entered; its gradient with respect to
-the point is what the controller needs: ``d clearance / dt = gradient . point_velocity``.
+The control cycle computes the same measures, with their gradients, in the C++ core
+(``cpp/src/control_points.cpp``); these serve the evaluation of whole runs.
 
-- Retina: the eye is a sphere; ``radius - |p - centre|`` (how deep inside the sphere a point is).
 - Lens: the keep-out is an ellipsoid. The exact point-ellipsoid distance needs an iteration; the
   controller uses the lower bound ``a_min (|(p - c) / a| - 1)`` (a the semi-axes, a_min the
   smallest): the ellipsoid grown by any distance rho fits inside the ellipsoid scaled by
@@ -14,15 +13,10 @@ the point is what the controller needs: ``d clearance / dt = gradient . point_ve
 - Light pipe: a straight rod (a segment with a radius): point-segment and segment-segment
   distances.
 
-They run every control cycle, so they are written for few numpy calls: values for many points
-at once, gradients only for the points the controller constrains, and the single-segment cases
-in plain floats. The planning area (``sheris.planning``) checks whole paths with its own
-collision geometry; these are the controller's closed-form, differentiable clearances.
+The planning area (``sheris.planning``) checks whole paths with its own collision geometry.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -33,49 +27,12 @@ def _norms(v: np.ndarray) -> np.ndarray:
     return np.sqrt((v * v) @ _ONES3)
 
 
-def retina_clearance(points_in_base, eye) -> np.ndarray:
-    """Depth of points (N, 3) inside the eye sphere (N,) (m)."""
-    return eye.radius - _norms(np.asarray(points_in_base, dtype=float) - eye.centre_in_base)
-
-
-def retina_gradient(points_in_base, eye) -> np.ndarray:
-    """Gradient (N, 3) of :func:`retina_clearance`: toward the eye's centre."""
-    rel = np.asarray(points_in_base, dtype=float) - eye.centre_in_base
-    return -rel / np.maximum(_norms(rel), 1e-12)[:, None]
-
-
 def lens_clearance(points_in_base, eye) -> np.ndarray:
     """Lower bound (N,) of the distance of points (N, 3) to the lens ellipsoid (m); negative
     inside the lens."""
     scaled = (np.asarray(points_in_base, dtype=float) - eye.lens_centre_in_base) \
         / eye.lens_semi_axes
     return float(eye.lens_semi_axes.min()) * (_norms(scaled) - 1.0)
-
-
-def lens_gradient(points_in_base, eye) -> np.ndarray:
-    """Gradient (N, 3) of :func:`lens_clearance`."""
-    axes = eye.lens_semi_axes
-    scaled = (np.asarray(points_in_base, dtype=float) - eye.lens_centre_in_base) / axes
-    return float(axes.min()) * (scaled / axes) / np.maximum(_norms(scaled), 1e-12)[:, None]
-
-
-def segment_lens_clearance(a_in_base, b_in_base, eye) -> tuple[float, np.ndarray, np.ndarray]:
-    """Lower bound of the distance of the segment [a, b] to the lens ellipsoid.
-
-    Returns ``(clearance, point, gradient)``: the segment's point that attains the bound and the
-    bound's gradient there (moving that point along the gradient increases the clearance)."""
-    axes = eye.lens_semi_axes
-    c = eye.lens_centre_in_base
-    ax, ay, az = ((a_in_base - c) / axes).tolist()
-    bx, by, bz = ((b_in_base - c) / axes).tolist()
-    dx, dy, dz = bx - ax, by - ay, bz - az
-    dd = dx * dx + dy * dy + dz * dz
-    # In the scaled space the ellipsoid is the unit sphere: the nearest point to its centre.
-    t = 0.0 if dd < 1e-30 else min(1.0, max(0.0, -(ax * dx + ay * dy + az * dz) / dd))
-    sp = np.array([ax + t * dx, ay + t * dy, az + t * dz])
-    r = math.sqrt(float(sp @ sp))
-    a_min = float(axes.min())
-    return a_min * (r - 1.0), c + sp * axes, a_min * (sp / axes) / max(r, 1e-12)
 
 
 def point_segment(points, a, b) -> tuple[np.ndarray, np.ndarray]:
@@ -86,42 +43,6 @@ def point_segment(points, a, b) -> tuple[np.ndarray, np.ndarray]:
     t = np.clip((points - a) @ (d / float(d @ d)), 0.0, 1.0)
     rel = points - a - t[:, None] * d
     return _norms(rel), rel
-
-
-def segment_segment(p0, p1, q0, q1) -> tuple[float, np.ndarray, np.ndarray]:
-    """Closest points of the segments [p0, p1] and [q0, q1] (Ericson, *Real-Time Collision
-    Detection*, 5.1.9). Returns ``(distance, point_on_p, point_on_q)``. Plain floats: a
-    single pair, every control cycle."""
-    p0x, p0y, p0z = p0.tolist()
-    q0x, q0y, q0z = q0.tolist()
-    d1x, d1y, d1z = (p1 - p0).tolist()
-    d2x, d2y, d2z = (q1 - q0).tolist()
-    rx, ry, rz = p0x - q0x, p0y - q0y, p0z - q0z
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
-    eps = 1e-30
-    if a <= eps and e <= eps:
-        s = t = 0.0
-    elif a <= eps:
-        s, t = 0.0, min(1.0, max(0.0, f / e))
-    else:
-        c = d1x * rx + d1y * ry + d1z * rz
-        if e <= eps:
-            t, s = 0.0, min(1.0, max(0.0, -c / a))
-        else:
-            b = d1x * d2x + d1y * d2y + d1z * d2z
-            denom = a * e - b * b
-            s = min(1.0, max(0.0, (b * f - c * e) / denom)) if denom > eps else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                t, s = 0.0, min(1.0, max(0.0, -c / a))
-            elif t > 1.0:
-                t, s = 1.0, min(1.0, max(0.0, (b - c) / a))
-    cp = (p0x + s * d1x, p0y + s * d1y, p0z + s * d1z)
-    cq = (q0x + t * d2x, q0y + t * d2y, q0z + t * d2z)
-    dist = math.sqrt((cp[0] - cq[0]) ** 2 + (cp[1] - cq[1]) ** 2 + (cp[2] - cq[2]) ** 2)
-    return dist, np.array(cp), np.array(cq)
 
 
 def lens_distance(points_in_base, eye, iterations: int = 80) -> np.ndarray:
