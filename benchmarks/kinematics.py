@@ -9,6 +9,9 @@ Measured (medians of the repeats; the machine is shared, so numbers carry its lo
 * forward kinematics and the tip Jacobian: one Python call, and per configuration batched;
 * 5-DoF IK: one Python call per target (``Robot.solve_ik``) and per target batched
   (``Robot.solve_ik_batch``, C++ loop, GIL released); position-only IK likewise;
+* the batched solutions on all targets: converged count, statuses, iterations (median, p90,
+  p99, max), and the worst residuals and RCM error recomputed from q by forward kinematics
+  (docs/kinematics.md quotes these);
 * baseline (a): damped least squares over the 7 joints with Pinocchio on the generated URDF
   (tip position, tip direction and RCM as tasks; ``baselines/pinocchio_ik.py``);
 * baseline (b): the same eye-coordinate Newton method as sheris in plain numpy
@@ -64,6 +67,28 @@ def reachable_targets(robot: Robot, n: int, rng: np.random.Generator):
     return q, robot.eye.to_eye(tips[:, :3, 3]), np.ascontiguousarray(tips[:, :3, 2])
 
 
+def solution_stats(robot: Robot, res, P, D=None) -> dict:
+    """Success and accuracy of a batch result, the errors recomputed from its q by forward
+    kinematics: converged count, statuses, iterations (median, p90, p99, max), the worst
+    position (m) and direction (rad) errors of the converged rows, the worst RCM error (m)."""
+    tips = robot.forward_batch(res.q)
+    ok = np.asarray(res.converged)
+    dp = np.linalg.norm(robot.eye.to_eye(tips[:, :3, 3]) - P, axis=1)
+    _, rcm = robot.to_eye_batch(res.q)
+    out = {"converged": int(ok.sum()), "targets": len(ok),
+           "statuses": dict(zip(res.STATUS_NAMES, np.bincount(res.status, minlength=4).tolist())),
+           "iterations": {k: float(v) for k, v in zip(
+               ("median", "p90", "p99", "max"),
+               np.percentile(res.iterations, [50, 90, 99, 100]))},
+           "worst_position_error": float(dp[ok].max(initial=0.0)),
+           "worst_rcm_error": float(rcm.max(initial=0.0))}
+    if D is not None:  # angle by atan2 of sine and cosine: accurate near 0
+        dd = np.arctan2(np.linalg.norm(np.cross(tips[:, :3, 2], D), axis=1),
+                        np.sum(tips[:, :3, 2] * D, axis=1))
+        out["worst_direction_error"] = float(dd[ok].max(initial=0.0))
+    return out
+
+
 def per_call_us(fn, args_list, repeats: int) -> float:
     """Median over repeats of the median per-call time (µs) of fn(*args) over args_list."""
     medians = []
@@ -107,7 +132,7 @@ def run(n_targets: int, n_baseline: int, repeats: int) -> dict:
     out: dict = {"targets": n_targets, "baseline_targets": n_baseline, "repeats": repeats}
 
     # forward kinematics and Jacobian
-    qs = [(q[i],) for i in range(1000)]
+    qs = [(q[i],) for i in range(min(n_targets, 1000))]
     out["fk_single_us"] = per_call_us(robot.forward, qs, repeats)
     out["fk_batched_us"] = batched_us(lambda: robot.forward_batch(q), n_targets, repeats)
     out["jacobian_single_us"] = per_call_us(robot.jacobian, qs, repeats)
@@ -118,10 +143,12 @@ def run(n_targets: int, n_baseline: int, repeats: int) -> dict:
     out["ik_success"] = res.success_rate()
     out["ik_iterations_median"] = float(np.median(res.iterations))
     out["ik_iterations_p99"] = float(np.percentile(res.iterations, 99))
+    out["ik_solutions"] = solution_stats(robot, res, P, D)
     out["ik_single_us"] = per_call_us(robot.solve_ik, single, repeats)
     out["ik_batched_us"] = batched_us(lambda: robot.solve_ik_batch(P, D), n_targets, repeats)
     pos = robot.solve_ik_position_batch(P)
     out["ik_position_success"] = pos.success_rate()
+    out["ik_position_solutions"] = solution_stats(robot, pos, P)
     out["ik_position_single_us"] = per_call_us(robot.solve_ik_position, [(p,) for p, _ in single],
                                                repeats)
     out["ik_position_batched_us"] = batched_us(lambda: robot.solve_ik_position_batch(P),
@@ -198,7 +225,22 @@ def report(out: dict) -> None:
     t.add_row("IK position-only success rate", f"{out['ik_position_success']:.4%}", "", "", "")
     t.add_row("model memory (bytes)", f"{out['model_bytes']}", "", "",
               f"< 1 MB {ok('model_bytes')}")
-    Console(width=120).print(t)
+    console = Console(width=120)
+    console.print(t)
+    for label, key, angle in (("IK 5-DoF", "ik_solutions", True),
+                              ("IK position-only", "ik_position_solutions", False)):
+        st = out[key]
+        it = st["iterations"]
+        others = ", ".join(f"{v} {k}" for k, v in st["statuses"].items() if v and k != "converged")
+        console.print(
+            f"{label}: {st['converged']}/{st['targets']} converged"
+            + (f" ({others})" if others else "")
+            + f"; iterations median {it['median']:.0f}, p90 {it['p90']:.0f}, "
+            f"p99 {it['p99']:.0f}, max {it['max']:.0f}")
+        console.print(
+            f"  from q by FK, converged rows: worst |dp| {st['worst_position_error']:.2e} m"
+            + (f", angle {st['worst_direction_error']:.2e} rad" if angle else "")
+            + f"; all rows: worst RCM error {st['worst_rcm_error']:.1e} m")
 
 
 def main(argv=None) -> int:
@@ -208,6 +250,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--json", action="store_true", help="print the numbers as JSON")
     args = ap.parse_args(argv)
+    for name in ("targets", "baseline_targets", "repeats"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')}: must be >= 1 (got {getattr(args, name)})")
     out = run(args.targets, args.baseline_targets, args.repeats)
     if args.json:
         print(json.dumps(out, indent=2))
