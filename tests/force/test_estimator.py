@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from sheris.force import Status
 from sheris.force.geometry import ShaftGeometry
+from sheris.force.params import SEGMENT_GRATINGS
 
 from .conftest import PM, lateral_part
 
@@ -90,6 +91,41 @@ def test_seed_no_torsion_equation_is_dependent(estimator, samples):
     for p in g.tip_in_snake_base + [0.0, 0.0, a_I]:
         cross = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
         assert np.linalg.matrix_rank(cross, tol=1e-12 * np.abs(cross).max()) == 2
+
+
+def test_the_tip_force_along_the_lever_is_invisible_to_segment_I(robot, sensor, estimator,
+                                                                 samples):
+    """``lever_direction_in_tip`` is segment I -> tip (oracle: Robot.link_frames); a tip force
+    along it moves no segment I grating and leaves the lateral-only estimate unchanged; the
+    seed's torsion row is -(p_x row_x + p_y row_y) / p_z with p_z > 0, and with the seed's
+    literal model (segment I reads (F_x, F_y)) its three equations have rank 2 as well."""
+    q, tip, sclera = (a[:40] for a in samples)
+    a_I = sensor.params.segment_positions[0]
+    lever_in_tip = np.empty((len(q), 3))
+    for i in range(len(q)):
+        frames = robot.link_frames(q[i])
+        S = frames[robot.frame_names.index("snake_base")]
+        T = frames[robot.frame_names.index("tip")]
+        v = T[:3, :3].T @ (T[:3, 3] - (S[:3, 3] - a_I * S[:3, 2]))
+        lever_in_tip[i] = v / np.linalg.norm(v)
+    e = estimator.estimate(sensor.wavelength_shifts_batch(q, tip, sclera), q, n_averaged=200)
+    np.testing.assert_allclose(e.lever_direction_in_tip, lever_in_tip, atol=1e-12)
+    pushed = sensor.wavelength_shifts_batch(q, tip + 0.01 * lever_in_tip, sclera)
+    clean = sensor.wavelength_shifts_batch(q, tip, sclera)
+    seg_I = list(SEGMENT_GRATINGS[0])
+    np.testing.assert_allclose(pushed[:, seg_I], clean[:, seg_I], rtol=0, atol=1e-9 * PM)
+    assert np.abs(pushed - clean).max() > 10 * PM  # segments II, III do see it
+    e2 = estimator.estimate(pushed, q, n_averaged=200)
+    np.testing.assert_allclose(projected(e2.tip_force_in_tip, lever_in_tip),
+                               projected(e.tip_force_in_tip, lever_in_tip), atol=1e-12)
+    g = estimator.kinematics.geometry(q)
+    for p in g.tip_in_snake_base + [0.0, 0.0, a_I]:
+        cross = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+        assert p[2] > 0.004
+        np.testing.assert_allclose(cross[2], -(p[0] * cross[0] + p[1] * cross[1]) / p[2],
+                                   atol=1e-18)
+        literal = np.array([[1.0, 0, 0], [0, 1.0, 0], [-p[1], p[0], 0]])
+        assert np.linalg.matrix_rank(literal) == 2
 
 
 # ---- noise: errors within the propagated std ------------------------------------------------

@@ -15,8 +15,10 @@ basis ``e = p_xy / |p_xy|``, ``e⊥`` this splits into two small systems solved 
   moment of a force at segment I: it is separable from the sclera force only with the contact
   location, so it uses the kinematic ``d``; its std grows as ``1/|p_xy|`` and it is reported
   only when that std is below ``axial_std_limit`` (never for a straight snake). The seed's
-  no-torsion equation cannot help: ``p_It · (p_It × F) = 0``, it is a combination of the other
-  two;
+  no-torsion equation cannot help: with segment I's two readings it forms the rows of
+  ``[p_It]×`` (rank 2, null space ``p_It``); by ``p_It · (p_It × F) = 0`` and ``(p_It)_z > 0`` the
+  torsion is fixed by the two readings, so setting it to zero only contradicts them when the
+  tip force twists segment I;
 * the sclera force: across the bend plane (``e⊥``) it is the seed's moment difference over Δl
   minus the tip force; in the bend plane it is solved together with ``f`` at the kinematic
   ``d``;

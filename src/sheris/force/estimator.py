@@ -38,7 +38,8 @@ class ForceEstimate:
         axial_observable: (N,) whether the tip force along the lever is estimated.
         lever_direction_in_tip: (N, 3) unit vector in T, segment I toward the tip (for a
             straight snake: the tip axis).
-        axial_std: (N,) N, std of the tip force along the lever (inf for a straight snake).
+        axial_std: (N,) N, std of the tip force along the lever (inf for a straight snake,
+            NaN where the sclera force is unknown).
         sclera_force_in_base: (N, 3) N, lateral sclera force in B (its component along the
             shaft is not sensed and reported as zero).
         sclera_force_std_in_base: (N, 3) N.
