@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -194,7 +195,7 @@ def test_sclera_force_function_matches_vector_algebra():
         u = rng.normal(size=3)
         u /= np.linalg.norm(u)
         k, c = rng.uniform(1, 300, size=2)
-        force, point, e = contact.sclera_force(trocar, vt, origin, u, w, v, ref, k, c)
+        force, point, e = contact.sclera_force(trocar, vt, origin, u, (*w, *v), ref, k, c)
         p = origin + u * (u @ (trocar - origin))
         v_rel = v + np.cross(w, p - ref) - vt
         v_lat = v_rel - (u @ v_rel) * u
@@ -202,6 +203,33 @@ def test_sclera_force_function_matches_vector_algebra():
         np.testing.assert_allclose(e, p - trocar, atol=1e-12)
         np.testing.assert_allclose(force, -k * (p - trocar) - c * v_lat, atol=1e-9)
         assert abs(u @ np.array(e)) < 1e-12
+
+
+def test_point_velocity_is_the_rigid_body_formula():
+    """v + w x (point - reference), against numpy's cross product."""
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        w, v, ref, point = rng.normal(size=(4, 3))
+        np.testing.assert_allclose(contact.point_velocity((*w, *v), ref, point),
+                                   v + np.cross(w, point - ref), atol=1e-12)
+
+
+def test_point_velocity_of_a_simulated_body_is_mujocos(robot, q_start):
+    """From MuJoCo's cvel about the tree's centre of mass, the velocity of a body's origin is
+    what mj_objectVelocity gives (world frame), for the moving tool and tip."""
+    sim = Simulation(robot, SimOptions(snake_model="coupled"))
+    sim.reset(q_start)
+    sim.command_velocity([0.004, -0.003, 0.002, 0.2, -0.3, 0.5, 0.4])
+    sim.step(20)
+    m, d = sim.model, sim.data
+    for name in ("tool", "tip"):
+        body = m.body(name).id
+        expected = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, expected, 0)
+        got = contact.point_velocity(d.cvel[body], d.subtree_com[m.body_rootid[body]],
+                                     d.xpos[body])
+        np.testing.assert_allclose(got, expected[3:], rtol=1e-9, atol=1e-15)
+        assert np.linalg.norm(expected[3:]) > 1e-4
 
 
 def test_retina_force_function_is_one_sided():

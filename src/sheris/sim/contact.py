@@ -45,29 +45,34 @@ def tool_inserted(shaft_origin, shaft_axis, tip, trocar) -> bool:
             and ux * (px - tx) + uy * (py - ty) + uz * (pz - tz) > 0.0)
 
 
-def sclera_force(trocar, trocar_velocity, shaft_origin, shaft_axis, shaft_angular_velocity,
-                 shaft_velocity, reference_point, stiffness: float, damping: float
-                 ) -> tuple[Vec, Vec, Vec]:
+def point_velocity(cvel, reference_point, point) -> Vec:
+    """Velocity (m/s) of a rigid body's material point ``point``, the body moving with
+    ``cvel`` = (angular velocity (rad/s), linear velocity (m/s) at ``reference_point``), as
+    MuJoCo's ``cvel`` gives them: ``v + w x (point - reference_point)``."""
+    wx, wy, wz, vx, vy, vz = cvel
+    rx, ry, rz = (point[0] - reference_point[0], point[1] - reference_point[1],
+                  point[2] - reference_point[2])
+    return vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx
+
+
+def sclera_force(trocar, trocar_velocity, shaft_origin, shaft_axis, shaft_cvel,
+                 reference_point, stiffness: float, damping: float) -> tuple[Vec, Vec, Vec]:
     """``(force, point, e)``: the sclera's force on the shaft (N), the point of the shaft line
     nearest the trocar where it acts (m), and the RCM error vector e = point - trocar (m).
 
-    The shaft moves as a rigid body: angular velocity ``shaft_angular_velocity``, linear
-    velocity ``shaft_velocity`` at ``reference_point``. ``trocar_velocity`` is the tissue's
-    velocity at the trocar (zero for a fixed eye)."""
+    The shaft moves as a rigid body with ``shaft_cvel`` (see :func:`point_velocity`) about
+    ``reference_point``. ``trocar_velocity`` is the tissue's velocity at the trocar (zero for
+    a fixed eye)."""
     tx, ty, tz = trocar
     ox, oy, oz = shaft_origin
     ux, uy, uz = shaft_axis
     s = ux * (tx - ox) + uy * (ty - oy) + uz * (tz - oz)
     px, py, pz = ox + s * ux, oy + s * uy, oz + s * uz
     ex, ey, ez = px - tx, py - ty, pz - tz
-    wx, wy, wz = shaft_angular_velocity
-    vx, vy, vz = shaft_velocity
-    rx, ry, rz = px - reference_point[0], py - reference_point[1], pz - reference_point[2]
-    cx, cy, cz = trocar_velocity
     # Velocity of the shaft's material point at the contact, relative to the tissue.
-    ax = vx + wy * rz - wz * ry - cx
-    ay = vy + wz * rx - wx * rz - cy
-    az = vz + wx * ry - wy * rx - cz
+    ax, ay, az = point_velocity(shaft_cvel, reference_point, (px, py, pz))
+    cx, cy, cz = trocar_velocity
+    ax, ay, az = ax - cx, ay - cy, az - cz
     along = ux * ax + uy * ay + uz * az
     lx, ly, lz = ax - along * ux, ay - along * uy, az - along * uz
     force = (-stiffness * ex - damping * lx, -stiffness * ey - damping * ly,

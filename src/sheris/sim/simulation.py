@@ -320,14 +320,10 @@ class Simulation:
         origin = self._tool_origin.tolist()
         R = self._tool_R
         axis = (float(R[0, 2]), float(R[1, 2]), float(R[2, 2]))
-        cvel = self._tool_cvel.tolist()
         if opt.eye_rotation:
             trocar = self._trocar_now.tolist()
-            ew = self._eye_cvel.tolist()
-            com = self._eye_com.tolist()
-            rx, ry, rz = trocar[0] - com[0], trocar[1] - com[1], trocar[2] - com[2]
-            trocar_v = (ew[3] + ew[1] * rz - ew[2] * ry, ew[4] + ew[2] * rx - ew[0] * rz,
-                        ew[5] + ew[0] * ry - ew[1] * rx)
+            trocar_v = contact.point_velocity(self._eye_cvel.tolist(), self._eye_com.tolist(),
+                                              trocar)
         else:
             trocar, trocar_v = self._trocar_fixed, (0.0, 0.0, 0.0)
         if self._coupled:
@@ -338,7 +334,7 @@ class Simulation:
             tip_pose = _core.forward(self._core, self._q)
         tip = tip_pose[:3, 3].tolist()
         sclera, point, e = contact.sclera_force(
-            trocar, trocar_v, origin, axis, cvel[:3], cvel[3:], self._robot_com.tolist(),
+            trocar, trocar_v, origin, axis, self._tool_cvel.tolist(), self._robot_com.tolist(),
             opt.sclera_stiffness, opt.sclera_damping)
         force = tip_force = _ZERO3
         if contact.shaft_at_trocar(origin, axis, trocar, self._shaft_length):
@@ -358,11 +354,7 @@ class Simulation:
         """Apply the retina's force on the tip (beyond the sphere); returns it (N)."""
         m, d, opt = self.model, self._data, self.options
         if self._coupled:
-            w = self._tip_cvel.tolist()
-            com = self._robot_com.tolist()
-            rx, ry, rz = tip[0] - com[0], tip[1] - com[1], tip[2] - com[2]
-            tip_v = (w[3] + w[1] * rz - w[2] * ry, w[4] + w[2] * rx - w[0] * rz,
-                     w[5] + w[0] * ry - w[1] * rx)
+            tip_v = contact.point_velocity(self._tip_cvel.tolist(), self._robot_com.tolist(), tip)
         else:
             J = _core.jacobian(self._core, self._q)[:3]
             tip_v = (J @ self._qd).tolist() if opt.retina_damping else _ZERO_V
