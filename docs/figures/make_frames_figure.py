@@ -181,7 +181,7 @@ def main() -> Path:
     zoom.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
     ax.add_patch(Rectangle(mid - span / 2, span, span, fc="none", ec="0.2", ls="--", lw=0.8))
     # labels on the concave side of the bend, with leader lines
-    shown = [("snake_base", "S (snake base)\n= snake_yaw_01a")] + \
+    shown = [("snake_base", "S (snake base),\nwhere snake_yaw_01a turns")] + \
         [(n, n) for n in SHOWN_VIRTUAL[1:]] + [("tip", "T (tip)")]
     for name, label in shown:
         T = F[name]
@@ -194,7 +194,8 @@ def main() -> Path:
     n = snake.joint_count
     zoom.set_title(f"The I²RIS: {n} rolling joints = {2 * n} virtual joints (dots), "
                    f"snake yaw {np.degrees(q[5]):.0f}°", fontsize=11)
-    zoom.set_xlabel("mm")
+    zoom.set_xlabel("mm in the view plane, from the eye centre")
+    zoom.set_ylabel("mm (base +z projected)")
     fig.text(0.5, 0.012, "Frame axes: x red, z blue, y green (⊙ toward the viewer, ⊗ away). "
              "Orthographic view onto the plane of the shaft and the tool's x axis, through the "
              "eye centre; left, shaft and snake drawn 2.5× wider.\n"
