@@ -81,6 +81,10 @@ def test_batch_over_configurations_equals_one_by_one(sensor, estimator, samples)
             np.testing.assert_allclose(getattr(one, name)[0], getattr(batch, name)[i],
                                        rtol=1e-12, atol=1e-18, err_msg=name)
         assert one.status[0] == batch.status[i]
+    # one configuration for all samples, as (7,) or (1, 7)
+    flat, row = (estimator.estimate(shifts, qq, n_averaged=200) for qq in (q[0], q[:1]))
+    for name in ("tip_force_in_tip", "sclera_force_in_base", "status"):
+        np.testing.assert_array_equal(getattr(flat, name), getattr(row, name), err_msg=name)
 
 
 def test_seed_no_torsion_equation_is_dependent(estimator, samples):
