@@ -102,8 +102,9 @@ class ForceEstimator:
 
     def estimate(self, shifts, q, *, n_averaged: int = 1, dead_gratings=None) -> ForceEstimate:
         """Estimates for shifts (N, 9) or (9,) (m, interrogator order; NaN/inf allowed, they
-        are flagged) at joints q (7,) or (1, 7) for all samples, or (N, 7) (m, rad). ``n_averaged``: each row is
-        the mean of that many interrogator samples. ``dead_gratings``: indices or a (9,) mask."""
+        are flagged) at joints q (7,) or (1, 7) for all samples, or (N, 7) (m, rad).
+        ``n_averaged``: each row is the mean of that many interrogator samples.
+        ``dead_gratings``: indices or a (9,) mask."""
         x = _shifts(shifts)
         q = np.asarray(q, dtype=float)
         q = checks.vector("q", q, 7)[None] if q.ndim == 1 else checks.batch("q", q, 7)
