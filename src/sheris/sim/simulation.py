@@ -110,7 +110,7 @@ class Simulation:
                                  f"[{r.lower[i]!r}, {r.upper[i]!r}] (got {q0[i]!r})")
         m, d = self.model, self._data
         mujoco.mj_resetData(m, d)
-        d.qpos[self._qadr] = q0
+        self._q[:] = q0
         if self._coupled:
             d.qpos[self._virtual_qadr] = q0[self._virtual_master] * self._virtual_ratio
         self._steps = 0
@@ -232,8 +232,7 @@ class Simulation:
 
     def state(self) -> SimState:
         """The current :class:`SimState` (FBG: the latest sensor sample, computed when read)."""
-        d = self._data
-        return SimState(t=self.time, q=d.qpos[self._qadr], qd=d.qvel[self._dadr], q_cmd=self._cmd,
+        return SimState(t=self.time, q=self._q, qd=self._qd, q_cmd=self._cmd,
                         tip_pose=self._tip_pose, rcm_error=self._rcm_error,
                         tip_force_in_base=self._tip_force,
                         sclera_force_in_base=self._sclera_force,
@@ -270,7 +269,7 @@ class Simulation:
         if self._coupled:
             return
         d = self._data
-        frames = _core.forward_frames(self._core, d.qpos[self._qadr])
+        frames = _core.forward_frames(self._core, self._q)
         snake = frames[7:]
         d.mocap_pos[self._mocap] = snake[:, :3, 3]
         d.mocap_quat[self._mocap] = _mat_to_quat(snake[:, :3, :3])
