@@ -6,7 +6,7 @@ Units: s, m, rad, N; wavelength shifts in m. Frames: base B unless the name says
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -164,11 +164,3 @@ class Recording:
             raise ValueError(f"{missing[0]}: channel missing from {str(path)!r}")
         meta = json.loads(str(data["meta"])) if "meta" in data else {}
         return cls(**{name: data[name] for name in CHANNELS}, meta=meta)
-
-    @classmethod
-    def concatenate(cls, parts: list[Recording]) -> Recording:
-        """Recordings joined in time order (metadata of the first)."""
-        if not parts:
-            raise ValueError("parts: expected at least one recording (got [])")
-        return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
-                      for f in fields(cls) if f.name != "meta"}, meta=dict(parts[0].meta))
