@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from sheris.force import Status, format_status, status_names
+from sheris.force.campaign import random_configurations, random_loads
 from sheris.force.geometry import ShaftGeometry
+from sheris.force.params import SEGMENT_GRATINGS
 from sheris.force.status import detect_dead_gratings
 
 from .conftest import PM
@@ -174,3 +176,53 @@ def test_detect_dead_gratings_errors():
         detect_dead_gratings(np.zeros((1, 9)), 1.5 * PM)
     with pytest.raises(ValueError, match="noise_std"):
         detect_dead_gratings(np.zeros((5, 9)), 0.0)
+
+
+def test_flags_and_outputs_agree_on_random_faults(robot, sensor, estimator):
+    """Over random configurations (straight snakes, barely and deeply inserted), loads and
+    faulty gratings, every documented flag matches the outputs it governs."""
+    rng = np.random.default_rng(8)
+    n = 600
+    q = random_configurations(robot, rng, n, dist=(0.0005, 0.028))
+    q[:60, 5:] = 0.0  # straight snakes
+    tip, sclera = random_loads(rng, n)
+    shifts = sensor.wavelength_shifts_batch(q, tip, sclera)
+    faulty = rng.random((n, 9)) < 0.03
+    shifts[faulty] = rng.choice([np.nan, np.inf, 3e-9], faulty.sum())
+    e = estimator.estimate(shifts, q, n_averaged=200)
+    g = estimator.kinematics.geometry(q)
+
+    def has(flag):
+        return (e.status & int(flag)) != 0
+
+    a_I, a_II, _ = sensor.params.segment_positions
+    seg_bad = np.stack([faulty[:, list(i)].any(1) for i in SEGMENT_GRATINGS], 1)
+    np.testing.assert_array_equal(e.bad_gratings, faulty)
+    assert not has(Status.DRIFT).any()  # no temperature, zero-sum matrices: no common mode
+    np.testing.assert_array_equal(has(Status.SEGMENT_I_OUTSIDE_EYE), g.dist <= a_I)
+    np.testing.assert_array_equal(has(Status.SEGMENT_II_INSIDE_EYE), g.dist >= a_II)
+    tip_unknown = seg_bad[:, 0] | (g.dist <= a_I)
+    sclera_unknown = tip_unknown | seg_bad[:, 1] | seg_bad[:, 2] | (g.dist >= a_II)
+    np.testing.assert_array_equal(has(Status.TIP_UNKNOWN), tip_unknown)
+    np.testing.assert_array_equal(has(Status.SCLERA_UNKNOWN), sclera_unknown)
+    np.testing.assert_array_equal(np.isnan(e.tip_force_in_tip).any(1), tip_unknown)
+    np.testing.assert_array_equal(np.isnan(e.sclera_force_in_base).any(1), sclera_unknown)
+    np.testing.assert_array_equal(np.isnan(e.insertion_depth), has(Status.DEPTH_UNKNOWN))
+    np.testing.assert_array_equal(np.isnan(e.contact_point_in_base).any(1),
+                                  has(Status.DEPTH_UNKNOWN))
+    assert np.all(has(Status.DEPTH_UNKNOWN)[sclera_unknown])
+    np.testing.assert_array_equal(e.axial_observable, ~has(Status.AXIAL_UNOBSERVABLE))
+    assert np.all(e.axial_std[e.axial_observable] <= estimator.params.estimator.axial_std_limit)
+    straight = np.hypot(*g.tip_in_snake_base[:, :2].T) < 1e-9  # round-off off the axis
+    np.testing.assert_array_equal(np.isinf(e.axial_std), straight & ~sclera_unknown)
+    np.testing.assert_array_equal(np.isnan(e.axial_std), sclera_unknown)
+    assert (straight & ~sclera_unknown).sum() > 10 and e.axial_observable.sum() > 50
+    # the values that remain are exact (noise-free): full or lateral-only tip force, sclera
+    lever = e.lever_direction_in_tip
+    want = np.where(e.axial_observable[:, None], tip,
+                    tip - np.sum(tip * lever, 1)[:, None] * lever)
+    known = ~tip_unknown
+    np.testing.assert_allclose(e.tip_force_in_tip[known], want[known], atol=1e-12)
+    lateral = sclera - np.sum(sclera * g.shaft_axis_in_base, 1)[:, None] * g.shaft_axis_in_base
+    np.testing.assert_allclose(e.sclera_force_in_base[~sclera_unknown],
+                               lateral[~sclera_unknown], atol=1e-12)
