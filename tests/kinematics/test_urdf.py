@@ -199,7 +199,8 @@ def test_virtual_joint_values(robot):
 
 
 @pytest.mark.parametrize("q, field", [(np.zeros(6), "q"), (np.full(7, np.nan), "q"),
-                                      (np.zeros((2, 3, 7)), "q")])
+                                      (np.zeros((2, 3, 7)), "q"), ("abcdefg", "q"),
+                                      ([[0.0] * 7, [0.0] * 6], "q")])
 def test_virtual_joint_values_errors(robot, q, field):
     with pytest.raises(ValueError, match=f"^{field}: "):
         virtual_joint_values(robot.params, q)

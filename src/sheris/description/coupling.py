@@ -83,7 +83,10 @@ def virtual_joint_values(params: RobotParams, q, joint_order: Sequence[str] | No
                          ) -> np.ndarray:
     """Values of every movable URDF joint (m, rad) for the actuated joints q (7,) or (N, 7):
     ``C @ q`` in the order of :func:`coupling_matrix`."""
-    q = np.asarray(q, dtype=float)
+    try:
+        q = np.asarray(q, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"q: expected 7 numbers or an (N, 7) array (got {q!r})") from None
     if q.shape[-1:] != (7,) or q.ndim not in (1, 2):
         raise ValueError(f"q: expected shape (7,) or (N, 7) (got shape {q.shape})")
     if not np.all(np.isfinite(q)):
