@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from sheris import Robot
-from sheris.planning import MotionChecker, Planner, PlanningOptions, Roadmap, ValidityChecker
+from sheris.planning import (MotionChecker, Planner, PlanningOptions, Roadmap, TipTarget,
+                             ValidityChecker)
 
 # Two valid configurations (eye coordinates: dist m, roll, tilt, pitch_snake, yaw_snake rad):
 # the tip in front of the lens' rim (z = 8.3 mm in E, beside the lens) and behind the lens
@@ -47,3 +48,29 @@ def eye_samples(robot, motion, n, seed):
 
     low, high = eye_bounds(motion)
     return np.random.default_rng(seed).uniform(low, high, (n, 5))
+
+
+def tip_pose(robot, q_eye):
+    """Tip position in the eye frame (m) and pointing direction of eye coordinates q_eye."""
+    T = robot.forward(robot.from_eye(q_eye))
+    return T[:3, 3] - robot.eye.centre_in_base, T[:3, 2]
+
+
+def tip_of(robot, q_eye) -> TipTarget:
+    return TipTarget.of("target", *tip_pose(robot, q_eye))
+
+
+def ellipsoid_distance(p, centre, axes):
+    """Exact distance of points p (N, 3) to an axis-aligned ellipsoid (0 inside), and whether
+    each is inside: bisection on the multiplier of the closest-point condition
+    y_i = x_i s_i^2 / (s_i^2 + lam) (independent of the planner's Newton iteration)."""
+    x = p - centre
+    inside = np.sum((x / axes) ** 2, axis=1) <= 1.0
+    s2 = axes**2
+    lo, hi = np.zeros(len(x)), np.ones(len(x))  # m^2, far beyond any root here
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        level = np.sum((axes * x / (s2 + mid[:, None])) ** 2, axis=1)
+        lo, hi = np.where(level > 1.0, mid, lo), np.where(level > 1.0, hi, mid)
+    d = np.linalg.norm(x - x * s2 / (s2 + lo[:, None]), axis=1)
+    return np.where(inside, 0.0, d), inside

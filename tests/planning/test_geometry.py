@@ -4,6 +4,8 @@ import numpy as np
 
 from sheris.planning import geometry as g
 
+from .conftest import ellipsoid_distance
+
 LENS_C = np.array([0.0, 0.0, 0.007])
 LENS_S = np.array([0.0045, 0.0045, 0.002])
 
@@ -45,22 +47,6 @@ def test_point_segment_distance_closed_form():
     assert np.all(d <= brute + 1e-12)
 
 
-def _point_ellipsoid_distance(p):
-    """Exact distance of points p (N, 3) outside the lens, by bisection on the multiplier of
-    the closest-point condition y_i = p_i s_i^2 / (s_i^2 + lam) (independent of Newton)."""
-    x = p - LENS_C
-    s2 = LENS_S**2
-    lo = np.zeros(len(x))
-    hi = np.full(len(x), 1.0)  # m^2, far beyond any root here
-    for _ in range(100):
-        mid = 0.5 * (lo + hi)
-        level = np.sum((LENS_S * x / (s2 + mid[:, None])) ** 2, axis=1)
-        lo = np.where(level > 1.0, mid, lo)
-        hi = np.where(level > 1.0, hi, mid)
-    y = x * s2 / (s2 + lo[:, None])
-    return np.linalg.norm(x - y, axis=1)
-
-
 def test_segment_ellipsoid_bound_is_a_tight_lower_bound():
     rng = np.random.default_rng(3)
     n = 300
@@ -71,7 +57,8 @@ def test_segment_ellipsoid_bound_is_a_tight_lower_bound():
     level = np.sum(((pts - LENS_C) / LENS_S) ** 2, axis=2)
     inside = level.min(axis=1) < 1.0
     out = ~inside
-    sampled = _point_ellipsoid_distance(pts[out].reshape(-1, 3)).reshape(-1, 2001).min(axis=1)
+    sampled, _ = ellipsoid_distance(pts[out].reshape(-1, 3), LENS_C, LENS_S)
+    sampled = sampled.reshape(-1, 2001).min(axis=1)
     step = np.linalg.norm(b - a, axis=1)[out] / 2000
     assert np.all(bound[inside] < 0.0)
     assert np.all(bound[out] > 0.0)

@@ -5,14 +5,9 @@ import pytest
 
 from sheris.planning import Planner, PlanningOptions, TipTarget
 
-from .conftest import LENS_BEHIND, LENS_FRONT
+from .conftest import LENS_BEHIND, LENS_FRONT, tip_of
 
 NEARBY = LENS_BEHIND + np.array([0.002, 0.05, 0.05, 0.1, 0.0])
-
-
-def tip_of(robot, q_eye) -> TipTarget:
-    T = robot.forward(robot.from_eye(q_eye))
-    return TipTarget.of("target", T[:3, 3] - robot.eye.centre_in_base, T[:3, 2])
 
 
 def test_straight_line_when_it_is_clear(planner):

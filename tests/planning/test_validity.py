@@ -12,24 +12,10 @@ from scipy.spatial import cKDTree
 
 from sheris.planning import CHECKS, ValidityChecker, ValidityOptions
 
-from .conftest import LENS_BEHIND, LENS_FRONT, eye_samples
+from .conftest import LENS_BEHIND, LENS_FRONT, ellipsoid_distance, eye_samples
 
 SPACING = 1e-5  # m between oracle samples on the instrument's axis
 FINE = 2e-6     # m between samples of the light pipe's axis and of the line of sight
-
-
-def _ellipsoid_distance(p, centre, axes):
-    """Distance of points (N, 3) to the ellipsoid, 0 inside; bisection on the multiplier."""
-    x = p - centre
-    inside = np.sum((x / axes) ** 2, axis=1) <= 1.0
-    s2 = axes**2
-    lo, hi = np.zeros(len(x)), np.ones(len(x))
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        level = np.sum((axes * x / (s2 + mid[:, None])) ** 2, axis=1)
-        lo, hi = np.where(level > 1.0, mid, lo), np.where(level > 1.0, hi, mid)
-    d = np.linalg.norm(x - x * s2 / (s2 + lo[:, None]), axis=1)
-    return np.where(inside, 0.0, d), inside
 
 
 def _dense(a, b, spacing):
@@ -71,7 +57,7 @@ def oracle(robot, checker, q):
     pts, radius = np.vstack(pts), np.concatenate(radius)
     tip = chain[-1]
     retina = checker.inner_radius - np.linalg.norm(tip - eye.centre_in_base)
-    d, inside = _ellipsoid_distance(pts, eye.lens_centre_in_base, eye.lens_semi_axes)
+    d, inside = ellipsoid_distance(pts, eye.lens_centre_in_base, eye.lens_semi_axes)
     lens = -1.0 if inside.any() else np.min(d - radius) - o.lens_margin
     pipe = np.min(_pipe_tree(eye).query(pts)[0] - radius) - eye.light_pipe_radius - o.light_pipe_margin
     ray = tip - eye.light_pipe_tip_in_base
