@@ -47,6 +47,32 @@ def test_around_the_lens_with_a_saved_roadmap(capsys, tmp_path, robot):
     assert json.loads(out)["waypoints_eye"] == first["waypoints_eye"]
 
 
+def test_roadmap_options_reach_the_roadmap_built_on_first_need(capsys, tmp_path):
+    """--seed and --lazy shape the roadmap of an "auto" plan; --save-roadmap writes one even
+    when the straight line was free."""
+    ends = args("--from-eye", LENS_FRONT) + args("--to-eye", LENS_BEHIND)
+    code, out, _ = run(capsys, ["plan"] + ends + ["--nodes", "80", "--seed", "3", "--lazy",
+                                                  "--save-roadmap", str(tmp_path / "a"),
+                                                  "--no-timing", "--json"])
+    s = json.loads(out)
+    assert code == 0 and s["planner"] == "PRM" and s["roadmap"]["lazy"]
+    meta = json.loads((tmp_path / "a" / "roadmap.json").read_text())
+    assert meta["seed"] == 3 and meta["lazy"] and meta["nodes"] == 80
+    near = LENS_BEHIND + [0.001, 0, 0, 0, 0]
+    code, out, _ = run(capsys, ["plan"] + args("--from-eye", LENS_BEHIND) + args("--to-eye", near)
+                       + ["--nodes", "60", "--save-roadmap", str(tmp_path / "b"), "--no-timing"])
+    assert code == 0 and "planner linear" in out
+    assert "roadmap PRM (60 nodes, " in out and f"saved to {tmp_path / 'b'}" in out
+    assert json.loads((tmp_path / "b" / "roadmap.json").read_text())["nodes"] == 60
+
+
+def test_unreachable_tip_end_is_a_result_in_json(capsys):
+    code, out, _ = run(capsys, ["plan"] + args("--from-eye", LENS_BEHIND)
+                       + ["--to-tip", "0", "0", "0", "0", "0", "1", "--json", "--no-timing"])
+    s = json.loads(out)
+    assert code == 1 and s["status"] == "unreachable_goal" and "IK did not reach" in s["message"]
+
+
 def test_joint_ends(capsys, robot):
     code, out, _ = run(capsys, ["plan"] + args("--from-q", robot.from_eye(LENS_BEHIND))
                        + args("--to-eye", LENS_BEHIND + [0.001, 0, 0, 0, 0]) + ["--json"])
@@ -74,6 +100,10 @@ def test_no_plan_exits_1_with_the_reason(capsys):
     (["--to-eye", "0.005", "0", "0", "0", "0", "--method", "linear_tip"], "needs --from-tip"),
     (["--to-q", "0.001", "0", "0", "0", "0", "0", "0"], "--to-q: the shaft misses the trocar"),
     (["--to-eye", "0.005", "0", "0", "0", "0", "--roadmap", "/nonexistent/rm"], "cannot read"),
+    (["--to-eye", "0.005", "0", "0", "0", "0", "--roadmap", "rm", "--seed", "1"],
+     "not with --roadmap"),
+    (["--to-eye", "0.0081", "0.8224", "-0.0752", "-0.526", "-0.5826", "--no-timing", "--nodes",
+      "20", "--save-roadmap", "/dev/null/rm"], "roadmap: cannot create /dev/null/rm"),
 ])
 def test_bad_input_is_one_line_exit_2(capsys, extra, message):
     code, out, err = run(capsys, ["plan"] + args("--from-eye", LENS_BEHIND) + extra)

@@ -7,17 +7,7 @@ import numpy as np
 from sheris.cli.main import main
 from sheris.planning import TipTarget
 
-from .conftest import LENS_BEHIND, LENS_FRONT
-
-
-def tip_of(robot, q_eye) -> TipTarget:
-    T = robot.forward(robot.from_eye(q_eye))
-    return TipTarget.of("target", T[:3, 3] - robot.eye.centre_in_base, T[:3, 2])
-
-
-def tip_pose(robot, q_eye):
-    T = robot.forward(robot.from_eye(q_eye))
-    return T[:3, 3] - robot.eye.centre_in_base, T[:3, 2]
+from .conftest import LENS_BEHIND, LENS_FRONT, tip_of, tip_pose
 
 
 def test_tip_space_line_crossing_the_lens_falls_back_on_the_roadmap(robot, planner, motion):
@@ -52,6 +42,15 @@ def test_unreachable_goal_is_a_status(planner, robot):
     up = TipTarget.of("goal", [0.0, 0.0, 0.0], [0.0, 0.0, 1.0])  # back toward the cornea
     res = planner.plan_tip(a, up)
     assert res.status == "unreachable_goal" and "IK" in res.message and not res.ok
+    assert planner.tip_to_eye("goal", up) == (None, res.message)
+
+
+def test_tip_to_eye_solves_one_end(planner, robot):
+    a = tip_of(robot, LENS_BEHIND)
+    q_eye, why = planner.tip_to_eye("end", a)
+    assert why == ""
+    p, d = tip_pose(robot, q_eye)
+    assert np.linalg.norm(p - a.position) < 1e-6 and np.arccos(min(d @ a.direction, 1.0)) < 1e-5
 
 
 def test_cli_between_tips(capsys, robot):

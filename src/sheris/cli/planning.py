@@ -29,10 +29,11 @@ def register(subparsers) -> None:
     p.add_argument("--method", default="auto",
                    help="auto (default), linear, linear_tip, PRM or PRMstar")
     p.add_argument("--nodes", type=int, default=None, help="roadmap milestones (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="roadmap sampling seed")
+    p.add_argument("--seed", type=int, default=None, help="roadmap sampling seed (default 0)")
     p.add_argument("--lazy", action="store_true", help="check roadmap edges when first used")
     p.add_argument("--roadmap", metavar="DIR", help="use the roadmap saved in DIR")
-    p.add_argument("--save-roadmap", metavar="DIR", help="save the roadmap used to DIR")
+    p.add_argument("--save-roadmap", metavar="DIR",
+                   help="save the roadmap to DIR (built even when the straight line is free)")
     p.add_argument("--rate", type=float, default=1000.0, help="trajectory sample rate, Hz")
     p.add_argument("--no-timing", action="store_true", help="skip the timed trajectory")
     p.add_argument("--json", action="store_true", help="print JSON instead of a summary")
@@ -62,19 +63,18 @@ def run(args) -> int:
         raise ValueError(f"--method: expected one of {', '.join(METHODS)} (got {args.method!r})")
     if args.nodes is not None and args.nodes < 2:
         raise ValueError(f"--nodes: expected an integer >= 2 (got {args.nodes})")
+    if args.roadmap and (args.nodes is not None or args.seed is not None or args.lazy):
+        raise ValueError("--nodes, --seed, --lazy: they build a roadmap; not with --roadmap")
     ends = [_end(args, "from"), _end(args, "to")]
     robot = load_robot(args)
-    options = PlanningOptions() if args.nodes is None else PlanningOptions(roadmap_nodes=args.nodes)
     if args.roadmap:
         roadmap = Roadmap.load(args.roadmap, robot)
-        options = roadmap.motion.options
-        planner = Planner(robot, options)
+        planner = Planner(robot, roadmap.motion.options)
         planner.use_roadmap(roadmap)
     else:
-        planner = Planner(robot, options)
-        if args.method in ("PRM", "PRMstar") or args.lazy:
-            planner.build_roadmap(planner=args.method if args.method in ("PRM", "PRMstar")
-                                  else "PRM", seed=args.seed, lazy=args.lazy)
+        options = PlanningOptions() if args.nodes is None \
+            else PlanningOptions(roadmap_nodes=args.nodes)
+        planner = Planner(robot, options, seed=args.seed or 0, lazy=args.lazy)
     targets = []
     for (kind, values), name in zip(ends, ("from", "to")):
         targets.append(TipTarget.of(f"--{name}-tip", values[:3], values[3:]) if kind == "tip"
@@ -85,19 +85,20 @@ def run(args) -> int:
     if kinds == ["tip", "tip"]:
         result = planner.plan_tip(targets[0], targets[1], method=args.method)
     else:
-        eyes = []
-        for (kind, _), target, name in zip(ends, targets, ("from", "to")):
-            eyes.append(_to_eye(planner, kind, target, name))
-        if any(isinstance(e, str) for e in eyes):
-            print(f"sheris plan: no plan: {next(e for e in eyes if isinstance(e, str))}")
-            return 1
-        result = planner.plan_eye(eyes[0], eyes[1], method=args.method)
+        result = _plan_eye(planner, kinds, targets, args.method)
     trajectory = None
     if result.ok and not args.no_timing:
         trajectory = planner.time(result, rate=args.rate)
-    if args.save_roadmap and planner.roadmap is not None:
+    if args.save_roadmap:
+        if planner.roadmap is None:  # the straight line was free: build the one asked for
+            planner.build_roadmap(planner=args.method if args.method in ("PRM", "PRMstar")
+                                  else "PRM")
         planner.roadmap.save(args.save_roadmap)
     summary = _summary(planner, result, trajectory)
+    if args.save_roadmap:
+        rm = planner.roadmap
+        summary["saved_roadmap"] = {"directory": str(args.save_roadmap), "planner": rm.planner,
+                                    "nodes": rm.node_count, "edges": rm.edge_count}
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
         sys.stdout.write("\n")
@@ -106,21 +107,22 @@ def run(args) -> int:
     return 0 if result.ok else 1
 
 
-def _to_eye(planner, kind, target, name):
+def _plan_eye(planner, kinds, targets, method):
+    """Plan between ends given as eye coordinates, joints or one tip target (solved by IK;
+    when IK fails, the result says so as plan_tip's would)."""
+    from sheris.planning import PlanResult
     from sheris.planning.motion import to_eye_checked
 
-    if kind == "eye":
-        return target
-    if kind == "q":
-        return to_eye_checked(planner.checker, f"--{name}-q", target)
-    depth = planner.checker.inner_radius - float(np.linalg.norm(target.position))
-    if depth < 0.0:
-        raise ValueError(f"--{name}-tip: the position lies {-depth:.3g} m outside the eye's "
-                         f"reachable sphere")
-    sol = planner.robot.solve_ik(target.position, target.direction)
-    if not sol.converged:
-        return f"IK did not reach the --{name}-tip target ({sol.status})"
-    return to_eye_checked(planner.checker, f"--{name}-tip IK solution", sol.q)
+    eyes, failed = [], None
+    for kind, target, side, end in zip(kinds, targets, ("from", "to"), ("start", "goal")):
+        if kind == "q":
+            target = to_eye_checked(planner.checker, f"--{side}-q", target)
+        elif kind == "tip":
+            target, why = planner.tip_to_eye(f"--{side}-tip", target)
+            if target is None and failed is None:
+                failed = PlanResult(f"unreachable_{end}", why, "", np.zeros((0, 5)), None)
+        eyes.append(target)
+    return failed or planner.plan_eye(eyes[0], eyes[1], method=method)
 
 
 def _summary(planner, result, trajectory) -> dict:
@@ -162,22 +164,24 @@ def _mm(x: float) -> str:
 def _print(s: dict) -> None:
     if s["status"] != "ok":
         print(f"sheris plan: no plan ({s['status']}): {s['message']}")
-        for a in s["attempts"]:
-            print(f"  tried {a}")
-        return
-    rm = s["roadmap"]
-    used = f" (roadmap {rm['nodes']} nodes, {rm['edges']} edges)" if rm else ""
-    print(f"sheris plan: ok, planner {s['planner']}{used}, {s['plan_time_s']:.3g} s")
-    print(f"  path: {len(s['waypoints_eye'])} waypoints, {s['checked_configurations']} "
-          f"configurations checked (max step {_mm(s['max_step_m'])})")
-    print(f"  tip path length: {_mm(s['tip_path_length_m'])}")
-    if "trajectory" in s:
-        t = s["trajectory"]
-        print(f"  duration: {t['duration_s']:.3f} s, {t['samples']} samples at {t['rate_hz']:g} Hz "
-              f"(peak speed {100 * t['peak_velocity_ratio']:.0f}%, peak acceleration "
-              f"{100 * t['peak_acceleration_ratio']:.0f}% of the limits)")
-    margins = ", ".join(f"{k} {_mm(v)}" for k, v in s["min_margins_m"].items()
-                        if math.isfinite(v))
-    print(f"  min margins: {margins}")
+    else:
+        rm = s["roadmap"]
+        used = f" (roadmap {rm['nodes']} nodes, {rm['edges']} edges)" if rm else ""
+        print(f"sheris plan: ok, planner {s['planner']}{used}, {s['plan_time_s']:.3g} s")
+        print(f"  path: {len(s['waypoints_eye'])} waypoints, {s['checked_configurations']} "
+              f"configurations checked (max step {_mm(s['max_step_m'])})")
+        print(f"  tip path length: {_mm(s['tip_path_length_m'])}")
+        if "trajectory" in s:
+            t = s["trajectory"]
+            print(f"  duration: {t['duration_s']:.3f} s, {t['samples']} samples at "
+                  f"{t['rate_hz']:g} Hz (peak speed {100 * t['peak_velocity_ratio']:.0f}%, peak "
+                  f"acceleration {100 * t['peak_acceleration_ratio']:.0f}% of the limits)")
+        margins = ", ".join(f"{k} {_mm(v)}" for k, v in s["min_margins_m"].items()
+                            if math.isfinite(v))
+        print(f"  min margins: {margins}")
     for a in s["attempts"]:
         print(f"  tried {a}")
+    if "saved_roadmap" in s:
+        r = s["saved_roadmap"]
+        print(f"  roadmap {r['planner']} ({r['nodes']} nodes, {r['edges']} edges) saved to "
+              f"{r['directory']}")

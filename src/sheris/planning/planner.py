@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import checks as _checks
+from . import geometry as _g
 from .motion import MotionChecker, MotionResult, to_eye_checked
 from .options import PlanningOptions
 from .roadmap import PLANNERS, Roadmap
@@ -78,21 +79,29 @@ class PlanResult:
 
 class Planner:
     """Plans for one robot with one set of options. A roadmap is built on first need (or by
-    :meth:`build_roadmap`, or given with :meth:`use_roadmap`) and reused by later plans."""
+    :meth:`build_roadmap`, or given with :meth:`use_roadmap`) and reused by later plans;
+    ``seed`` and ``lazy`` are those of the roadmap built on first need (see
+    :meth:`Roadmap.build`)."""
 
-    def __init__(self, robot, options: PlanningOptions | None = None):
+    def __init__(self, robot, options: PlanningOptions | None = None, *, seed: int = 0,
+                 lazy: bool = False):
         self.robot = robot
-        self.options = options = options or PlanningOptions()
+        self.options = options = PlanningOptions() if options is None else options
         if not isinstance(options, PlanningOptions):
             raise ValueError(f"options: expected PlanningOptions (got {options!r})")
         self.checker = ValidityChecker(robot, options.validity)
         self.motion = MotionChecker(self.checker, options)
+        self.seed, self.lazy = seed, lazy
         self.roadmap: Roadmap | None = None
 
     # ---- roadmaps ---------------------------------------------------------------------------
-    def build_roadmap(self, nodes: int | None = None, *, planner: str = "PRM", seed: int = 0,
-                      lazy: bool = False) -> Roadmap:
-        self.roadmap = Roadmap.build(self.motion, nodes, planner=planner, seed=seed, lazy=lazy)
+    def build_roadmap(self, nodes: int | None = None, *, planner: str = "PRM",
+                      seed: int | None = None, lazy: bool | None = None) -> Roadmap:
+        """Build the roadmap later plans use (``nodes`` default ``options.roadmap_nodes``;
+        ``seed``, ``lazy`` default the planner's)."""
+        self.roadmap = Roadmap.build(self.motion, nodes, planner=planner,
+                                     seed=self.seed if seed is None else seed,
+                                     lazy=self.lazy if lazy is None else lazy)
         return self.roadmap
 
     def use_roadmap(self, roadmap: Roadmap) -> None:
@@ -152,23 +161,14 @@ class Planner:
         """Plan between tip targets (eye frame). Both ends are solved by IK; "auto" tries the
         straight line in tip space, then plans between the two IK solutions (``plan_eye``)."""
         t0 = time.perf_counter()
-        for name, target in (("start", start), ("goal", goal)):
-            if not isinstance(target, TipTarget):
-                raise ValueError(f"{name}: expected a TipTarget (got {target!r})")
-            depth = self.checker.inner_radius - float(np.linalg.norm(target.position))
-            if depth < 0.0:
-                raise ValueError(f"{name}.position: {np.round(target.position, 6).tolist()} m "
-                                 f"lies {-depth:.3g} m outside the eye's reachable sphere "
-                                 f"(radius less the retina margin)")
+        for name, target in (("start", start), ("goal", goal)):  # both, before any IK
+            self._check_tip(name, target)
         ends = []
-        for name, target, seed in (("start", start, seed_q), ("goal", goal, seed_q)):
-            sol = self.robot.solve_ik(target.position, target.direction, seed=seed)
-            if not sol.converged:
-                return self._result(f"unreachable_{name}", f"IK did not reach the {name} "
-                                    f"({sol.status}: position error {sol.position_error:.3g} m, "
-                                    f"direction error {sol.direction_error:.3g} rad)", "", None,
-                                    (), t0)
-            ends.append(to_eye_checked(self.checker, f"{name} IK solution", sol.q))
+        for name, target in (("start", start), ("goal", goal)):
+            q_eye, why = self.tip_to_eye(name, target, seed_q=seed_q)
+            if q_eye is None:
+                return self._result(f"unreachable_{name}", why, "", None, (), t0)
+            ends.append(q_eye)
         attempts = []
         if method in ("auto", "linear_tip"):
             line = self.linear_tip(start, goal, seed_q=self.robot.from_eye(ends[0]))
@@ -180,6 +180,27 @@ class Planner:
                 return self._result("linear_blocked", line.status, "", None, attempts, t0,
                                     ends[0], ends[1])
         return self.plan_eye(ends[0], ends[1], method=method, _attempts=tuple(attempts), _t0=t0)
+
+    def tip_to_eye(self, name: str, target: TipTarget, *, seed_q=None):
+        """The eye coordinates (5,) (m, rad) of an IK solution for a tip target, and "";
+        or None and why IK failed. ``ValueError`` (naming ``name``) for a target that is not
+        a TipTarget or lies outside the eye sphere less the retina margin."""
+        self._check_tip(name, target)
+        sol = self.robot.solve_ik(target.position, target.direction, seed=seed_q)
+        if not sol.converged:
+            return None, (f"IK did not reach the {name} ({sol.status}: position error "
+                          f"{sol.position_error:.3g} m, direction error "
+                          f"{sol.direction_error:.3g} rad)")
+        return to_eye_checked(self.checker, f"{name} IK solution", sol.q), ""
+
+    def _check_tip(self, name: str, target) -> None:
+        if not isinstance(target, TipTarget):
+            raise ValueError(f"{name}: expected a TipTarget (got {target!r})")
+        depth = self.checker.inner_radius - float(np.linalg.norm(target.position))
+        if depth < 0.0:
+            raise ValueError(f"{name}.position: {np.round(target.position, 6).tolist()} m "
+                             f"lies {-depth:.3g} m outside the eye's reachable sphere "
+                             f"(radius less the retina margin)")
 
     def linear_tip(self, start: TipTarget, goal: TipTarget, *, seed_q=None) -> MotionResult:
         """The straight line in tip space: positions interpolated linearly, directions along the
@@ -209,7 +230,7 @@ class Planner:
             seed = sol.q
         result = self.motion.check_path(np.array(nodes), exact=True)
         tips = self.robot.forward_batch(result.q)[:, :3, 3] - self.robot.eye.centre_in_base
-        off = _distance_to_segment(tips, start.position, goal.position)
+        off = _g.point_segment_distance(tips.T, start.position[:, None], goal.position[:, None])
         if result.valid and off.max() > o.max_step:
             return _blocked(self, nodes, f"the tip leaves the straight line by {off.max():.3g} m "
                             f"(an IK branch change)", result)
@@ -246,12 +267,6 @@ def _slerp(d0, d1, s) -> np.ndarray:
     w1 = np.sin(s * omega) / np.sin(omega)
     d = w0[:, None] * d0 + w1[:, None] * d1
     return d / np.linalg.norm(d, axis=1)[:, None]
-
-
-def _distance_to_segment(p, a, b) -> np.ndarray:
-    d = b - a
-    t = np.clip((p - a) @ d / max(float(d @ d), 1e-30), 0.0, 1.0)
-    return np.linalg.norm(a + t[:, None] * d - p, axis=1)
 
 
 def _blocked(planner: Planner, nodes, status: str, checked: MotionResult | None = None):
