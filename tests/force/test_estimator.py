@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sheris.force import Status
+from sheris.force.campaign import random_configurations
 from sheris.force.geometry import ShaftGeometry
 from sheris.force.params import SEGMENT_GRATINGS
 
@@ -250,3 +251,15 @@ def test_rig_geometry(robot, sensor, estimator):
     np.testing.assert_allclose(e.sclera_force_in_base, [[0.0, 0.04, 0.0]] * 2, atol=1e-12)
     np.testing.assert_allclose(e.insertion_depth, [0.005, 0.018], atol=1e-12)
     assert 20 * PM < np.abs(shifts).max() < 2000 * PM
+
+
+def test_random_configurations_errors(robot):
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match=r"^random_configurations: none of \d+ draws with dist "
+                                         r"in \(0\.05, 0\.06\)"):
+        random_configurations(robot, rng, 10, dist=(0.05, 0.06))  # beyond the stages' travel
+    with pytest.raises(ValueError, match=r"^count: expected an integer >= 1 \(got 0\)"):
+        random_configurations(robot, rng, 0)
+    q = random_configurations(robot, rng, 50, dist=(0.005, 0.006))
+    assert q.shape == (50, 7) and robot.within_limits(q[0], 0.0)
+    assert np.all(np.abs(robot.to_eye_batch(q)[0][:, 0] - 0.0055) <= 0.0005 + 1e-12)

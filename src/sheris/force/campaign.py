@@ -130,11 +130,18 @@ def random_configurations(robot, rng, count: int, *, dist=(0.004, 0.020), rod: f
     """(count, 7) joint configurations through the trocar: ``dist`` uniform in the range (m),
     roll and tilt uniform in ±rod (rad), snake yaw and pitch uniform within ±bend (default:
     their limits), within the joint limits and with the tip inside the eye by ``margin``
-    (default: the retina margin)."""
+    (default: the retina margin). ValueError when none of 10 000 draws qualifies."""
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValueError(f"count: expected an integer >= 1 (got {count!r})")
     margin = robot.eye.retina_margin if margin is None else margin
-    out = []
+    out, tried = [], 0
     while sum(len(o) for o in out) < count:
+        if tried >= 10_000 and not any(len(o) for o in out):
+            raise ValueError(f"random_configurations: none of {tried} draws with dist in "
+                             f"{tuple(dist)!r} m, rod ±{rod} rad, bend ±{bend} rad is within "
+                             f"the joint limits with the tip inside the eye")
         m = 2 * count + 16
+        tried += m
         b = np.minimum(robot.upper[5:], -robot.lower[5:]) if bend is None else np.full(2, bend)
         q_eye = np.column_stack([rng.uniform(dist[0], dist[1], m), rng.uniform(-rod, rod, m),
                                  rng.uniform(-rod, rod, m), rng.uniform(-b[1], b[1], m),
