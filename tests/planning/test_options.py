@@ -3,7 +3,7 @@
 import pytest
 
 from sheris import ParameterError, Robot
-from sheris.planning import PlanningOptions, ValidityChecker, ValidityOptions
+from sheris.planning import Planner, PlanningOptions, ValidityChecker, ValidityOptions
 
 
 def test_defaults_are_si_and_consistent():
@@ -56,3 +56,8 @@ def test_round_trip_and_unknown_keys():
 def test_checker_rejects_other_options():
     with pytest.raises(ValueError, match="options"):
         ValidityChecker(Robot.reference(), {"lens_margin": 1e-4})
+    for empty in ({}, 0, ""):  # not taken for "no options"
+        with pytest.raises(ValueError, match="options: expected ValidityOptions"):
+            ValidityChecker(Robot.reference(), empty)
+        with pytest.raises(ValueError, match="options: expected PlanningOptions"):
+            Planner(Robot.reference(), empty)

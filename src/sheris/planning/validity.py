@@ -129,7 +129,7 @@ class ValidityChecker:
 
     def __init__(self, robot, options: ValidityOptions | None = None):
         self.robot = robot
-        self.options = options = options or ValidityOptions()
+        self.options = options = ValidityOptions() if options is None else options
         if not isinstance(options, ValidityOptions):
             raise ValueError(f"options: expected ValidityOptions (got {options!r})")
         eye = robot.eye
