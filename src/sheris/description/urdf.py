@@ -53,14 +53,19 @@ def _inertial(link: ET.Element, mass: float, ixx: float, iyy: float, izz: float,
                   iyz="0", izz=num(izz))
 
 
+def _sphere_inertial(link: ET.Element, radius: float) -> None:
+    """The inertial of a solid sphere of ``radius`` (m) about the link origin."""
+    mass = DENSITY * 4.0 / 3.0 * math.pi * radius ** 3
+    i = 0.4 * mass * radius ** 2
+    _inertial(link, mass, i, i, i)
+
+
 def _cylinder_link(robot: ET.Element, name: str, radius: float, length: float,
                    material: str) -> None:
     """A link carrying a solid cylinder from its origin along +z (inertia about its centre)."""
     link = ET.SubElement(robot, "link", name=name)
     if length <= 0.0:  # a zero-length segment: no geometry, the inertia of a sphere of `radius`
-        mass = DENSITY * 4.0 / 3.0 * math.pi * radius ** 3
-        i = 0.4 * mass * radius ** 2
-        _inertial(link, mass, i, i, i)
+        _sphere_inertial(link, radius)
         return
     mass = DENSITY * math.pi * radius ** 2 * length
     ixx = mass * (3.0 * radius ** 2 + length ** 2) / 12.0
@@ -156,9 +161,7 @@ def to_urdf(params: RobotParams) -> str:
         parent = child
 
     tip = ET.SubElement(robot, "link", name="tip")
-    mass = DENSITY * 4.0 / 3.0 * math.pi * snake.radius ** 3
-    i_tip = 0.4 * mass * snake.radius ** 2
-    _inertial(tip, mass, i_tip, i_tip, i_tip)
+    _sphere_inertial(tip, snake.radius)
     visual = ET.SubElement(tip, "visual")
     _origin(visual)
     ET.SubElement(ET.SubElement(visual, "geometry"), "sphere", radius=num(snake.radius))
