@@ -31,7 +31,8 @@ def register(sub) -> None:
     sim.add_argument("--tool-seed", type=int, default=0, help="seed of the as-built tool")
     sim.add_argument("--perturb", type=float, default=0.0, metavar="FRACTION",
                      help="as-built tool: matrices off by this fraction of the sensitivity "
-                          "and a bias of FRACTION x 500 pm (default 0: the parameter file)")
+                          "and a random bias of std FRACTION x 500 pm (default 0: the "
+                          "parameter file)")
     sim.add_argument("--count", type=int, default=200, help="rows (validation, samples)")
     sim.add_argument("--averaged", type=int, default=200, metavar="N",
                      help="each row is the mean of N interrogator samples (noise /sqrt(N))")
