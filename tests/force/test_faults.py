@@ -13,7 +13,7 @@ from sheris.force.geometry import ShaftGeometry
 from sheris.force.params import SEGMENT_GRATINGS
 from sheris.force.status import detect_dead_gratings
 
-from .conftest import PM
+from .conftest import PM, lateral_part
 
 TIP = np.array([0.003, -0.002, 0.004])
 SCLERA = np.array([0.03, 0.05, 0.0])
@@ -223,6 +223,6 @@ def test_flags_and_outputs_agree_on_random_faults(robot, sensor, estimator):
                     tip - np.sum(tip * lever, 1)[:, None] * lever)
     known = ~tip_unknown
     np.testing.assert_allclose(e.tip_force_in_tip[known], want[known], atol=1e-12)
-    lateral = sclera - np.sum(sclera * g.shaft_axis_in_base, 1)[:, None] * g.shaft_axis_in_base
+    lateral = lateral_part(sclera, g.shaft_axis_in_base)
     np.testing.assert_allclose(e.sclera_force_in_base[~sclera_unknown],
                                lateral[~sclera_unknown], atol=1e-12)
