@@ -63,6 +63,18 @@ def test_info_readable(capsys):
         assert text in out
 
 
+def test_info_readable_shows_joint_origins(capsys, offset_robot):
+    assert main(["info"]) == 0
+    assert "Origins" not in capsys.readouterr().out  # none on the nominal robot
+    assert main(["--robot", offset_robot.params.source, "info"]) == 0
+    out = capsys.readouterr().out
+    roll = offset_robot.params.joints[3].origin
+    xyz = ", ".join(f"{x * 1e3:+.3f}" for x in roll.xyz)
+    rpy = ", ".join(f"{np.degrees(a):+.3f}" for a in roll.rpy)
+    assert f"sher_roll:   xyz ({xyz}) mm, rpy ({rpy})°" in out
+    assert "tool mount:" in out
+
+
 def test_info_of_another_file(capsys, reference_text, write_params):
     path = write_params(reference_text.replace('name = "sher_iris"', 'name = "lab_robot"'))
     d = run_json(capsys, "--robot", str(path), "info")

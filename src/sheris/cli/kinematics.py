@@ -150,6 +150,16 @@ def _render_info(con: Console, d: dict) -> None:
                   f"{j['acceleration'] * k:.4g}")
     con.print(t)
     tool, s = d["tool"], d["snake"]
+    # Offsets between SHER's axes (none on the nominal robot), each in the previous frame.
+    origins = [(j["name"], j["origin"]) for j in d["joints"]
+               if "origin" in j and any(j["origin"]["xyz"] + j["origin"]["rpy"])]
+    if any(tool["mount"]["xyz"]):
+        origins.append(("tool mount", tool["mount"]))
+    if origins:
+        con.print("Origins (in the previous frame):")
+    for name, origin in origins:
+        con.print(f"  {name + ':':<12} xyz ({', '.join(f'{x * MM:+.3f}' for x in origin['xyz'])})"
+                  f" mm, rpy ({', '.join(f'{a * DEG:+.3f}' for a in origin['rpy'])})°")
     con.print(f"Shaft: {tool['shaft_length'] * MM:.3f} mm long, "
               f"Ø {2 * tool['shaft_radius'] * MM:.3f} mm; mount rpy "
               f"({', '.join(f'{a * DEG:.4g}' for a in tool['mount']['rpy'])})°")
