@@ -23,7 +23,7 @@ def truth(estimator, q, tip, sclera):
 
 def projected(tip, lever):
     """The tip force without its component along the lever (what segment I alone gives)."""
-    return tip - np.sum(tip * lever, axis=1)[:, None] * lever
+    return lateral_part(tip, lever)
 
 
 # ---- noise-free round trips -----------------------------------------------------------------

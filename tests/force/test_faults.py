@@ -219,8 +219,7 @@ def test_flags_and_outputs_agree_on_random_faults(robot, sensor, estimator):
     assert (straight & ~sclera_unknown).sum() > 10 and e.axial_observable.sum() > 50
     # the values that remain are exact (noise-free): full or lateral-only tip force, sclera
     lever = e.lever_direction_in_tip
-    want = np.where(e.axial_observable[:, None], tip,
-                    tip - np.sum(tip * lever, 1)[:, None] * lever)
+    want = np.where(e.axial_observable[:, None], tip, lateral_part(tip, lever))
     known = ~tip_unknown
     np.testing.assert_allclose(e.tip_force_in_tip[known], want[known], atol=1e-12)
     lateral = lateral_part(sclera, g.shaft_axis_in_base)
