@@ -23,7 +23,7 @@ import numpy as np
 
 from sheris import Robot
 from sheris.sim import SimOptions, Simulation, to_mjcf
-from sheris.sim.scripted import start_configuration
+from sheris.sim.scripted import retina_contact_configuration
 
 #: Eye-coordinate velocities during the run (m/s, rad/s): inserting 0.1 mm/s deeper while
 #: rolling, pitching and bending slowly, so the tip keeps pressing the retina.
@@ -32,17 +32,7 @@ MOTION_EYE = np.array([0.0001, 0.005, -0.005, 0.01, -0.01])
 
 def loaded_start(robot: Robot) -> np.ndarray:
     """Bent snake 0.5 mm into the retina, the stages 0.3 mm off the RCM."""
-    q_eye, _ = robot.to_eye(start_configuration(robot))
-    q_eye[3:5] = (-0.25, 0.35)
-    lo, hi = 0.0, 0.03
-    for _ in range(100):
-        q_eye[0] = 0.5 * (lo + hi)
-        tip = robot.forward(robot.from_eye(q_eye))[:3, 3]
-        if np.linalg.norm(tip - robot.eye.centre_in_base) - robot.eye.radius < 0.0005:
-            lo = q_eye[0]
-        else:
-            hi = q_eye[0]
-    q = robot.from_eye(q_eye)
+    q = retina_contact_configuration(robot, 0.0005, bend=(-0.25, 0.35))
     q[0] += 0.0003
     return q
 

@@ -8,31 +8,22 @@ import pytest
 
 from sheris.force import FbgSensor, ForceEstimator
 from sheris.sim import Recording, SimOptions, Simulation
+from sheris.sim.scripted import retina_contact_configuration
 
 
-def _loaded_configuration(robot, q_start, depth=0.0005, offset=0.0003):
-    """Bent snake pressing `depth` into the retina, the stages `offset` off the RCM along x:
-    both the tip and the sclera forces are on."""
-    q_eye, _ = robot.to_eye(q_start)
-    q_eye[3:5] = (-0.25, 0.35)  # pitch, yaw: a bent snake makes the axial tip force observable
-    eye = robot.eye
-    lo, hi = 0.0, 0.03
-    for _ in range(100):
-        q_eye[0] = 0.5 * (lo + hi)
-        tip = robot.forward(robot.from_eye(q_eye))[:3, 3]
-        if np.linalg.norm(tip - eye.centre_in_base) - eye.radius < depth:
-            lo = q_eye[0]
-        else:
-            hi = q_eye[0]
-    q = robot.from_eye(q_eye)
+def _loaded_configuration(robot, depth=0.0005, offset=0.0003):
+    """Bent snake pressing `depth` into the retina (a bent snake makes the axial tip force
+    observable), the stages `offset` off the RCM along x: both the tip and the sclera forces
+    are on."""
+    q = retina_contact_configuration(robot, depth, bend=(-0.25, 0.35))
     q[0] += offset
     return q
 
 
 @pytest.fixture(scope="module")
-def loaded_recording(robot, q_start):
+def loaded_recording(robot):
     sim = Simulation(robot, SimOptions(seed=7))
-    sim.reset(_loaded_configuration(robot, q_start))
+    sim.reset(_loaded_configuration(robot))
     return sim.run(0.3)
 
 

@@ -12,6 +12,7 @@ import pytest
 from sheris.description.coupling import coupling_matrix
 from sheris.sim import SimOptions, Simulation
 from sheris.sim import contact
+from sheris.sim.scripted import retina_contact_configuration
 
 
 def _with_offset(q_start, dx=0.0, dy=0.0):
@@ -84,29 +85,35 @@ def _actuated_generalised_force(sim) -> np.ndarray:
     return C.T @ sim.data.qfrc_applied[dofs]
 
 
-def _pressing_configuration(robot, q_start, depth):
-    """Joints putting the straight tip ``depth`` beyond the retina sphere, on the RCM."""
-    q_eye, _ = robot.to_eye(q_start)
-    eye = robot.eye
-    lo, hi = 0.0, 0.03
-    for _ in range(100):  # bisection on the insertion
-        mid = 0.5 * (lo + hi)
-        q_eye[0] = mid
-        tip = robot.forward(robot.from_eye(q_eye))[:3, 3]
-        if np.linalg.norm(tip - eye.centre_in_base) - eye.radius < depth:
-            lo = mid
-        else:
-            hi = mid
-    return robot.from_eye(q_eye)
+@pytest.mark.parametrize("bend", [(0.0, 0.0), (-0.25, 0.35)])
+@pytest.mark.parametrize("depth", [-0.0005, 0.0, 0.001])
+def test_retina_contact_configuration_reaches_the_depth(robot, bend, depth):
+    """The scripted start: the tip `depth` beyond the sphere (the core's forward kinematics),
+    on the RCM, the snake bent as asked, within the limits."""
+    q = retina_contact_configuration(robot, depth, bend=bend)
+    tip = robot.forward(q)[:3, 3]
+    assert np.linalg.norm(tip - robot.eye.centre_in_base) - robot.eye.radius == pytest.approx(
+        depth, abs=1e-12)
+    q_eye, rcm_error = robot.to_eye(q)
+    assert rcm_error < 1e-12 and robot.within_limits(q)
+    np.testing.assert_allclose(q_eye[3:5], bend, atol=1e-12)
+
+
+def test_retina_contact_configuration_rejects_what_it_cannot_reach(robot):
+    for depth in (0.05, -0.05, float("nan"), "1"):
+        with pytest.raises(ValueError, match="depth"):
+            retina_contact_configuration(robot, depth)
+    with pytest.raises(ValueError, match="bend"):
+        retina_contact_configuration(robot, 0.0, bend=(0.1,))
 
 
 @pytest.mark.parametrize("snake_model", ["kinematic", "coupled"])
 @pytest.mark.parametrize("depth", [0.0002, 0.001])
-def test_pressing_the_retina_produces_the_contact_force(robot, q_start, snake_model, depth):
+def test_pressing_the_retina_produces_the_contact_force(robot, snake_model, depth):
     """Tip pressed `depth` into the retina at rest: F = -20 N/m * depth * n (n the outward
     normal), applied to the joints as J_v^T F (the core's tip Jacobian)."""
     sim = Simulation(robot, SimOptions(snake_model=snake_model))
-    q = _pressing_configuration(robot, q_start, depth)
+    q = retina_contact_configuration(robot, depth)
     sim.reset(q)
     s = sim.state()
     tip = robot.forward(q)[:3, 3]
@@ -122,11 +129,11 @@ def test_pressing_the_retina_produces_the_contact_force(robot, q_start, snake_mo
     assert f_tip[2] < 0 and np.linalg.norm(f_tip[:2]) < 0.5 * abs(f_tip[2])
 
 
-def test_inserting_into_the_retina_builds_the_force_with_the_depth(robot, q_start):
+def test_inserting_into_the_retina_builds_the_force_with_the_depth(robot):
     """Inserting the tool at 1 mm/s from 0.5 mm inside the retina: the force is zero until the
     tip reaches it and then 20 N/m times the penetration (from the core's tip position)."""
     sim = Simulation(robot, SimOptions(retina_stiffness=20.0))
-    sim.reset(_pressing_configuration(robot, q_start, -0.0005))
+    sim.reset(retina_contact_configuration(robot, -0.0005))
     q_eye, _ = robot.to_eye(sim.state().q)
     qd = robot.from_eye_jacobian(q_eye) @ np.array([0.001, 0, 0, 0, 0])
     sim.command_velocity(qd)
@@ -138,10 +145,10 @@ def test_inserting_into_the_retina_builds_the_force_with_the_depth(robot, q_star
     assert magnitude[0] == 0.0 and depth[-1] > 0.0004 and magnitude[-1] > 0.008
 
 
-def test_retina_damper_adds_to_the_spring_while_pressing(robot, q_start):
+def test_retina_damper_adds_to_the_spring_while_pressing(robot):
     k, c = 20.0, 5.0
     sim = Simulation(robot, SimOptions(retina_stiffness=k, retina_damping=c))
-    sim.reset(_pressing_configuration(robot, q_start, 0.0003))
+    sim.reset(retina_contact_configuration(robot, 0.0003))
     q_eye, _ = robot.to_eye(sim.state().q)
     sim.command_velocity(robot.from_eye_jacobian(q_eye) @ np.array([0.001, 0, 0, 0, 0]))
     sim.step(50)

@@ -1,4 +1,6 @@
-"""A scripted motion for demos and videos: the tip draws a circle through the RCM.
+"""Scripted scenes for demos, videos and benchmarks: the tip drawing a circle through the RCM
+(:class:`CircleController`), and start configurations (:func:`start_configuration`, the tip
+pressing the retina: :func:`retina_contact_configuration`).
 
 Resolved-rate control in eye coordinates (``Robot.tip_jacobian_eye``: the shaft stays on the
 trocar by construction), with position feedback on the tip and on the RCM error. Commands are
@@ -11,6 +13,7 @@ import math
 
 import numpy as np
 
+from ..kinematics import checks
 from ..kinematics.robot import Robot
 
 #: Nominal start in eye coordinates: 8 mm of shaft inside the eye, shaft rolled and pitched
@@ -65,3 +68,33 @@ def start_configuration(robot: Robot) -> np.ndarray:
     if not robot.within_limits(q0):
         raise ValueError(f"START_EYE: outside this robot's joint limits (got q = {q0.tolist()!r})")
     return q0
+
+
+def retina_contact_configuration(robot: Robot, depth: float, bend=(0.0, 0.0)) -> np.ndarray:
+    """Joints on the RCM with the snake bent by ``bend`` = (pitch, yaw) (rad) from the roll and
+    pitch of :data:`START_EYE`, inserted until the tip lies ``depth`` (m) beyond the retina
+    sphere (negative: that far inside it), by bisection on the insertion (0 to 30 mm).
+    ``ValueError`` if that depth is not reached there or the joints leave their limits."""
+    if not isinstance(depth, (int, float)) or not math.isfinite(depth):
+        raise ValueError(f"depth: expected a finite distance in m (got {depth!r})")
+    q_eye = np.array(START_EYE, dtype=float)
+    q_eye[3:5] = checks.vector("bend", bend, 2)
+    eye = robot.eye
+
+    def beyond(insertion: float) -> float:
+        q_eye[0] = insertion
+        tip = robot.forward(robot.from_eye(q_eye))[:3, 3]
+        return float(np.linalg.norm(tip - eye.centre_in_base)) - eye.radius
+
+    lo, hi = 0.0, 0.03
+    for _ in range(100):
+        mid = 0.5 * (lo + hi)
+        if beyond(mid) < depth:
+            lo = mid
+        else:
+            hi = mid
+    q = robot.from_eye(q_eye)
+    if abs(beyond(q_eye[0]) - depth) > 1e-9 or not robot.within_limits(q):
+        raise ValueError(f"depth: the tip cannot reach {depth!r} m beyond the retina with the "
+                         f"snake bent by {tuple(bend)!r} within the joint limits")
+    return q
