@@ -15,6 +15,7 @@ import numpy as np
 
 from ..kinematics import checks
 from ..kinematics.robot import Robot
+from ..model.fields import check_number
 
 #: Nominal start in eye coordinates: 8 mm of shaft inside the eye, shaft rolled and pitched
 #: toward the posterior pole, the snake straight.
@@ -32,8 +33,7 @@ class CircleController:
                  gain: float = 5.0, rcm_gain: float = 20.0):
         for name, value in (("radius", radius), ("period", period), ("gain", gain),
                             ("rcm_gain", rcm_gain)):
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name}: expected a number > 0 (got {value!r})")
+            check_number(name, value, positive=True)
         self.robot = robot
         self.start_tip = np.array(start_tip, dtype=float)
         self.radius, self.period, self.gain, self.rcm_gain = radius, period, gain, rcm_gain
@@ -75,8 +75,7 @@ def retina_contact_configuration(robot: Robot, depth: float, bend=(0.0, 0.0)) ->
     pitch of :data:`START_EYE`, inserted until the tip lies ``depth`` (m) beyond the retina
     sphere (negative: that far inside it), by bisection on the insertion (0 to 30 mm).
     ``ValueError`` if that depth is not reached there or the joints leave their limits."""
-    if not isinstance(depth, (int, float)) or not math.isfinite(depth):
-        raise ValueError(f"depth: expected a finite distance in m (got {depth!r})")
+    check_number("depth", depth)
     q_eye = np.array(START_EYE, dtype=float)
     q_eye[3:5] = checks.vector("bend", bend, 2)
     eye = robot.eye
