@@ -113,3 +113,10 @@ def test_written_with_its_controllers_file(robot, tmp_path):
     assert plugin.find("parameters").text == str(yaml_path.resolve())
     with pytest.raises(ValueError, match="controllers"):
         to_gazebo_urdf(robot.params, " ")
+
+
+def test_controllers_update_rate(robot):
+    assert "    update_rate: 500\n" in controllers_yaml(robot.params, 500)
+    for bad in (0, -1000.0, float("nan"), 333.3, True, "1000"):
+        with pytest.raises(ValueError, match="update_rate"):
+            controllers_yaml(robot.params, bad)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from ..model.fields import ParameterError, check_number
 from ..model.params import RobotParams
 from .coupling import virtual_joints
 from .urdf import to_urdf
@@ -122,7 +123,10 @@ def to_gazebo_urdf(params: RobotParams, controllers: str = "controllers.yaml") -
 
 def controllers_yaml(params: RobotParams, update_rate: float = 1000.0) -> str:
     """ros2_control controller manager configuration: a joint state broadcaster and a
-    ``JointGroupVelocityController`` over the 7 joints (commands in m/s and rad/s)."""
+    ``JointGroupVelocityController`` over the 7 joints (commands in m/s and rad/s), updated
+    at ``update_rate`` (Hz, a whole number: the controller manager reads an integer)."""
+    if not check_number("update_rate", update_rate, positive=True).is_integer():
+        raise ParameterError("update_rate", "must be a whole number of Hz", update_rate)
     joints = "\n".join(f"      - {name}" for name in params.joint_names)
     return (f"controller_manager:\n  ros__parameters:\n    update_rate: {num(update_rate)}\n"
             "    joint_state_broadcaster:\n"
