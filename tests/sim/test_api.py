@@ -143,3 +143,13 @@ def test_bad_run_and_step_arguments(sim):
 def test_options_name_the_bad_field(kwargs, field):
     with pytest.raises(ParameterError, match=field.replace(".", r"\.")):
         SimOptions(**kwargs)
+
+
+def test_circle_controller_checks_its_arguments(robot, q_start):
+    tip = robot.forward(q_start)[:3, 3]
+    for kwargs, field in (({"start_tip": tip[:2]}, "start_tip"),
+                          ({"start_tip": [0.0, float("nan"), 0.0]}, "start_tip"),
+                          ({"radius": -0.001}, "radius"), ({"period": True}, "period"),
+                          ({"gain": float("inf")}, "gain"), ({"rcm_gain": 0.0}, "rcm_gain")):
+        with pytest.raises(ValueError, match=field):
+            CircleController(robot, **{"start_tip": tip, **kwargs})

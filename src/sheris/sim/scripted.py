@@ -35,7 +35,7 @@ class CircleController:
                             ("rcm_gain", rcm_gain)):
             check_number(name, value, positive=True)
         self.robot = robot
-        self.start_tip = np.array(start_tip, dtype=float)
+        self.start_tip = checks.vector("start_tip", start_tip, 3)
         self.radius, self.period, self.gain, self.rcm_gain = radius, period, gain, rcm_gain
         # The circle's centre lies -radius along x of the start: the tip starts on it.
         self.centre = self.start_tip - np.array([radius, 0.0, 0.0])
