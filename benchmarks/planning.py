@@ -142,7 +142,7 @@ def main(argv=None) -> int:
     robot = Robot.reference()
     planner = Planner(robot)
     checker, motion = planner.checker, planner.motion
-    results = {"load_average": os.getloadavg()}
+    results = {"load_average_start": os.getloadavg()}
 
     results["validity"] = v = bench_validity(checker, motion, 4000 if quick else 20000,
                                              3 if quick else 7)
@@ -185,7 +185,10 @@ def main(argv=None) -> int:
     print(f"timing (Ruckig, 1 kHz): {t['time_path_ms']:.1f} ms per path, mean duration "
           f"{t['mean_duration_s']:.2f} s, peak speed {100 * t['peak_velocity_ratio']:.0f}% and "
           f"acceleration {100 * t['peak_acceleration_ratio']:.0f}% of the limits")
-    print(f"load average while measuring: {results['load_average']}")
+    results["load_average_end"] = os.getloadavg()
+    print("load average (1, 5, 15 min) at the start "
+          + ", ".join(f"{x:.2f}" for x in results["load_average_start"]) + "; at the end "
+          + ", ".join(f"{x:.2f}" for x in results["load_average_end"]))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)

@@ -79,6 +79,31 @@ def test_sample_is_exact_and_consistent(robot, trajectory):
     assert np.allclose(trajectory.sample(1e9)[0], trajectory.q[-1])
 
 
+def test_the_trajectory_runs_in_the_simulation(robot, checker, trajectory):
+    """Executed by the MuJoCo simulation's velocity-controlled joints, commanded at 1 kHz with
+    the trajectory's speeds plus a joint feedback (scaled down together if it would pass a
+    speed limit): the recorded motion follows the plan and every recorded configuration is
+    valid."""
+    from sheris.sim import SimOptions, Simulation
+
+    sim = Simulation(robot, SimOptions(control_rate=1000.0))
+    sim.reset(trajectory.q[0])
+
+    def follow(state):
+        q, qd, _ = trajectory.sample(state.t)
+        command = qd + 50.0 * (q - state.q)
+        over = float(np.max(np.abs(command) / robot.velocity_limit))
+        return command / over if over > 1.0 else command
+
+    rec = sim.run(round(trajectory.duration + 0.1, 3), follow)
+    q = np.asarray(rec.q)
+    planned = np.array([trajectory.sample(t)[0] for t in rec.t])
+    assert np.abs(q - planned)[:, :3].max() < 2e-5          # m
+    assert np.abs(q - planned)[:, 3:].max() < 5e-4          # rad
+    assert np.allclose(q[-1], trajectory.q[-1], atol=1e-9)  # at rest on the goal
+    assert checker.check_q(q).valid.all()
+
+
 def test_stops_at_each_corner(robot, trajectory, around_the_lens):
     assert len(around_the_lens) >= 3
     for corner in around_the_lens[1:-1]:
