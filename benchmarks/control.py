@@ -8,6 +8,8 @@
      through its generic interface: set up from scratch every call, no warm start);
    * ``pinv``: an unconstrained resolved-rate step (damped pseudo-inverse of the tip and RCM
      Jacobians), the cost of tracking without any constraint.
+   And the part of our cycle before the solver: ``build``, the core's one call that assembles
+   the QP (constraint rows, objective, joint box) into the workspace.
 2. Simulation on the standard trajectories (``sheris.evaluation``): tip RMS error, max RCM
    error, constraint violations, against the goals (<= 20 um, <= 50 um, 0).
 
@@ -77,8 +79,10 @@ def controller_cycle(cycles: int, repeats: int) -> dict:
     states, targets = _states(robot, controller, cycles)
     ours, base_qp = controller.new_data(), controller.new_data()
     base_qp.qp.solve = _qpsolvers_solve
-    times = {"ours": [], "qpsolvers": [], "pinv": []}
-    cpu = {"ours": [], "qpsolvers": [], "pinv": []}
+    build = controller.new_data()
+    names = ("ours", "qpsolvers", "pinv", "build")
+    times = {k: [] for k in names}
+    cpu = {k: [] for k in names}
     clock, thread = time.perf_counter, time.thread_time
     gc.disable()
     try:
@@ -86,7 +90,8 @@ def controller_cycle(cycles: int, repeats: int) -> dict:
             for q, t in zip(states, targets):
                 for name, call in (("ours", lambda: controller.step(ours, q, t)),
                                    ("qpsolvers", lambda: controller.step(base_qp, q, t)),
-                                   ("pinv", lambda: _pinv_step(robot, q, t))):
+                                   ("pinv", lambda: _pinv_step(robot, q, t)),
+                                ("build", lambda: controller.build(build, q, t))):
                     c0, t0 = thread(), clock()
                     call()
                     t1, c1 = clock(), thread()
@@ -137,7 +142,7 @@ def main() -> int:
         return 0
     c = result["cycle"]
     print("controller cycle (all constraints), from Python:")
-    for k in ("ours", "qpsolvers", "pinv"):
+    for k in ("ours", "qpsolvers", "pinv", "build"):
         print(f"  {k:10s} wall median {c[k]['median_us']:7.1f} us  p99 {c[k]['p99_us']:7.1f} us"
               f"   | thread CPU median {c[k]['cpu_median_us']:7.1f} us  p99 "
               f"{c[k]['cpu_p99_us']:7.1f} us")
