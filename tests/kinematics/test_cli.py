@@ -301,3 +301,16 @@ def test_negative_numbers_in_exponent_notation(capsys, robot):
     d = run_json(capsys, "ik", "-5e-4", "1e-3", "-1.1e-2", "0", "0", "-1", "--seed",
                  *(format(v, "e") for v in q))
     assert list(d["seed"].values()) == q
+
+
+def test_closed_pipe_is_not_a_traceback(tmp_path):
+    """`sheris urdf --json | head`: a reader that stops early ends the command quietly."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "sheris.cli.main", "urdf", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader goes away before the command writes
+    _, err = proc.communicate(timeout=60)
+    assert b"Traceback" not in err
+    assert proc.returncode == 1

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 AREAS = ("kinematics", "force", "planning", "sim", "control")
@@ -51,6 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"sheris {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into a reader that stopped early (| head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":
