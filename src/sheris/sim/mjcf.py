@@ -133,7 +133,7 @@ def _eye(world: ET.Element, asset: ET.Element, robot: Robot, options: SimOptions
     direction = eye.light_pipe_direction
     ET.SubElement(body, "geom", name="light_pipe", type="capsule", size=num(eye.light_pipe_radius),
                   fromto=vec(np.concatenate([pipe_trocar - 0.015 * direction,
-                                              eye.light_pipe_tip_in_base - centre])),
+                                             eye.light_pipe_tip_in_base - centre])),
                   material="light_pipe")
     for name, point in (("instrument_trocar", eye.instrument_trocar_in_base - centre),
                         ("light_pipe_trocar", pipe_trocar)):
@@ -141,7 +141,7 @@ def _eye(world: ET.Element, asset: ET.Element, robot: Robot, options: SimOptions
         ET.SubElement(body, "site", name=name, pos=vec(point), size="0.0002")
         ET.SubElement(body, "geom", name=f"{name}_hub", type="cylinder", size="0.0011",
                       fromto=vec(np.concatenate([point - 0.0001 * normal,
-                                                  point + 0.0004 * normal])),
+                                                 point + 0.0004 * normal])),
                       material="trocar")
 
 
