@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import checks
-from ..model.eye import _frozen
+from ..geometry.arrays import frozen_array as _frozen
 
 SNAKE_BASE = "snake_base"
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ..model.eye import _frozen
+from ..geometry.arrays import frozen_array as _frozen
 from ..model.fields import ParameterError, Table, check_vector
 
 SECTION = "force_sensor"

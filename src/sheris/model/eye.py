@@ -10,13 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.arrays import frozen_array as _frozen
 from .params import EyeParams
-
-
-def _frozen(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry.arrays import frozen_array as _frozen
+
 FORMAT = "sheris.recording/1"
 
 #: Recorded channels and the shape of one sample of each.
@@ -18,12 +20,6 @@ CHANNELS = {
     "t": (), "q": (7,), "qd": (7,), "q_cmd": (7,), "tip_pose": (4, 4), "rcm_error": (),
     "tip_force_in_base": (3,), "sclera_force_in_base": (3,), "fbg": (9,), "eye_rotation": (3,),
 }
-
-
-def _frozen(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 class SimState:
