@@ -16,8 +16,9 @@ namespace sheris {
 using control_detail::Vector3d;
 
 namespace {
-void check(bool ok, const char* name) {
-  if (!ok) throw std::invalid_argument(std::string("control parameter ") + name);
+void check(bool ok, const char* name, const char* expected) {
+  if (!ok)
+    throw std::invalid_argument(std::string("control parameter ") + name + ": expected " + expected);
 }
 
 Vector3d saturate(const Vector3d& v, double limit) {
@@ -29,24 +30,40 @@ Vector3d saturate(const Vector3d& v, double limit) {
 ControlModel::ControlModel(const Model& kinematics, const ControlParams& params)
     : kin(kinematics), p(params) {
   const ControlParams& c = p;
-  const double positive[] = {c.eye_radius, c.pipe_radius, c.shaft_radius, c.snake_radius,
-                             c.timestep, c.position_gain, c.direction_gain, c.max_tip_speed,
-                             c.max_tip_angular_speed, c.direction_length, c.damping,
-                             c.rcm_weight, c.rcm_gain, c.rcm_tolerance, c.rcm_eta, c.retina_eta,
-                             c.lens_eta, c.light_pipe_eta, c.joint_eta, c.speed_fraction,
-                             c.slack_weight, c.reference_speed, c.relaxed_slack};
-  for (double v : positive) check(v > 0 && std::isfinite(v), "(expected > 0)");
-  const double nonnegative[] = {c.retina_margin, c.posture_weight, c.posture_gain,
-                                c.lens_clearance, c.light_pipe_clearance, c.joint_margin};
-  for (double v : nonnegative) check(v >= 0 && std::isfinite(v), "(expected >= 0)");
-  check(c.speed_fraction <= 1.0, "speed_fraction");
-  check(c.joint_margin < 0.25, "joint_margin");
+  struct Named { const char* name; double value; };
+  const Named positive[] = {
+      {"eye_radius", c.eye_radius}, {"pipe_radius", c.pipe_radius},
+      {"shaft_radius", c.shaft_radius}, {"snake_radius", c.snake_radius},
+      {"timestep", c.timestep}, {"position_gain", c.position_gain},
+      {"direction_gain", c.direction_gain}, {"max_tip_speed", c.max_tip_speed},
+      {"max_tip_angular_speed", c.max_tip_angular_speed},
+      {"direction_length", c.direction_length}, {"damping", c.damping},
+      {"rcm_weight", c.rcm_weight}, {"rcm_gain", c.rcm_gain}, {"rcm_tolerance", c.rcm_tolerance},
+      {"rcm_eta", c.rcm_eta}, {"retina_eta", c.retina_eta}, {"lens_eta", c.lens_eta},
+      {"light_pipe_eta", c.light_pipe_eta}, {"joint_eta", c.joint_eta},
+      {"speed_fraction", c.speed_fraction}, {"slack_weight", c.slack_weight},
+      {"reference_speed", c.reference_speed}, {"relaxed_slack", c.relaxed_slack}};
+  for (const Named& v : positive) check(v.value > 0 && std::isfinite(v.value), v.name, "> 0");
+  const Named nonnegative[] = {
+      {"retina_margin", c.retina_margin}, {"posture_weight", c.posture_weight},
+      {"posture_gain", c.posture_gain}, {"lens_clearance", c.lens_clearance},
+      {"light_pipe_clearance", c.light_pipe_clearance}, {"joint_margin", c.joint_margin}};
+  for (const Named& v : nonnegative) check(v.value >= 0 && std::isfinite(v.value), v.name, ">= 0");
+  check(c.speed_fraction <= 1.0, "speed_fraction", "<= 1");
+  check(c.joint_margin < 0.25, "joint_margin", "< 0.25");
   check(c.eye_centre.allFinite() && c.lens_centre.allFinite() && c.pipe_trocar.allFinite() &&
-            c.pipe_tip.allFinite(), "(points)");
-  check(c.lens_semi_axes.allFinite() && (c.lens_semi_axes.array() > 0).all(), "lens_semi_axes");
-  check((c.pipe_tip - c.pipe_trocar).squaredNorm() > 0, "pipe_tip");
+            c.pipe_tip.allFinite(), "eye_centre, lens_centre, pipe_trocar, pipe_tip", "finite");
+  check(c.lens_semi_axes.allFinite() && (c.lens_semi_axes.array() > 0).all(), "lens_semi_axes",
+        "finite and > 0");
+  check((c.pipe_tip - c.pipe_trocar).squaredNorm() > 0, "pipe_tip", "away from pipe_trocar");
+  // A gain k with k * dt >= 1 lets one cycle overshoot the boundary it guards.
+  const Named gains[] = {{"rcm_eta", c.rcm_eta}, {"retina_eta", c.retina_eta},
+                         {"lens_eta", c.lens_eta}, {"light_pipe_eta", c.light_pipe_eta},
+                         {"joint_eta", c.joint_eta}, {"rcm_gain", c.rcm_gain},
+                         {"position_gain", c.position_gain}, {"direction_gain", c.direction_gain}};
+  for (const Named& v : gains) check(v.value * c.timestep < 1.0, v.name, "times timestep < 1");
   check((kin.velocity.array() > 0).all() && (kin.upper.array() > kin.lower.array()).all(),
-        "(joint limits)");
+        "joint limits", "velocity > 0, upper > lower");
 
   snake_points = kin.virtual_joints() + 2;
   speed = c.speed_fraction * kin.velocity;
@@ -56,10 +73,9 @@ ControlModel::ControlModel(const Model& kinematics, const ControlParams& params)
   upper_soft = kin.upper - c.joint_margin * span;
   column_scale = speed / c.reference_speed;
   rcm_delta = c.rcm_tolerance * std::cos(control_detail::kPi / 8.0);
-  const int group_rows[kGroups] = {kRcmRows, 2, 4, 4};
   const double group_eta[kGroups] = {c.rcm_eta, c.retina_eta, c.lens_eta, c.light_pipe_eta};
   for (int gi = 0, r = 0; gi < kGroups; ++gi)
-    for (int k = 0; k < group_rows[gi]; ++k) eta[r++] = group_eta[gi];
+    for (int k = 0; k < kGroupRows[gi]; ++k) eta[r++] = group_eta[gi];
   const double pipe = c.pipe_radius + c.light_pipe_clearance;
   const double lens_body = c.snake_radius + c.lens_clearance, pipe_body = c.snake_radius + pipe;
   safe = {c.retina_margin, c.retina_margin, c.shaft_radius + c.lens_clearance,
@@ -79,9 +95,8 @@ ControlWorkspace::ControlWorkspace(const ControlModel& m) : model(&m) {
   g.setZero();
   g.tail<kGroups>().setConstant(m.p.slack_weight);
   C.setZero();
-  const int group_rows[kGroups] = {kRcmRows, 2, 4, 4};
   for (int gi = 0, r = 0; gi < kGroups; ++gi)
-    for (int k = 0; k < group_rows[gi]; ++k) C(r++, kJoints + gi) = -1.0;
+    for (int k = 0; k < kGroupRows[gi]; ++k) C(r++, kJoints + gi) = -1.0;
   u.setZero();
   lower.setZero();  // slacks >= 0
   upper.setZero();

@@ -4,9 +4,10 @@ random states, and minus the rates of the clearances they guard (finite differen
 import numpy as np
 import pytest
 
+from sheris import _core
 from sheris.control import Controller, ControllerConfig, TipTarget
 from sheris.control import geometry as g
-from sheris.control.constraints import ROWS, ConstraintModel
+from sheris.control.constraints import ROWS, ConstraintModel, core_params
 
 from . import reference_rows as ref
 from .plant import aimed
@@ -143,9 +144,19 @@ def test_right_hand_sides_are_eta_times_distance_left(robot):
 
 
 def test_bad_inputs_to_the_core(robot):
+    # ControllerConfig validates first; the core re-checks what its safety rests on
+    params = core_params(robot, ControllerConfig())
     with pytest.raises(ValueError, match="missing"):
-        from sheris import _core
         _core.ControlModel(robot.model, {"timestep": 1e-3})
+    with pytest.raises(ValueError, match="unknown"):
+        _core.ControlModel(robot.model, params | {"extra": 1.0})
+    for name, value, message in (("rcm_eta", 1000.0, "rcm_eta: expected times timestep < 1"),
+                                 ("speed_fraction", 1.5, "speed_fraction: expected <= 1"),
+                                 ("damping", float("nan"), "damping: expected > 0"),
+                                 ("lens_semi_axes", np.array([1e-3, 0.0, 1e-3]),
+                                  "lens_semi_axes")):
+        with pytest.raises(ValueError, match=message):
+            _core.ControlModel(robot.model, params | {name: value})
     model = ConstraintModel(robot, ControllerConfig())
     with pytest.raises(ValueError, match="frames"):
         model.clearances(robot.link_frames(np.zeros(7))[:-1], np.zeros(3))

@@ -18,6 +18,7 @@ namespace sheris {
 
 constexpr int kGroups = 4;                  // rcm, retina, lens, light_pipe
 constexpr int kRcmRows = 8;                 // an octagon across the shaft
+constexpr std::array<int, kGroups> kGroupRows = {kRcmRows, 2, 4, 4};
 constexpr int kRows = kRcmRows + 2 + 4 + 4;  // 18
 constexpr int kQPVars = kJoints + kGroups;  // 11
 
