@@ -14,6 +14,11 @@ with v* = v_ff + K_p (p* - p) and w* = w_ff + K_d (d x d*), each saturated; P pr
 tip's roll about its own axis (not controllable). Tracking residuals are in units of a
 reference speed, so the QP is well scaled without the solver's equilibration.
 
+The QP is built in the C++ core, one call per cycle (``_core.control_qp``: the kinematic chain,
+the constraint rows of :mod:`.constraints`, the objective and the box, into a preallocated
+workspace); ProxQP solves it (:mod:`.qp`); the core checks the command
+(``_core.control_command``).
+
 The joint box (speeds and position limits) is never relaxed; the slacks make the QP always
 feasible. A slack above the solver's noise means no command met every constraint: the cycle
 is ``relaxed`` (the robot recovers as fast as the box allows), and the output names the groups.
@@ -34,7 +39,6 @@ from .constraints import GROUPS, ROWS, Clearances, ConstraintModel
 from .qp import DenseQP
 from .target import TipTarget
 
-STATUSES = ("ok", "relaxed", "safe_stop", "fault")
 #: The relaxed groups for each bit mask of the core's command check (bit k: GROUPS[k]).
 _RELAXED = tuple(tuple(name for k, name in enumerate(GROUPS) if mask >> k & 1)
                  for mask in range(1 << len(GROUPS)))
