@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from sheris.planning import geometry as g
+from sheris.geometry import distances as g
 
 from .conftest import ellipsoid_distance
 

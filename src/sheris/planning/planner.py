@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import checks as _checks
-from . import geometry as _g
+from ..geometry import distances as _g
 from .motion import MotionChecker, MotionResult, to_eye_checked
 from .options import PlanningOptions
 from .roadmap import PLANNERS, Roadmap

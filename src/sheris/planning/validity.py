@@ -29,7 +29,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ..kinematics import checks as _checks
-from . import geometry as _g
+from ..geometry import distances as _g
 from .options import ValidityOptions
 
 CHECKS = ("joint_limits", "rcm", "insertion", "retina", "lens", "light_pipe", "line_of_sight")

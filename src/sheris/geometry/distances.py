@@ -1,4 +1,4 @@
-"""Batched distance primitives for the validity checks (numpy).
+"""Batched distance primitives (numpy): points, segments, capsules and the lens ellipsoid.
 
 Points and vectors are **component-first** arrays ``(3, ...)`` (m): ``p[0]`` holds every x, and
 so on, so each component is contiguous and the arithmetic runs at memory speed over thousands of
