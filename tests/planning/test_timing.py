@@ -135,3 +135,49 @@ def test_bad_timing_input(robot):
             time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), rate=bad)
     with pytest.raises(ValueError, match=r"waypoints\[1\]: must be finite"):
         time_path(robot, np.vstack((LENS_FRONT, [np.nan] * 5)))
+
+
+def test_limit_fraction_scales_the_limits(robot):
+    full = time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)))
+    half = time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), limit_fraction=0.5)
+    speed, accel = half.limit_ratios()
+    assert speed <= 0.5 + 1e-9 and accel <= 0.5 + 1e-9
+    assert half.duration > full.duration
+    for bad in (0.0, -0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="limit_fraction"):
+            time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), limit_fraction=bad)
+
+
+def test_tip_trajectory_is_the_forward_kinematics_of_the_samples(robot):
+    timed = time_path(robot, np.vstack((LENS_FRONT, LENS_BEHIND)), rate=500.0)
+    traj = timed.tip_trajectory("p")
+    s = traj.samples
+    assert traj.dt == pytest.approx(1 / 500.0) and np.allclose(np.diff(s.t), traj.dt)
+    assert s.t[-1] >= timed.duration - 1e-12
+    for k in np.linspace(0, len(s.t) - 1, 7).astype(int):
+        q, qd, _ = timed.sample(s.t[k])
+        T = robot.forward(q)
+        assert np.allclose(s.position[k], robot.eye.to_eye(T[:3, 3]), atol=1e-15)
+        assert np.allclose(s.direction[k], T[:3, 2], atol=1e-15)
+        twist = robot.jacobian(q) @ qd
+        assert np.allclose(s.velocity[k], twist[:3], atol=1e-15)
+        assert np.allclose(s.angular_velocity[k], twist[3:], atol=1e-15)
+    assert np.array_equal(traj.q_start, robot.from_eye(LENS_FRONT))
+    # the reference's feed-forward velocity matches the rate of its positions
+    v_fd = np.gradient(s.position, s.t, axis=0)
+    assert np.max(np.abs(v_fd - s.velocity)[5:-5]) < 1e-2 * np.max(np.abs(s.velocity))
+
+
+def test_trajectory_from_joints_rejects_bad_input(robot):
+    from sheris.trajectories import Trajectory
+
+    t = np.arange(4) * 1e-3
+    q = np.zeros((4, 7))
+    with pytest.raises(ValueError, match="t: expected uniform"):
+        Trajectory.from_joints(robot, "x", [0.0, 1e-3, 3e-3, 4e-3], q, q)
+    with pytest.raises(ValueError, match="t: expected M >= 2"):
+        Trajectory.from_joints(robot, "x", t[:3], q, q)
+    bad = q.copy()
+    bad[2, 3] = np.nan
+    with pytest.raises(ValueError, match=r"q\[2\]: must be finite"):
+        Trajectory.from_joints(robot, "x", t, bad, q)

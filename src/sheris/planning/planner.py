@@ -237,12 +237,13 @@ class Planner:
         return result
 
     # ---- timing -----------------------------------------------------------------------------
-    def time(self, result: PlanResult, *, rate: float = 1000.0,
-             ramp_time: float = 0.01) -> TimedTrajectory:
+    def time(self, result: PlanResult, *, rate: float = 1000.0, ramp_time: float = 0.01,
+             limit_fraction: float = 1.0) -> TimedTrajectory:
         """The timed joint trajectory of an ok plan (see :func:`time_path`)."""
         if not result.ok:
             raise ValueError(f"result: no path to time ({result.status})")
-        return time_path(self.robot, result.waypoints, rate=rate, ramp_time=ramp_time)
+        return time_path(self.robot, result.waypoints, rate=rate, ramp_time=ramp_time,
+                         limit_fraction=limit_fraction)
 
     def _result(self, status, message, planner, motion, attempts, t0, a=None, b=None):
         rm = self.roadmap

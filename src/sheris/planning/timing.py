@@ -62,6 +62,21 @@ class TimedTrajectory:
     _robot: object
     _segments: tuple[_Segment, ...]
 
+    def tip_trajectory(self, name: str = "planned"):
+        """This trajectory as the constrained controller's tip reference
+        (a :class:`sheris.trajectories.Trajectory`, eye frame, with its feed-forward twist), for
+        ``sheris.control.TrajectoryMode``."""
+        from ..trajectories import Trajectory
+
+        # The reference wants uniform samples: the last one here may come early (at duration),
+        # so resample on the rate's grid up to the first step past the end (at rest there).
+        t = np.arange(int(math.ceil(self.duration * self.rate - 1e-9)) + 1) / self.rate
+        q, qd = np.empty((len(t), 7)), np.empty((len(t), 7))
+        for i, ti in enumerate(t):
+            q[i], qd[i], _ = self.sample(ti)
+        return Trajectory.from_joints(self._robot, name, t, q, qd,
+                                      description="planned path, timed with Ruckig")
+
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, qd, qdd)`` (7,) at time t (s), exactly on the profile; t is clamped to
         [0, duration]."""
@@ -82,22 +97,27 @@ class TimedTrajectory:
                 float(np.max(np.abs(self.qdd) / r.acceleration_limit)))
 
 
-def time_path(robot, waypoints_eye, *, rate: float = 1000.0,
-              ramp_time: float = 0.01) -> TimedTrajectory:
+def time_path(robot, waypoints_eye, *, rate: float = 1000.0, ramp_time: float = 0.01,
+              limit_fraction: float = 1.0) -> TimedTrajectory:
     """Time the polyline through eye-coordinate waypoints (K, 5) (m, rad): rest to rest at each
-    corner, joint speeds and accelerations within ``robot.velocity_limit`` and
-    ``robot.acceleration_limit``, sampled at ``rate`` (Hz). ``ramp_time`` (s) is how long the
-    path acceleration takes to build up (Ruckig's jerk limit; 0 for none)."""
+    corner, joint speeds and accelerations within ``limit_fraction`` (0, 1] of
+    ``robot.velocity_limit`` and ``robot.acceleration_limit``, sampled at ``rate`` (Hz).
+    ``ramp_time`` (s) is how long the path acceleration takes to build up (Ruckig's jerk limit;
+    0 for none). A trajectory for the constrained controller wants ``limit_fraction`` below 1,
+    so that the controller has speed left to correct tracking errors."""
     w = _checks.batch("waypoints", waypoints_eye, 5)
     if len(w) == 0:
         raise ValueError("waypoints: expected at least one configuration")
     rate = _checks.number("rate", rate, positive=True)
     ramp_time = _checks.number("ramp_time", ramp_time, positive=False)
+    limit_fraction = _checks.number("limit_fraction", limit_fraction, positive=True)
+    if limit_fraction > 1.0:
+        raise ValueError(f"limit_fraction: must lie in (0, 1] (got {limit_fraction!r})")
     segments, start = [], 0.0
     for a, b in zip(w[:-1], w[1:]):
         if np.max(np.abs(b - a)) < 1e-15:
             continue
-        profile = _profile(robot, a, b - a, ramp_time)
+        profile = _profile(robot, a, b - a, ramp_time, limit_fraction)
         segments.append(_Segment(start, a, b - a, profile))
         start += profile.duration
     duration = start
@@ -128,12 +148,12 @@ def _derivatives(robot, a, delta, s):
     return q, (qp - qm) / (2.0 * _H), (qp - 2.0 * q + qm) / (_H * _H)
 
 
-def _profile(robot, a, delta, ramp_time):
+def _profile(robot, a, delta, ramp_time, limit_fraction):
     _, d1, d2 = _derivatives(robot, a, delta, np.linspace(0.0, 1.0, _SAMPLES + 1))
     v_bound = np.max(np.abs(d1), axis=0) * _SAFETY + 1e-15
     a_bound = np.max(np.abs(d2), axis=0) * _SAFETY
-    vel = robot.velocity_limit
-    acc = robot.acceleration_limit
+    vel = limit_fraction * robot.velocity_limit
+    acc = limit_fraction * robot.acceleration_limit
     sd = float(np.min(vel / v_bound))
     curv = a_bound > 0.0
     if np.any(curv):

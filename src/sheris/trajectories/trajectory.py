@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.target import TipTarget
+from ..kinematics import checks as _checks
 from .timing import TimedSamples
 
 
@@ -33,6 +34,30 @@ class Trajectory:
     q_reference_t: np.ndarray
     segment_labels: tuple[str, ...]
     dt: float
+
+    @classmethod
+    def from_joints(cls, robot, name: str, t, q, qd, description: str = "") -> Trajectory:
+        """The tip reference of a timed joint trajectory (for instance a planned one,
+        ``sheris.planning.TimedTrajectory``): times t (M,) s, uniform; joints q (M, 7) and their
+        speeds qd (M, 7) in m, rad, m/s, rad/s. Positions and directions follow by forward
+        kinematics, the feed-forward twist by the Jacobian, ``[v; w] = J(q) qd``."""
+        t = np.asarray(t, dtype=float)
+        q = _checks.batch("q", q, 7)
+        qd = _checks.batch("qd", qd, 7)
+        if t.ndim != 1 or len(t) < 2 or len(t) != len(q) or len(qd) != len(q):
+            raise ValueError(f"t: expected M >= 2 times matching q and qd (got {t.shape}, "
+                             f"q {q.shape}, qd {qd.shape})")
+        dt = np.diff(t)
+        if not (np.all(np.isfinite(t)) and np.all(dt > 0.0) and np.ptp(dt) <= 1e-9 * dt[0]):
+            raise ValueError(f"t: expected uniform increasing sample times (got steps "
+                             f"{dt.min()!r} .. {dt.max()!r} s)")
+        poses = robot.forward_batch(q)
+        twist = np.einsum("nij,nj->ni", robot.jacobian_batch(q), qd)
+        samples = TimedSamples(t=t - t[0], position=robot.eye.to_eye(poses[:, :3, 3]),
+                               direction=poses[:, :3, 2].copy(), velocity=twist[:, :3],
+                               angular_velocity=twist[:, 3:], segment=np.zeros(len(t), int))
+        return cls(name, description, samples, q[0].copy(), q.copy(), samples.t.copy(),
+                   (name,), float(dt[0]))
 
     @property
     def duration(self) -> float:
