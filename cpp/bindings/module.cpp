@@ -564,6 +564,34 @@ void bind_control(nb::module_& m) {
         "model"_a, "frames"_a, "rcm_error_vector"_a,
         "(rcm_error, retina, lens, light_pipe) in m from link frames (F x 4 x 4) and the RCM "
         "error vector.");
+
+  m.def("control_lens_distance",
+        [](const ControlModel& model, BatchIn<3> points) {
+          const size_t n = points.shape(0);
+          double* dist = new double[n];
+          double* normal = new double[3 * n];
+          for (size_t k = 0; k < n; ++k) {
+            const LensDistance d =
+                lens_distance(model, Eigen::Map<const Eigen::Vector3d>(points.data() + 3 * k));
+            dist[k] = d.distance;
+            Eigen::Map<Eigen::Vector3d>{normal + 3 * k} = d.normal;
+          }
+          return nb::make_tuple(owned_array(dist, {n}), owned_array(normal, {n, 3}));
+        },
+        "model"_a, "points"_a,
+        "(distance (N,), normal (N, 3)): the signed distance (m, negative inside) of points "
+        "(N, 3, base frame) to the lens ellipsoid and its gradient, the outward unit normal at "
+        "the closest surface point.");
+
+  m.def("control_segment_lens_distance",
+        [](const ControlModel& model, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+          const SegmentLensDistance s = segment_lens_distance(model, a, b);
+          return nb::make_tuple(s.d.distance, s.t, s.point, s.d.normal);
+        },
+        "model"_a, "a"_a, "b"_a,
+        "(distance, t, point, normal): the smallest signed lens distance (m) over the segment "
+        "[a, b] (base frame), its parameter in [0, 1], the point and the distance's gradient "
+        "there.");
 }
 
 }  // namespace

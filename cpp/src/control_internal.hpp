@@ -28,8 +28,8 @@ Matrix3x7d tool_origin_jacobian(const ControlModel& m, const ToolPoints& tp);
 // The tip's geometric Jacobian [v; w] (6x7), as jacobian() in kinematics.cpp.
 Matrix6x7d tip_jacobian(const ControlModel& m, const ToolPoints& tp);
 
-// Distances of every snake point to the retina (depth inside the sphere), the lens (the lower
-// bound a_min (|(p - c) / a| - 1)) and the light pipe's axis segment.
+// Distances of every snake point to the retina (depth inside the sphere), the lens (signed
+// distance to the ellipsoid) and the light pipe's axis segment.
 void snake_distances(const ControlModel& m, const ToolPoints& tp,
                      std::vector<std::array<double, 3>>& dist);
 // Gradient of snake point i's distance of a kind (0 retina, 1 lens, 2 light pipe).
@@ -39,7 +39,7 @@ Vector3d distance_gradient(const ControlModel& m, const Vector3d& p, int kind);
 // with its lens bound and light-pipe distance and where they are attained.
 struct ShaftClearance {
   Vector3d a, b;                         // the segment (a == b before the snake base passes)
-  double lens = 0;                       // lens bound of the segment
+  double lens = 0;                       // smallest signed lens distance of the segment
   Vector3d lens_point, lens_gradient;    // its minimiser on the segment, the gradient there
   double pipe = 0;                       // segment-segment distance to the light pipe's axis
   Vector3d pipe_point, pipe_on_axis;     // the closest points

@@ -100,7 +100,7 @@ void snake_distances(const ControlModel& m, const ToolPoints& tp,
   for (int i = 0; i < m.snake_points; ++i) {
     const Vector3d& p = tp.snake[i];
     dist[i][0] = c.eye_radius - (p - c.eye_centre).norm();
-    dist[i][1] = m.a_min * ((p - c.lens_centre).cwiseProduct(m.inv_axes).norm() - 1.0);
+    dist[i][1] = lens_distance(m, p).distance;
     Vector3d rel = p - c.pipe_trocar;
     rel -= clamp01(rel.dot(m.pipe_d_over_len2)) * m.pipe_d;
     dist[i][2] = rel.norm();
@@ -113,10 +113,7 @@ Vector3d distance_gradient(const ControlModel& m, const Vector3d& p, int kind) {
     const Vector3d rel = p - c.eye_centre;
     return rel * (-1.0 / std::max(rel.norm(), kTinyDistance));
   }
-  if (kind == 1) {  // of a_min |s|, s = (p - c) / a: a_min s / (a |s|)
-    const Vector3d s = (p - c.lens_centre).cwiseProduct(m.inv_axes);
-    return s.cwiseProduct(m.lens_scale) / std::max(s.norm(), kTinyDistance);
-  }
+  if (kind == 1) return lens_distance(m, p).normal;  // the outward normal at the closest point
   Vector3d rel = p - c.pipe_trocar;  // away from the light pipe's axis
   rel -= clamp01(rel.dot(m.pipe_d_over_len2)) * m.pipe_d;
   return rel / std::max(rel.norm(), kTinyDistance);
@@ -163,17 +160,10 @@ ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, cons
   sh.b = tp.snake[0];
   sh.a = m.kin.trocar + e;  // the shaft line's point nearest the trocar
   if (tp.R_base_tool.col(2).dot(sh.b - sh.a) <= 0.0) sh.a = sh.b;
-  // Lens: in coordinates scaled by the semi-axes the ellipsoid is the unit sphere; the
-  // segment's point nearest its centre minimises the bound.
-  const Vector3d sa = (sh.a - c.lens_centre).cwiseProduct(m.inv_axes);
-  const Vector3d sd = (sh.b - c.lens_centre).cwiseProduct(m.inv_axes) - sa;
-  const double dd = sd.squaredNorm();
-  const double t = dd < kTinySquare ? 0.0 : clamp01(-sa.dot(sd) / dd);
-  const Vector3d sp = sa + t * sd;
-  const double r = sp.norm();
-  sh.lens = m.a_min * (r - 1.0);
-  sh.lens_point = c.lens_centre + sp.cwiseProduct(c.lens_semi_axes);
-  sh.lens_gradient = m.a_min * sp.cwiseProduct(m.inv_axes) / std::max(r, kTinyDistance);
+  const SegmentLensDistance lens = segment_lens_distance(m, sh.a, sh.b);
+  sh.lens = lens.d.distance;
+  sh.lens_point = lens.point;
+  sh.lens_gradient = lens.d.normal;
   sh.pipe = segment_segment(sh.a, sh.b, c.pipe_trocar, c.pipe_tip, sh.pipe_point, sh.pipe_on_axis);
   return sh;
 }

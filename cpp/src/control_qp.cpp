@@ -80,9 +80,10 @@ ControlModel::ControlModel(const Model& kinematics, const ControlParams& params)
   const double lens_body = c.snake_radius + c.lens_clearance, pipe_body = c.snake_radius + pipe;
   safe = {c.retina_margin, c.retina_margin, c.shaft_radius + c.lens_clearance,
           lens_body, lens_body, lens_body, c.shaft_radius + pipe, pipe_body, pipe_body, pipe_body};
-  inv_axes = c.lens_semi_axes.cwiseInverse();
-  a_min = c.lens_semi_axes.minCoeff();
-  lens_scale = a_min * inv_axes;
+  lens_a2_min = c.lens_semi_axes.minCoeff() * c.lens_semi_axes.minCoeff();
+  lens_shift = c.lens_semi_axes.cwiseAbs2().array() - lens_a2_min;
+  for (int i = 0; i < 3; ++i)  // exactly 0 for the smallest axes (the root's pole)
+    if (c.lens_semi_axes[i] == c.lens_semi_axes.minCoeff()) lens_shift[i] = 0.0;
   pipe_d = c.pipe_tip - c.pipe_trocar;
   pipe_d_over_len2 = pipe_d / pipe_d.squaredNorm();
   rcm_root = std::sqrt(c.rcm_weight);

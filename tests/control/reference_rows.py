@@ -3,7 +3,9 @@
 This is the Python implementation the controller ran before its QP data moved into the core
 (``cpp/src/control_*.cpp``), kept for the tests: the same constraint groups, rows, gains, safe
 distances, slack layout, joint box and objective, written with numpy from the link frames,
-the tip Jacobian and the RCM error vector of the kinematics API. The one change: the velocity
+the tip Jacobian and the RCM error vector of the kinematics API. The lens distances are the
+exact signed point- and segment-ellipsoid distances by bisection (``sheris.control.geometry``,
+independent of the core's Newton and regula falsi). The one change: the velocity
 Jacobians of the tool's points are the sums of the joints' twists (from the link frames and
 the joint axes of the parameter file) instead of central differences, so the comparison with
 the core can be tight (~1e-12); ``test_bodies`` checks them against finite differences.
@@ -19,6 +21,7 @@ import math
 import numpy as np
 
 from sheris.control import Clearances
+from sheris.control import geometry as g
 from sheris.control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
 
 GROUP_ROWS = (8, 2, 4, 4)
@@ -48,27 +51,16 @@ def retina_gradient(points_in_base, eye):
 
 
 def lens_gradient(points_in_base, eye):
-    """Gradient (N, 3) of the lens bound ``a_min (|(p - c) / a| - 1)``."""
-    axes = eye.lens_semi_axes
-    scaled = (np.asarray(points_in_base, dtype=float) - eye.lens_centre_in_base) / axes
-    return float(axes.min()) * (scaled / axes) / np.maximum(_norms(scaled), 1e-12)[:, None]
+    """Gradient (N, 3) of the signed lens distance: the outward normal at the closest point."""
+    return g.lens_signed_distance(points_in_base, eye)[1]
 
 
 def segment_lens_clearance(a_in_base, b_in_base, eye):
-    """``(bound, point, gradient)``: the lens bound of the segment [a, b], the segment's point
-    that attains it and the bound's gradient there."""
-    axes = eye.lens_semi_axes
-    c = eye.lens_centre_in_base
-    ax, ay, az = ((a_in_base - c) / axes).tolist()
-    bx, by, bz = ((b_in_base - c) / axes).tolist()
-    dx, dy, dz = bx - ax, by - ay, bz - az
-    dd = dx * dx + dy * dy + dz * dz
-    # In the scaled space the ellipsoid is the unit sphere: the nearest point to its centre.
-    t = 0.0 if dd < 1e-30 else min(1.0, max(0.0, -(ax * dx + ay * dy + az * dz) / dd))
-    sp = np.array([ax + t * dx, ay + t * dy, az + t * dz])
-    r = math.sqrt(float(sp @ sp))
-    a_min = float(axes.min())
-    return a_min * (r - 1.0), c + sp * axes, a_min * (sp / axes) / max(r, 1e-12)
+    """``(distance, point, gradient)``: the smallest signed lens distance over the segment
+    [a, b] (bisection, :func:`sheris.control.geometry.segment_lens_distance_batch`), the
+    segment's point that attains it and the distance's gradient there."""
+    dist, _, point, normal = g.segment_lens_distance_batch(a_in_base[None], b_in_base[None], eye)
+    return float(dist[0]), point[0], normal[0]
 
 
 def segment_segment(p0, p1, q0, q1):
@@ -175,9 +167,6 @@ class ReferenceRows:
         self._lens_centre = np.array(robot.eye.lens_centre_in_base)
         self._pipe_d = self.pipe_b - self.pipe_a
         self._pipe_unit_over_length = self._pipe_d / float(self._pipe_d @ self._pipe_d)
-        self._inv_axes = 1.0 / robot.eye.lens_semi_axes
-        self._a_min = float(robot.eye.lens_semi_axes.min())
-        self._lens_scale = self._a_min * self._inv_axes
         self._row_kind = np.array([0, 0, 1, 1, 1, 2, 2, 2])
         self._safe = np.array([robot.eye.retina_margin] * 2 + [shaft + lens] + [body + lens] * 3
                               + [shaft + pipe] + [body + pipe] * 3)
@@ -195,6 +184,14 @@ class ReferenceRows:
             a = b
         return a, b
 
+    def shaft_on_lens_kink(self, frames, e, tol=1e-9):
+        """Whether the shaft's nearest point to the lens lies inside it within ``tol`` (m) of
+        the plane of the larger semi-axes: on the medial disc, where the signed distance has a
+        kink and two closest points (its gradient is then either normal)."""
+        dist, point, _ = segment_lens_clearance(*self.shaft_segment(frames, e), self.eye)
+        k = int(np.argmin(self.eye.lens_semi_axes))
+        return dist < 0.0 and abs(point[k] - self._lens_centre[k]) < tol
+
     def clearances(self, frames, e):
         """The :class:`~sheris.control.Clearances` (m) of a configuration."""
         return self._snake_and_shaft(frames, e)[0]
@@ -208,10 +205,7 @@ class ReferenceRows:
         norm = _norms(rel)
         dist[0] = self._radius - norm
         grad[0] = rel * (-1.0 / np.maximum(norm, 1e-12))[:, None]
-        scaled = (snake - self._lens_centre) * self._inv_axes
-        r = _norms(scaled)
-        dist[1] = self._a_min * (r - 1.0)
-        grad[1] = scaled * self._lens_scale / np.maximum(r, 1e-12)[:, None]
+        dist[1], grad[1] = g.lens_signed_distance(snake, self.eye)
         rel = snake - self.pipe_a
         t = np.clip(rel @ self._pipe_unit_over_length, 0.0, 1.0)
         rel = rel - t[:, None] * self._pipe_d

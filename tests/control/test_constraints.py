@@ -57,25 +57,34 @@ def test_core_qp_equals_the_numpy_oracle(any_robot, task):
     data = controller.new_data()
     oracle = ref.ReferenceRows(robot, config)
     rng = np.random.default_rng(42 if task == "pose" else 43)
-    shaft_outside = 0
+    shaft_outside = kinks = inside_lens = 0
     for _ in range(150):
         q, target = _random_state(robot, rng), _random_target(rng)
         status, clear, err_p, err_d = controller.build(data, q, target)
         expected = oracle.qp(q, target)
         assert status == 0
+        frames = robot.link_frames(q)
+        e, _ = robot.rcm_error_vector(q)
+        # the shaft's lens row on the medial disc (a kink: either normal is a gradient)
+        rows = np.arange(ref.ROWS)
+        if oracle.shaft_on_lens_kink(frames, e):
+            kinks += 1
+            rows = rows[rows != 10]
         for name, actual in zip(QP_FIELDS, data.problem):
-            _close(actual, expected[name])
-        _close(data.workspace.A, expected["A"])
+            _close(np.asarray(actual)[rows] if name == "C" else actual,
+                   expected[name][rows] if name == "C" else expected[name])
+        _close(np.asarray(data.workspace.A)[rows], expected["A"][rows])
         _close(data.workspace.b, expected["b"])
         assert np.allclose(clear, expected["clearances"], rtol=1e-12, atol=1e-15)
         assert err_p == pytest.approx(expected["position_error"], rel=1e-12, abs=1e-18)
         assert err_d == pytest.approx(expected["direction_error"], rel=1e-12, abs=1e-15)
         # the clearances from link frames (for recorded states) are the same numbers
-        e, _ = robot.rcm_error_vector(q)
-        assert controller.constraints.clearances(robot.link_frames(q), e) == clear
-        a, b = oracle.shaft_segment(robot.link_frames(q), e)
+        assert controller.constraints.clearances(frames, e) == clear
+        a, b = oracle.shaft_segment(frames, e)
         shaft_outside += bool(np.all(a == b))
+        inside_lens += clear.lens < -robot.params.tool.shaft_radius
     assert shaft_outside > 0  # the single-point shaft case was met
+    assert inside_lens > 0  # penetration (a negative distance) was met
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -58,8 +58,8 @@ struct ControlModel {
   double rcm_delta;                    // the octagon's inradius
   std::array<double, kRows> eta;       // per row
   std::array<double, kRows - kRcmRows> safe;  // safe distance of each distance row, radii in
-  Eigen::Vector3d inv_axes, lens_scale;        // 1 / a, a_min / a
-  double a_min;
+  Eigen::Vector3d lens_shift;          // a_i^2 - a_min^2 (the closest-point root's shift)
+  double lens_a2_min;                  // a_min^2
   Eigen::Vector3d pipe_d, pipe_d_over_len2;
   double rcm_root, rcm_target;         // sqrt(w_rcm), -k_rcm sqrt(w_rcm)
 };
@@ -121,6 +121,25 @@ void velocity_bounds(const ControlModel& model, const Vector7d& q, Vector7d& lo,
 // error vector e: for checking recorded states.
 Clearances clearances_from_frames(const ControlModel& model, const Eigen::Isometry3d* frames,
                                   int frame_count, const Eigen::Vector3d& e);
+
+// The signed distance of point p to the lens ellipsoid (m; negative inside) and its gradient,
+// the outward unit normal at the closest surface point (control_ellipsoid.cpp).
+// For a point exactly on the medial disc (inside, equidistant to two surface points) one of
+// them is taken.
+struct LensDistance {
+  double distance = 0;
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+};
+LensDistance lens_distance(const ControlModel& m, const Eigen::Vector3d& p);
+
+// The segment [a, b]'s smallest signed lens distance: its parameter t, point and distance.
+struct SegmentLensDistance {
+  double t = 0;
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  LensDistance d;
+};
+SegmentLensDistance segment_lens_distance(const ControlModel& m, const Eigen::Vector3d& a,
+                                          const Eigen::Vector3d& b);
 
 // The command from a QP solution x (kQPVars): qd = x_joints * speed, the slacks in m/s and
 // the relaxed groups, checked against the robot's real limits (|qd| <= velocity limit, q + qd

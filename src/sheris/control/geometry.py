@@ -4,12 +4,11 @@ Pure functions of points in the base frame B (m) and the :class:`~sheris.model.e
 The control cycle computes the same measures, with their gradients, in the C++ core
 (``cpp/src/control_points.cpp``); these serve the evaluation of whole runs.
 
-- Lens: the keep-out is an ellipsoid. The exact point-ellipsoid distance needs an iteration; the
-  controller uses the lower bound ``a_min (|(p - c) / a| - 1)`` (a the semi-axes, a_min the
-  smallest): the ellipsoid grown by any distance rho fits inside the ellipsoid scaled by
-  ``1 + rho / a_min``, so the true distance is never smaller than the bound. It is exact along
-  the smallest axis (the lens's thickness) and conservative sideways. The exact distance
-  (:func:`lens_distance`) is for reports.
+- Lens: the keep-out is an ellipsoid. The controller's measure is the exact signed distance
+  (negative inside), with the outward normal at the closest surface point as its gradient; for
+  a segment (the shaft inside the eye) the smallest signed distance over it. Here it is found
+  by bisection (:func:`lens_signed_distance`, :func:`segment_lens_distance_batch`), in the core
+  by safeguarded Newton and regula falsi: the two are independent implementations.
 - Light pipe: a straight rod (a segment with a radius): point-segment and segment-segment
   distances.
 
@@ -28,11 +27,61 @@ def _norms(v: np.ndarray) -> np.ndarray:
 
 
 def lens_clearance(points_in_base, eye) -> np.ndarray:
-    """Lower bound (N,) of the distance of points (N, 3) to the lens ellipsoid (m); negative
-    inside the lens."""
-    scaled = (np.asarray(points_in_base, dtype=float) - eye.lens_centre_in_base) \
-        / eye.lens_semi_axes
-    return float(eye.lens_semi_axes.min()) * (_norms(scaled) - 1.0)
+    """The controller's lens measure (N,) of points (N, 3): the signed distance to the lens
+    ellipsoid (m), negative inside (:func:`lens_signed_distance`)."""
+    return lens_signed_distance(points_in_base, eye)[0]
+
+
+def lens_signed_distance(points_in_base, eye, iterations: int = 80):
+    """``(distance (N,), normal (N, 3))``: the signed distance of points (N, 3) to the lens
+    ellipsoid (m; negative inside) and its gradient, the outward unit normal at the closest
+    surface point.
+
+    The closest point is ``x_i = a_i^2 y_i / (a_i^2 + t)`` (y = p - centre), t the root of
+    ``F(t) = sum (a_i y_i / (a_i^2 + t))^2 - 1`` above ``-a_min^2`` (Eberly, *Distance from a
+    point to an ellipse, an ellipsoid, or a hyperellipsoid*); F is decreasing there, so a
+    bisection on ``u = t + a_min^2`` in ``[max_i (a_i |y_i| - d_i), |a y|]`` (``d_i = a_i^2 -
+    a_min^2``) finds it to rounding in ~70 halvings. Inside, on the plane of the larger axes
+    near the centre (the medial disc), the root is ``u = 0`` and the closest point has a free
+    component along the smallest axis (one of the two closest points is taken).
+    """
+    axes = np.asarray(eye.lens_semi_axes, dtype=float)
+    y = np.atleast_2d(np.asarray(points_in_base, dtype=float) - eye.lens_centre_in_base)
+    w = np.abs(y)
+    a2 = axes * axes
+    k = int(np.argmin(axes))
+    d = np.where(axes == axes[k], 0.0, a2 - a2[k])
+    c = axes * w
+    pos = c > 0.0
+    pole = np.any(pos & (d == 0.0), axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f0 = np.sum(np.where(pos & (d > 0.0), (c / d) ** 2, 0.0), axis=1) - 1.0
+        degenerate = ~pole & (f0 <= 0.0)
+        lo = np.maximum(np.max(np.where(pos, c - d, 0.0), axis=1), 0.0)
+        hi = np.sqrt(np.sum(c * c, axis=1))
+        # near the medial disc (f0 < 0) F(u) <= c_pole^2 / u^2 + f0: the root's scale
+        c_pole2 = np.sum(np.where(d == 0.0, c * c, 0.0), axis=1)
+        hi = np.where(f0 < 0.0, np.minimum(hi, np.sqrt(c_pole2 / np.where(f0 < 0.0, -f0, 1.0))),
+                      hi)
+        for _ in range(iterations):
+            mid = 0.5 * (lo + hi)
+            f = np.sum(np.where(pos, (c / (d + mid[:, None])) ** 2, 0.0), axis=1) - 1.0
+            lo = np.where(f > 0.0, mid, lo)
+            hi = np.where(f > 0.0, hi, mid)
+        u = np.where(degenerate, 1.0, 0.5 * (lo + hi))
+        v = w / (d + u[:, None])
+        length = np.sqrt(np.sum(v * v, axis=1))
+        dist = (u - a2[k]) * length
+        normal = np.sign(y) * v / length[:, None]
+        normal = np.where(y == 0.0, 0.0, normal)
+    if np.any(degenerate):
+        yd = y[degenerate]
+        x = np.where(d > 0.0, a2 * yd / np.where(d > 0.0, d, 1.0), 0.0)
+        x[:, k] = axes[k] * np.sqrt(-f0[degenerate])
+        n = x / a2
+        dist[degenerate] = -np.linalg.norm(yd - x, axis=1)
+        normal[degenerate] = n / np.linalg.norm(n, axis=1)[:, None]
+    return dist, normal
 
 
 def point_segment(points, a, b) -> tuple[np.ndarray, np.ndarray]:
@@ -93,11 +142,49 @@ def segment_segment_batch(p0, p1, q0, q1) -> np.ndarray:
 
 
 def segment_lens_clearance_batch(a, b, eye) -> np.ndarray:
-    """:func:`segment_lens_clearance`'s bound (N,) for segments [a, b] (N, 3)."""
-    axes = eye.lens_semi_axes
-    sa = (np.atleast_2d(a) - eye.lens_centre_in_base) / axes
-    sd = (np.atleast_2d(b) - eye.lens_centre_in_base) / axes - sa
-    dd = np.einsum("ij,ij->i", sd, sd)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(dd > 1e-30, np.clip(-np.einsum("ij,ij->i", sa, sd) / dd, 0.0, 1.0), 0.0)
-    return float(axes.min()) * (np.linalg.norm(sa + t[:, None] * sd, axis=1) - 1.0)
+    """The controller's lens measure (N,) of segments [a, b] (N, 3): the smallest signed
+    distance over each (:func:`segment_lens_distance_batch`)."""
+    return segment_lens_distance_batch(a, b, eye)[0]
+
+
+def segment_lens_distance_batch(a, b, eye, iterations: int = 56):
+    """``(distance (N,), t (N,), point (N, 3), normal (N, 3))``: the smallest signed lens
+    distance (m) over each segment [a, b] (N, 3), the parameter in [0, 1] and the point where it
+    is attained, and the distance's gradient there (the normal; by the envelope theorem the
+    minimiser's slide does not count). The signed distance to a convex body is convex, so along
+    a segment its derivative ``n(p(t)) . (b - a)`` is increasing: a bisection (multisection) on
+    its sign to ``2**-iterations``."""
+    a, b = np.atleast_2d(a).astype(float), np.atleast_2d(b).astype(float)
+    ab = b - a
+
+    def slope(t):
+        return np.sum(lens_signed_distance(a + t[:, None] * ab, eye)[1] * ab, axis=1)
+
+    zero, one = np.zeros(len(a)), np.ones(len(a))
+    at_a = (np.sum(ab * ab, axis=1) <= 1e-30) | (slope(zero) >= 0.0)
+    at_b = ~at_a & (slope(one) <= 0.0)
+    lo, hi = zero.copy(), one.copy()
+    inner = np.flatnonzero(~at_a & ~at_b)
+    if len(inner):
+        # multisection: k points per round split the bracket k + 1 ways (bisection for k = 1);
+        # many points at once for few segments, where numpy's per-call cost dominates
+        k = int(np.clip(20000 // len(inner), 1, 63))
+        rounds = int(np.ceil(iterations / np.log2(k + 1)))
+        ai, abi = a[inner], ab[inner]
+        lo_i, hi_i = lo[inner], hi[inner]
+        frac = np.arange(1, k + 1) / (k + 1)
+        for _ in range(rounds):
+            ts = lo_i[:, None] + (hi_i - lo_i)[:, None] * frac  # (M, k)
+            pts = ai[:, None, :] + ts[..., None] * abi[:, None, :]
+            n = lens_signed_distance(pts.reshape(-1, 3), eye)[1].reshape(len(ai), k, 3)
+            neg = np.sum(n * abi[:, None, :], axis=2) < 0.0  # (M, k), True then False
+            j = np.sum(neg, axis=1)  # the first point with slope >= 0 (k: none)
+            rows = np.arange(len(ai))
+            new_lo = np.where(j > 0, ts[rows, np.maximum(j - 1, 0)], lo_i)
+            hi_i = np.where(j < k, ts[rows, np.minimum(j, k - 1)], hi_i)
+            lo_i = new_lo
+        lo[inner], hi[inner] = lo_i, hi_i
+    t = np.where(at_a, 0.0, np.where(at_b, 1.0, 0.5 * (lo + hi)))
+    point = a + t[:, None] * ab
+    dist, normal = lens_signed_distance(point, eye)
+    return dist, t, point, normal
