@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
 
 import numpy as np
 
@@ -20,6 +22,13 @@ CHANNELS = {
     "t": (), "q": (7,), "qd": (7,), "q_cmd": (7,), "tip_pose": (4, 4), "rcm_error": (),
     "tip_force_in_base": (3,), "sclera_force_in_base": (3,), "fbg": (9,), "eye_rotation": (3,),
 }
+
+#: Key prefix of the optional extra arrays in the ``.npz`` (``extra/<name>``). Readers that do
+#: not know them skip them, so extras need no new format version.
+EXTRA_PREFIX = "extra/"
+#: Kinds of array an extra may hold: bool, integers, floats, unicode strings (``np.load`` with
+#: ``allow_pickle=False`` reads all of them; object arrays it cannot).
+_EXTRA_KINDS = "biufU"
 
 
 class SimState:
@@ -89,7 +98,13 @@ class Recording:
     Channels (N samples): ``t`` (N,) s; ``q``, ``qd``, ``q_cmd`` (N, 7) joint positions,
     velocities and commanded velocities; ``tip_pose`` (N, 4, 4); ``rcm_error`` (N,) m;
     ``tip_force_in_base``, ``sclera_force_in_base`` (N, 3) N; ``fbg`` (N, 9) wavelength shifts
-    (m); ``eye_rotation`` (N, 3) rad. ``meta``: the options, robot name and joint names.
+    (m); ``eye_rotation`` (N, 3) rad. ``meta``: the options, robot name and joint names (a
+    JSON-serialisable dict; other layers add their own keys).
+
+    ``extra``: optional named arrays saved with the channels (as ``extra/<name>`` in the
+    ``.npz``), any shape, of bool, integer, float or string; the layer that adds them (the
+    evaluation's run files, for instance) documents and checks them. Unlike the channels they
+    may hold NaN (a missing value) and need not have one row per sample.
     """
 
     t: np.ndarray
@@ -103,6 +118,7 @@ class Recording:
     fbg: np.ndarray
     eye_rotation: np.ndarray
     meta: dict = field(default_factory=dict)
+    extra: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self):
         n = None
@@ -115,6 +131,21 @@ class Recording:
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"{name}: must be finite")
             object.__setattr__(self, name, _frozen(a))
+        if not isinstance(self.meta, Mapping):
+            raise ValueError(f"meta: expected a dict (got {type(self.meta).__name__})")
+        if not isinstance(self.extra, Mapping):
+            raise ValueError(f"extra: expected a dict of arrays (got {type(self.extra).__name__})")
+        extra = {}
+        for name, value in self.extra.items():
+            if not isinstance(name, str) or not name.isidentifier():
+                raise ValueError(f"extra: names must be identifiers (got {name!r})")
+            a = np.array(value)
+            if a.dtype.kind not in _EXTRA_KINDS:
+                raise ValueError(f"{EXTRA_PREFIX}{name}: expected bool, integer, float or string "
+                                 f"values (got dtype {a.dtype})")
+            a.setflags(write=False)
+            extra[name] = a
+        object.__setattr__(self, "extra", MappingProxyType(extra))
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
@@ -138,8 +169,12 @@ class Recording:
         if path.suffix != ".npz":
             path = path.with_name(path.name + ".npz")
         arrays = {name: getattr(self, name) for name in CHANNELS}
-        np.savez_compressed(path, format=np.array(FORMAT), meta=np.array(json.dumps(self.meta)),
-                            **arrays)
+        arrays.update({EXTRA_PREFIX + name: a for name, a in self.extra.items()})
+        try:
+            meta = json.dumps(self.meta)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"meta: not JSON-serialisable ({exc})") from None
+        np.savez_compressed(path, format=np.array(FORMAT), meta=np.array(meta), **arrays)
         return path
 
     @classmethod
@@ -158,5 +193,10 @@ class Recording:
         missing = [name for name in CHANNELS if name not in data]
         if missing:
             raise ValueError(f"{missing[0]}: channel missing from {str(path)!r}")
-        meta = json.loads(str(data["meta"])) if "meta" in data else {}
-        return cls(**{name: data[name] for name in CHANNELS}, meta=meta)
+        try:
+            meta = json.loads(str(data["meta"])) if "meta" in data else {}
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"meta: not valid JSON ({exc}) in {str(path)!r}") from None
+        extra = {key[len(EXTRA_PREFIX):]: a for key, a in data.items()
+                 if key.startswith(EXTRA_PREFIX)}
+        return cls(**{name: data[name] for name in CHANNELS}, meta=meta, extra=extra)
