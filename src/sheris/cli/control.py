@@ -1,12 +1,16 @@
-"""``sheris evaluate | teleop``: the control area on the command line.
+"""``sheris evaluate | report | teleop``: the control area on the command line.
 
 ``evaluate`` runs the standard trajectories in simulation under the constrained controller,
-prints the summary table and writes the self-contained HTML report. ``teleop`` drives the
-simulated robot from a device stream (file or script) or, in a terminal, from the keyboard.
+prints the summary table and writes the self-contained HTML report; ``--save-runs DIR`` also
+writes each run to a file. ``report`` rebuilds the table and the report from such files
+without simulating (the same metrics code: a simulated run and a loaded one are one object).
+``teleop`` drives the simulated robot from a device stream (file or script) or, in a terminal,
+from the keyboard.
 """
 
 from __future__ import annotations
 
+import html
 import json
 import sys
 import time
@@ -26,16 +30,21 @@ def register(sub) -> None:
                        "the HTML report")
     p.add_argument("--trajectories", nargs="+", metavar="NAME", default=None,
                    help="which standard trajectories (default: all)")
-    p.add_argument("--output", "-o", default="evaluation.html", metavar="HTML",
-                   help="report file (default: evaluation.html)")
     p.add_argument("--config", metavar="TOML", default=None,
                    help="controller configuration (a [control] table)")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
-    p.add_argument("--no-report", action="store_true", help="print the table only")
-    p.add_argument("--json", action="store_true", help="print the metrics as JSON (SI units)")
-    p.add_argument("--check", action="store_true",
-                   help="exit 1 unless every trajectory meets the performance goals")
+    p.add_argument("--save-runs", metavar="DIR", default=None,
+                   help="also write each trajectory's run to DIR/<name>.npz (recording, "
+                   "reference, controller log and configuration; read by `sheris report`)")
+    _report_options(p, "evaluation.html")
     p.set_defaults(func=evaluate)
+
+    r = sub.add_parser("report", help="rebuild the summary table and the HTML report from "
+                       "saved run files (no simulation)")
+    r.add_argument("runs", nargs="+", metavar="RUN",
+                   help="run files (.npz, from `evaluate --save-runs`) or directories of them")
+    _report_options(r, "report.html")
+    r.set_defaults(func=report)
 
     t = sub.add_parser("teleop", help="teleoperate the simulated robot (keyboard in a terminal, "
                        "or a device stream)")
@@ -57,7 +66,22 @@ def register(sub) -> None:
     t.set_defaults(func=teleop)
 
 
-# ---- evaluate ------------------------------------------------------------------------------------
+def _report_options(p, default: str) -> None:
+    p.add_argument("--output", "-o", default=default, metavar="HTML",
+                   help=f"report file (default: {default})")
+    p.add_argument("--no-report", action="store_true", help="print the table only")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON (SI units)")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 unless every trajectory meets the performance goals")
+
+
+# ---- evaluate, report ----------------------------------------------------------------------------
+def _progress(console) -> Progress:
+    return Progress(TextColumn("{task.description:<28}"), BarColumn(),
+                    TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(), console=console,
+                    transient=False)
+
+
 def _controller_config(path):
     from ..control import ControllerConfig
 
@@ -66,7 +90,6 @@ def _controller_config(path):
 
 def evaluate(args) -> int:
     from ..evaluation import run_trajectory, series, summarise
-    from ..evaluation.report import write_report
     from ..sim import SimOptions
     from ..trajectories import STANDARD, build
     from .main import load_robot
@@ -80,40 +103,108 @@ def evaluate(args) -> int:
                              f"(got {n!r})")
     if args.seed < 0:
         raise ValueError(f"--seed: expected an integer >= 0 (got {args.seed!r})")
+    runs_dir = _runs_directory(args.save_runs)
     console = Console(highlight=False, stderr=args.json)
-    results, all_series, metrics = [], [], []
+    runs, all_series, metrics = [], [], []
     wall0 = time.perf_counter()
-    columns = (TextColumn("{task.description:<28}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-               TimeElapsedColumn())
-    with Progress(*columns, console=console, transient=False) as progress:
+    with _progress(console) as progress:
         for name in names:
             task = progress.add_task(f"{name}: planning", total=1.0)
             traj = build(robot, name, dt=config.timestep)
             progress.update(task, description=f"{name}: simulating")
             options = SimOptions(timestep=config.timestep, seed=args.seed)
-            res = run_trajectory(robot, traj, config, sim_options=options,
+            run = run_trajectory(robot, traj, config, sim_options=options,
                                  progress=lambda f, task=task: progress.update(task, completed=f))
+            if runs_dir is not None:
+                progress.update(task, description=f"{name}: saving")
+                run.save(runs_dir / f"{name}.npz")
             progress.update(task, description=f"{name}: metrics")
-            s = series(robot, res)
-            m = summarise(robot, res, s)
-            results.append(res)
+            s = series(robot, run)
+            runs.append(run)
             all_series.append(s)
-            metrics.append(m)
+            metrics.append(summarise(robot, run, s))
             progress.update(task, description=f"{name}: done", completed=1.0)
+    notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
+             f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "
+             f"evaluation wall time {time.perf_counter() - wall0:.0f} s. Controller times "
+             "are wall-clock per cycle on this machine, from Python.")
+    if runs_dir is not None:
+        console.print(f"runs: {runs_dir.resolve()} ({len(runs)} files)")
+    return _conclude(args, console, [robot] * len(runs), runs, all_series, metrics, notes)
+
+
+def _runs_directory(path):
+    """``--save-runs``: the directory, created now so that a bad path fails before simulating."""
+    if path is None:
+        return None
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"--save-runs: cannot create the directory ({exc.strerror}) "
+                         f"(got {str(path)!r})") from None
+    return path
+
+
+def _run_files(paths) -> list[Path]:
+    """The run files named on the command line, a directory standing for its ``*.npz``."""
+    files = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted(p.glob("*.npz"))
+            if not found:
+                raise ValueError(f"RUN: no .npz run files in the directory (got {str(p)!r})")
+            files += found
+        else:
+            files.append(p)
+    return files
+
+
+def report(args) -> int:
+    from ..evaluation import EvaluationRun, series, summarise
+    from .main import load_robot
+
+    given = load_robot(args) if args.robot else None
+    files = _run_files(args.runs)
+    console = Console(highlight=False, stderr=args.json)
+    robots, runs, all_series, metrics = [], [], [], []
+    with _progress(console) as progress:
+        for path in files:
+            task = progress.add_task(f"{path.name}: loading", total=1.0)
+            run = EvaluationRun.load(path)
+            robot = run.robot(given)
+            progress.update(task, description=f"{run.trajectory.name}: metrics", completed=0.5)
+            s = series(robot, run)
+            robots.append(robot)
+            runs.append(run)
+            all_series.append(s)
+            metrics.append(summarise(robot, run, s))
+            progress.update(task, description=f"{run.trajectory.name}: done", completed=1.0)
+    seeds = sorted({str(r.recording.meta.get("options", {}).get("seed", "?")) for r in runs})
+    rates = sorted({f"{1.0 / r.config.timestep:.0f}" for r in runs})
+    names = sorted({f"{r.robot_info.name!r}" for r in runs})
+    notes = (f"Rebuilt without simulating from {len(runs)} saved run file(s): "
+             f"{', '.join(str(f) for f in files)}. Robot {', '.join(names)}; controller at "
+             f"{', '.join(rates)} Hz; sensor noise seed {', '.join(seeds)}; simulated runs' "
+             f"wall time {sum(r.wall_seconds for r in runs):.0f} s. Controller times are "
+             "wall-clock per cycle on the machine that ran them, from Python.")
+    return _conclude(args, console, robots, runs, all_series, metrics, notes)
+
+
+def _conclude(args, console, robots, runs, all_series, metrics, notes) -> int:
+    """Write the report (unless ``--no-report``), print the table or the JSON; the exit code."""
+    from ..evaluation.report import write_report
+
     if not args.no_report:
-        notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
-                 f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "
-                 f"evaluation wall time {time.perf_counter() - wall0:.0f} s. Controller times "
-                 "are wall-clock per cycle on this machine, from Python.")
-        write_report(args.output, robot, results, all_series, metrics,
+        write_report(args.output, robots, runs, all_series, metrics,
                      title="sheris: constrained control on the standard trajectories",
-                     notes=notes)
+                     notes=html.escape(notes))
     met = all(m.position_rms <= GOALS["tip RMS [um]"] * 1e-6 and
               m.rcm_max <= GOALS["RCM max [um]"] * 1e-6 and m.violations_total == 0
               for m in metrics)
     if args.json:
-        print(json.dumps([{**{k: getattr(m, k) for k in m.__dataclass_fields__}}
-                          for m in metrics], indent=2))
+        print(json.dumps([{k: getattr(m, k) for k in m.__dataclass_fields__} for m in metrics],
+                         indent=2))
     else:
         _print_table(console, metrics)
         if not args.no_report:

@@ -1,8 +1,10 @@
 """Evaluation of the constrained controller on the standard trajectories in simulation:
-runs, metrics and the self-contained HTML report (``sheris evaluate``)."""
+runs (saved to and loaded from run files), metrics and the self-contained HTML report
+(``sheris evaluate``, ``sheris report``)."""
 
 from .metrics import Metrics, Series, series, summarise, violations
-from .run import ControlLog, RunResult, run_trajectory
+from .run import run_trajectory
+from .runfile import ControlLog, EvaluationRun, RobotInfo, TrajectoryInfo
 
-__all__ = ["ControlLog", "Metrics", "RunResult", "Series", "run_trajectory", "series",
-           "summarise", "violations"]
+__all__ = ["ControlLog", "EvaluationRun", "Metrics", "RobotInfo", "Series", "TrajectoryInfo",
+           "run_trajectory", "series", "summarise", "violations"]

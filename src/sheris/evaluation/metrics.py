@@ -1,6 +1,7 @@
-"""Metrics of a trajectory run, from the simulation's recording and the controller's log.
+"""Metrics of a trajectory run (an :class:`~sheris.evaluation.runfile.EvaluationRun`, just
+simulated or loaded from its file): from its recording, reference and controller log.
 
-Tracking errors compare the simulated tip with the reference at the same instant. Distances
+Tracking errors compare the recorded tip with the run's reference at the same instant. Distances
 are recomputed from the recorded joints with the controller's geometry (the retina: depth of
 the snake's axis inside the sphere; the light pipe: gap between the surfaces) and, for the lens,
 the exact point-ellipsoid distance from the tool's surface (the controller itself uses a lower
@@ -22,6 +23,7 @@ import numpy as np
 from ..control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
 from ..control.geometry import (lens_clearance, lens_distance, point_segment,
                                 segment_lens_clearance_batch, segment_segment_batch)
+from .runfile import STATUSES
 
 #: Slack (m, or m/s and rad/s for speeds) before a sample counts as a violation.
 TOLERANCE = 1e-9
@@ -112,14 +114,14 @@ def _geometry(robot, q):
     return frames, a, b, foot - trocar
 
 
-def series(robot, result) -> Series:
-    """The per-sample series of a :class:`~sheris.evaluation.run.RunResult`."""
+def series(robot, run) -> Series:
+    """The per-sample series of an :class:`~sheris.evaluation.runfile.EvaluationRun`."""
     from ..force import ForceEstimator
 
-    rec, traj = result.recording, result.trajectory
+    rec = run.recording
     eye = robot.eye
     tip_in_eye = rec.tip_pose[:, :3, 3] - eye.centre_in_base
-    ref_p, ref_d = traj.reference(rec.t)
+    ref_p, ref_d = run.reference_position, run.reference_direction
     pos_err = np.linalg.norm(tip_in_eye - ref_p, axis=1)
     cos = np.clip(np.sum(rec.tip_pose[:, :3, 2] * ref_d, axis=1), -1.0, 1.0)
     dir_err = np.arccos(cos)
@@ -157,10 +159,10 @@ def series(robot, result) -> Series:
                   tip_in_eye, ref_p)
 
 
-def violations(robot, result, s: Series) -> dict:
+def violations(robot, run, s: Series) -> dict:
     """Samples beyond each constraint (see the module doc)."""
-    c = result.config
-    rec = result.recording
+    c = run.config
+    rec = run.recording
     eye = robot.eye
     frames, a, b, _ = _geometry(robot, rec.q)
     snake = frames[:, SNAKE_BASE_FRAME:, :3, 3]
@@ -171,7 +173,7 @@ def violations(robot, result, s: Series) -> dict:
         segment_lens_clearance_batch(a, b, eye) - robot.params.tool.shaft_radius)
     tol = TOLERANCE
     joints = (rec.q < robot.lower - tol) | (rec.q > robot.upper + tol)
-    speed = np.abs(result.control.qd) > robot.velocity_limit + tol
+    speed = np.abs(run.control.qd) > robot.velocity_limit + tol
     return {
         "rcm": int(np.sum(s.rcm_error > c.rcm_tolerance + tol)),
         "retina": int(np.sum(s.retina < eye.retina_margin - tol)),
@@ -187,14 +189,14 @@ def _nanmax(a) -> float:
     return float(np.nanmax(a)) if np.any(np.isfinite(a)) else float("nan")
 
 
-def summarise(robot, result, s: Series | None = None) -> Metrics:
+def summarise(robot, run, s: Series | None = None) -> Metrics:
     """The :class:`Metrics` of a run (its series computed if not given)."""
-    s = series(robot, result) if s is None else s
-    v = violations(robot, result, s)
-    ctrl = result.control
-    statuses = {k: int(np.sum(ctrl.status == k)) for k in ("ok", "relaxed", "safe_stop", "fault")}
+    s = series(robot, run) if s is None else s
+    v = violations(robot, run, s)
+    ctrl = run.control
+    statuses = {k: int(np.sum(ctrl.status == k)) for k in STATUSES}
     return Metrics(
-        name=result.trajectory.name, duration=float(s.t[-1] - s.t[0]),
+        name=run.trajectory.name, duration=float(s.t[-1] - s.t[0]),
         position_rms=float(np.sqrt(np.mean(s.position_error ** 2))),
         position_max=float(s.position_error.max()),
         direction_rms=float(np.sqrt(np.mean(s.direction_error ** 2))),

@@ -1,6 +1,8 @@
 """The evaluation report: one self-contained HTML file (figures embedded as base64 PNG).
 
-For each trajectory: the tip path in the eye (3-D, with the retina, lens and light pipe, and a
+Built from :class:`~sheris.evaluation.runfile.EvaluationRun` objects (a run just simulated or
+one loaded from its file: the same object), their series and metrics. For each trajectory: the
+tip path in the eye (3-D, with the retina, lens and light pipe, and a
 zoomed view of reference against simulated tip), tracking and RCM errors over time, clearances
 over time, and true against estimated forces; at the top, the summary table with the
 performance goals checked.
@@ -120,6 +122,7 @@ def _cell(key, value) -> str:
 
 
 def summary_table(rows: list[dict]) -> str:
+    """The summary table (HTML) of the metrics' rows, each goal's cell marked pass or fail."""
     keys = list(rows[0])
     head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
     body = "".join("<tr>" + "".join(f"<td>{_cell(k, r[k])}</td>" for k in keys) + "</tr>"
@@ -127,16 +130,23 @@ def summary_table(rows: list[dict]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
-def write_report(path, robot, results, series_list, metrics_list, *, title: str,
+def write_report(path, robots, runs, series_list, metrics_list, *, title: str,
                  notes: str = "") -> Path:
-    """Write the HTML report to ``path``; returns the path."""
+    """Write the HTML report of ``runs`` to ``path``; returns the path. ``robots``: one robot
+    for all runs, or a sequence of one per run (each run's eye is drawn)."""
     import matplotlib
 
     matplotlib.use("Agg")
     path = Path(path)
+    runs = list(runs)
+    robots = list(robots) if isinstance(robots, (list, tuple)) else [robots] * len(runs)
+    if not len(robots) == len(runs) == len(series_list) == len(metrics_list):
+        raise ValueError(f"runs: expected as many robots, series and metrics as runs (got "
+                         f"{len(robots)}, {len(series_list)}, {len(metrics_list)} for "
+                         f"{len(runs)} runs)")
     rows = [m.row() for m in metrics_list]
     sections = []
-    for res, s, m in zip(results, series_list, metrics_list):
+    for robot, res, s, m in zip(robots, runs, series_list, metrics_list):
         traj = res.trajectory
         v = ", ".join(f"{k}: {n}" for k, n in m.violations.items())
         st = ", ".join(f"{k}: {n}" for k, n in m.statuses.items())
