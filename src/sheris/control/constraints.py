@@ -14,8 +14,9 @@ h < h_safe already the row demands a recovery at the rate eta (h_safe - h). Grou
 - ``retina`` (2 rows): the tip, and the deepest other point of the snake's axis, stay at least
   the eye's ``retina_margin`` inside the sphere.
 - ``lens`` (4 rows): the shaft inside the eye (trocar to snake base) and the snake's three
-  nearest axis points keep ``lens_clearance`` between their surface and the lens (the lower
-  bound ``a_min (|(p - c) / a| - 1)`` of the distance, see :mod:`.geometry`).
+  nearest axis points keep ``lens_clearance`` between their surface and the lens (the exact
+  signed distance to the ellipsoid, negative inside; for the shaft its minimum over the segment,
+  see :mod:`.geometry`).
 - ``light_pipe`` (4 rows): the same parts keep ``light_pipe_clearance`` between their surface
   and the light pipe's.
 
@@ -47,7 +48,7 @@ class Clearances(NamedTuple):
     """The state's distance to each boundary (m): ``rcm_error`` the trocar's distance to the
     shaft line; ``retina`` the smallest depth of the snake's axis inside the sphere; ``lens`` and
     ``light_pipe`` the smallest gap between the tool's surface and the keep-out (the lens value
-    is the controller's lower bound)."""
+    is the exact signed distance: negative is a penetration)."""
 
     rcm_error: float
     retina: float
