@@ -29,29 +29,44 @@ basis ``e = p_xy / |p_xy|``, ``e⊥`` this splits into two small systems solved 
 All outputs are linear in the shifts (given the configuration) except the depth, so their
 standard deviations follow exactly (depth: to first order) from the white noise of the
 gratings, ``noise_std / sqrt(n_averaged)``.
+
+The math is written on components (:mod:`sheris.force.ops`): it runs on Python floats for one
+sample and on arrays over a chunk of samples, with the same results bit for bit.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .geometry import ShaftGeometry
+from .geometry import Columns
+from .ops import Ops, matTmul3
 from .params import GRATINGS, SEGMENT_GRATINGS, Calibration, SensorParams
-from .status import Status, grating_faults, segment_faults
+from .status import Status, grating_faults
 
 #: A tip this close to the shaft axis (m) is a straight snake: no in-bend direction.
 RHO_EPS = 1e-12
 
-#: Output arrays of :func:`solve`, in the order of ``ForceEstimate``'s fields.
+#: Outputs of :func:`solve`, in the order of ``ForceEstimate``'s fields.
 FIELDS = ("tip_force_in_tip", "tip_force_std_in_tip", "axial_observable",
           "lever_direction_in_tip", "axial_std", "sclera_force_in_base",
           "sclera_force_std_in_base", "insertion_depth", "insertion_depth_std",
           "locating_force", "contact_point_in_base", "kinematic_insertion_depth", "status",
           "bad_gratings")
+#: Per field, which of solve's conditions (tip, sclera, depth unknown) makes it NaN.
+UNKNOWN_WHEN = (0, 0, None, None, 1, 1, 1, 2, 2, 1, 2, None, None, None)
+
+
+
+_DRIFT, _SEGMENT_I_OUTSIDE, _SEGMENT_II_INSIDE = (
+    int(Status.DRIFT), int(Status.SEGMENT_I_OUTSIDE_EYE), int(Status.SEGMENT_II_INSIDE_EYE))
+_AXIAL_UNOBSERVABLE, _DEPTH_UNKNOWN, _CONTACT_MISMATCH, _TIP_UNKNOWN, _SCLERA_UNKNOWN = (
+    int(Status.AXIAL_UNOBSERVABLE), int(Status.DEPTH_UNKNOWN), int(Status.CONTACT_MISMATCH),
+    int(Status.TIP_UNKNOWN), int(Status.SCLERA_UNKNOWN))
 
 
 class ReadoutModel:
-    """Frozen numbers the estimator uses: readout matrix and unit noise covariances."""
+    """Frozen numbers the estimator uses: readout matrix and unit noise covariances (arrays,
+    and as floats for the math of :func:`solve`)."""
 
     def __init__(self, params: SensorParams, calibration: Calibration, lever_I: float):
         self.params = params
@@ -70,168 +85,188 @@ class ReadoutModel:
         self.W = W
         cov = W.T @ W  # per unit grating variance; block diagonal (disjoint gratings)
         self.unit_cov = np.stack([cov[2 * j:2 * j + 2, 2 * j:2 * j + 2] for j in range(3)])
-        self.segment_means = np.zeros((GRATINGS, 3))
-        for j, idx in enumerate(SEGMENT_GRATINGS):
-            self.segment_means[list(idx), j] = 1.0 / 3.0
+        # floats for solve(): W's nonzero blocks (segment j: 3 gratings x 2), covariances
+        self.W_blocks = [W[list(idx), 2 * j:2 * j + 2].tolist()
+                         for j, idx in enumerate(SEGMENT_GRATINGS)]
+        self.cov_floats = self.unit_cov.tolist()
+        self.bias = calibration.bias.tolist()
+        self.a_floats = self.a.tolist()
+        self.saturation = float(params.saturation)
+        aI, aII, aIII = self.a_floats
+        dl = aIII - aII
+        abar = 0.5 * (aII + aIII)
+        # constants of the coefficient triples (see solve)
+        self.lever_constants = (dl, abar, aII - aI, aIII - aI, -(aII - aI), -1.0 / dl,
+                                1.0 / dl, -abar / dl - 0.5, abar / dl - 0.5)
 
 
-def solve(m: ReadoutModel, shifts: np.ndarray, g: ShaftGeometry, sigma: float,
-          dead: np.ndarray) -> dict:
-    """The closed form on one chunk; ``g`` has the chunk's rows or 1 row."""
+def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
+    """The closed form for 9 shift components ``x`` (floats of one sample, or (n,) arrays of a
+    chunk), geometry columns ``g`` (floats: one configuration for all; or (n,) arrays) and the
+    9 known-dead flags. Returns ``(values, unknown)``: the outputs in :data:`FIELDS` order
+    (numbers, or tuples of components) before the NaN of unknown ones, and the three
+    conditions of :data:`UNKNOWN_WHEN` (tip, sclera force, depth unknown).
+
+    Written out for speed on floats: linear combinations of the three segments' readings term
+    by term (segment I, II, III); status bits set as ``FLAG * condition`` (an int times a bool
+    or a bool array), conditions negated as ``c ^ True`` (see :mod:`sheris.force.ops`)."""
     s = m.settings
-    n = len(shifts)
-    bad, status = grating_faults(shifts, m.params.saturation, dead)
-    seg_bad = segment_faults(bad)
-    x = np.where(bad, 0.0, shifts - m.calibration.bias)
-    common = x @ m.segment_means
-    # a faulty grating leaves its segment's common mode unknown, not drifting
-    drift = (np.abs(common) > s.drift_limit) & ~seg_bad
-    status |= np.where(drift.any(axis=1), int(Status.DRIFT), 0)
-    y = x @ m.W  # (n, 6): y_I, y_II, y_III as (along x_S, along y_S) pairs
+    where, sqrt, maximum = ops.where, ops.sqrt, ops.maximum
+    # ---- grating faults, common mode, readings -----------------------------------------------
+    bad, status = grating_faults(ops, x, m.saturation, dead)
+    # a faulty grating reads zero (its outputs are NaN below): no NaN in the math
+    x = ops.differences(x, m.bias, bad)
+    seg_bad, y, drift = [], [], False
+    third = 1.0 / 3.0
+    for (i0, i1, i2), ((w00, w01), (w10, w11), (w20, w21)) in zip(SEGMENT_GRATINGS, m.W_blocks):
+        faulty = bad[i0] | bad[i1] | bad[i2]
+        x0, x1, x2 = x[i0], x[i1], x[i2]
+        common = x0 * third + x1 * third + x2 * third
+        # a faulty grating leaves its segment's common mode unknown, not drifting
+        drift = drift | ((abs(common) > s.drift_limit) & (faulty ^ True))
+        seg_bad.append(faulty)
+        # y_I, y_II, y_III as (along x_S, along y_S) pairs
+        y += (x0 * w00 + x1 * w10 + x2 * w20, x0 * w01 + x1 * w11 + x2 * w21)
+    status = status | _DRIFT * drift
 
     # ---- geometry: lateral basis e (toward the tip's offset), e⊥; levers --------------------
-    aI, aII, aIII = m.a
-    dl = aIII - aII
-    p = g.tip_in_snake_base
-    rho = np.hypot(p[:, 0], p[:, 1])
+    aI, aII, aIII = m.a_floats
+    dl, abar, da_II, da_III, neg_da_II, n_inv_dl, inv_dl, h1, h2 = m.lever_constants
+    p0, p1, p2 = g.p
+    rho = ops.hypot(p0, p1)
     straight = rho < RHO_EPS
-    rho_safe = np.where(straight, 1.0, rho)
-    ex = np.where(straight, 1.0, p[:, 0] / rho_safe)
-    ey = np.where(straight, 0.0, p[:, 1] / rho_safe)
-    al_I, al_II, al_III = p[:, 2] + aI, p[:, 2] + aII, p[:, 2] + aIII
-    pn2 = al_I ** 2 + rho ** 2
-    pn = np.sqrt(pn2)
-    nu = np.where(straight, 1.0, rho / pn)
+    rho_safe = where(straight, 1.0, rho)
+    ex = where(straight, 1.0, p0 / rho_safe)
+    ey = where(straight, 0.0, p1 / rho_safe)
+    al_I, al_II, al_III = p2 + aI, p2 + aII, p2 + aIII
+    rho2 = rho * rho
+    pn2 = al_I * al_I + rho2
+    pn = sqrt(pn2)
+    nu = where(straight, 1.0, rho / pn)
     kq_II, kq_III = al_II / al_I, al_III / al_I                     # across the bend
-    kp_II, kp_III = (al_II * al_I + rho ** 2) / pn2, (al_III * al_I + rho ** 2) / pn2  # in it
+    kp_II, kp_III = (al_II * al_I + rho2) / pn2, (al_III * al_I + rho2) / pn2  # in it
     d = g.dist
     l_II, l_III = aII - d, aIII - d
     D = -dl * (d - aI)
-    D = np.where(D == 0.0, 1.0, D)
-    abar = 0.5 * (aII + aIII)
+    D = where(D == 0.0, 1.0, D)
 
-    # readings along e (P) and e⊥ (Q), per segment
-    P = [ex * y[:, 2 * b] + ey * y[:, 2 * b + 1] for b in range(3)]
-    Q = [-ey * y[:, 2 * b] + ex * y[:, 2 * b + 1] for b in range(3)]
-    # unit-noise covariances of (P_b, Q_b)
-    C = m.unit_cov
-    spp = [ex * ex * C[b, 0, 0] + 2 * ex * ey * C[b, 0, 1] + ey * ey * C[b, 1, 1] for b in range(3)]
-    sqq = [ey * ey * C[b, 0, 0] - 2 * ex * ey * C[b, 0, 1] + ex * ex * C[b, 1, 1] for b in range(3)]
-    spq = [ex * ey * (C[b, 1, 1] - C[b, 0, 0]) + (ex * ex - ey * ey) * C[b, 0, 1]
-           for b in range(3)]
+    # readings along e (P) and e⊥ (Q), per segment, and their unit-noise covariances
+    ney = -ey
+    yI0, yI1, yII0, yII1, yIII0, yIII1 = y
+    P0, P1, P2 = ex * yI0 + ey * yI1, ex * yII0 + ey * yII1, ex * yIII0 + ey * yIII1
+    Q0, Q1, Q2 = ney * yI0 + ex * yI1, ney * yII0 + ex * yII1, ney * yIII0 + ex * yIII1
+    ex2, ey2, exy, exy2 = ex * ex, ey * ey, ex * ey, 2 * ex * ey
+    c2 = ex2 - ey2
+
+    def turned(C):
+        """(s_PP, s_QQ, s_PQ) of a segment from its covariance of (along x_S, along y_S)."""
+        (C00, C01), (_, C11) = C
+        return (ex2 * C00 + exy2 * C01 + ey2 * C11, ey2 * C00 - exy2 * C01 + ex2 * C11,
+                exy * (C11 - C00) + c2 * C01)
+
+    (spp0, sqq0, spq0), (spp1, sqq1, spq1), (spp2, sqq2, spq2) = map(turned, m.cov_floats)
     var0 = sigma ** 2
 
-    def val(c, R):
-        return c[0] * R[0] + c[1] * R[1] + c[2] * R[2]
-
-    def cov(c1, c2, S):
-        return var0 * (c1[0] * c2[0] * S[0] + c1[1] * c2[1] * S[1] + c1[2] * c2[2] * S[2])
-
-    zero = 0.0 * d
     # ---- coefficient triples on (segment I, II, III) readings --------------------------------
-    c_Fq = (1.0 / al_I, zero, zero)                       # tip, across the bend
-    c_Fm = (1.0 / pn, zero, zero)                         # tip, in the bend plane ⊥ lever
-    c_g = ((l_III * kp_II - l_II * kp_III) / D, -l_III / D, l_II / D)
-    c_f = tuple(c / nu for c in c_g)                      # tip, along the lever
-    c_sp = (((aII - aI) * kp_III - (aIII - aI) * kp_II) / D, (aIII - aI) / D, -(aII - aI) / D)
-    c_sq = (-1.0 / al_I, -1.0 / dl + zero, 1.0 / dl + zero)
-
-    def locating(kII, kIII):
-        """The seed's slope Fs' = Δτ/Δl, h = d·Fs', and the residual r = h - d·Fs' at the
-        kinematic d (its noise sets the weights)."""
-        fs = ((kII - kIII) / dl, -1.0 / dl + zero, 1.0 / dl + zero)
-        h = (abar * (kII - kIII) / dl + 0.5 * (kII + kIII), -abar / dl - 0.5 + zero,
-             abar / dl - 0.5 + zero)
-        r = ((l_III * kII - l_II * kIII) / dl, -l_III / dl, l_II / dl)
-        return fs, h, r
-
-    fsq_c, hq_c, rq_c = locating(kq_II, kq_III)
-    fsp_c, hp_c, rp_c = locating(kp_II, kp_III)
+    # tip across the bend: (1/al_I, 0, 0) on Q; in the bend plane ⊥ lever: (1/pn, 0, 0) on P
+    inv_al, inv_pn = 1.0 / al_I, 1.0 / pn
+    # tip along the lever (f0, f1, f2) on P
+    g_p = l_III * kp_II - l_II * kp_III
+    f0, f1, f2 = g_p / D / nu, -l_III / D / nu, l_II / D / nu
+    # sclera in the bend plane on P, across it on Q
+    sp0, sp1, sp2 = (da_II * kp_III - da_III * kp_II) / D, da_III / D, neg_da_II / D
+    sq0, sq1, sq2 = -1.0 / al_I, n_inv_dl, inv_dl
+    # locating: the seed's slope Fs' = Δτ/Δl (fs), h = d·Fs' (h) and the residual r = h - d·Fs'
+    # at the kinematic d (its noise sets the weights), across (q) and in (p) the bend
+    dk_q, dk_p = kq_II - kq_III, kp_II - kp_III
+    fs_q0, fs_p0 = dk_q / dl, dk_p / dl
+    h_q0 = abar * dk_q / dl + 0.5 * (kq_II + kq_III)
+    h_p0 = abar * dk_p / dl + 0.5 * (kp_II + kp_III)
+    r_q0, r_p0 = (l_III * kq_II - l_II * kq_III) / dl, g_p / dl
+    r1, r2 = -l_III / dl, l_II / dl
+    r11, r22 = r1 * r1, r2 * r2
 
     # ---- tip force: u = (across, in-plane ⊥ lever, along lever) in basis [e⊥, m, n] --------
-    u = (val(c_Fq, Q), val(c_Fm, P), val(c_f, P))
-    cu = {(0, 0): cov(c_Fq, c_Fq, sqq), (1, 1): cov(c_Fm, c_Fm, spp),
-          (2, 2): cov(c_f, c_f, spp), (0, 1): cov(c_Fq, c_Fm, spq),
-          (0, 2): cov(c_Fq, c_f, spq), (1, 2): cov(c_Fm, c_f, spp)}
-    f_std = np.where(straight, np.inf, np.sqrt(cu[2, 2]))
+    u0, u1, u2 = inv_al * Q0, inv_pn * P0, f0 * P0 + f1 * P1 + f2 * P2
+    cu00 = var0 * (inv_al * inv_al * sqq0)
+    cu11 = var0 * (inv_pn * inv_pn * spp0)
+    cu22 = var0 * (f0 * f0 * spp0 + f1 * f1 * spp1 + f2 * f2 * spp2)
+    cu01 = var0 * (inv_al * inv_pn * spq0)
+    cu02 = var0 * (inv_al * f0 * spq0)
+    cu12 = var0 * (inv_pn * f0 * spp0)
+    f_std = where(straight, np.inf, sqrt(cu22))
 
     outside_I = d <= aI
     inside_II = d >= aII
-    status |= np.where(outside_I, int(Status.SEGMENT_I_OUTSIDE_EYE), 0) \
-        | np.where(inside_II, int(Status.SEGMENT_II_INSIDE_EYE), 0)
-    tip_unknown = seg_bad[:, 0] | outside_I
-    sclera_unknown = tip_unknown | seg_bad[:, 1] | seg_bad[:, 2] | inside_II
-    observable = ~straight & (f_std <= s.axial_std_limit) & ~sclera_unknown
-    obs = observable.astype(float)
+    status = status | (_SEGMENT_I_OUTSIDE * outside_I | _SEGMENT_II_INSIDE * inside_II)
+    tip_unknown = seg_bad[0] | outside_I
+    sclera_unknown = tip_unknown | seg_bad[1] | seg_bad[2] | inside_II
+    observable = (straight ^ True) & (f_std <= s.axial_std_limit) & (sclera_unknown ^ True)
+    obs = 1.0 * observable
 
-    zeros = np.zeros_like(ex)
-    basis = np.stack([np.stack([-ey, ex, zeros], -1),
-                      np.stack([al_I * ex, al_I * ey, -rho], -1) / pn[:, None],
-                      np.stack([rho * ex, rho * ey, al_I], -1) / pn[:, None]], -1)
-    M = np.swapaxes(g.R_snake_base_tip, 1, 2) @ basis  # (., 3, 3): columns in T
-    w = (1.0, 1.0, obs)
-    tip = M[:, :, 0] * u[0][:, None] + M[:, :, 1] * u[1][:, None] \
-        + M[:, :, 2] * (obs * u[2])[:, None]
-    tip_var = 0.0
-    for (j, k), c in cu.items():
-        term = M[:, :, j] * M[:, :, k] * (w[j] * w[k] * c)[:, None]
-        tip_var = tip_var + (term if j == k else 2.0 * term)
+    # the basis [e⊥, m, n] in S (columns), then in T: M = R_STᵀ basis
+    basis = ((ney, al_I * ex / pn, rho * ex / pn), (ex, al_I * ey / pn, rho * ey / pn),
+             (0.0, -rho / pn, al_I / pn))
+    M = matTmul3(g.R_st, basis)
+    ou2 = obs * u2
+    wc22, wc02, wc12 = obs * obs * cu22, obs * cu02, obs * cu12
+
+    def tip_part(a0, a1, a2):
+        """A component of the tip force in T from its row of M, and its std."""
+        var = a0 * a0 * cu00 + a1 * a1 * cu11 + a2 * a2 * wc22 + 2.0 * (a0 * a1 * cu01) \
+            + 2.0 * (a0 * a2 * wc02) + 2.0 * (a1 * a2 * wc12)
+        return a0 * u0 + a1 * u1 + a2 * ou2, sqrt(maximum(var, 0.0))
+
+    (t0, ts0), (t1, ts1), (t2, ts2) = map(tip_part, *zip(*M))
 
     # ---- sclera force in B ------------------------------------------------------------------
-    fs_p, fs_q = val(c_sp, P), val(c_sq, Q)
-    v_p, v_q, v_pq = cov(c_sp, c_sp, spp), cov(c_sq, c_sq, sqq), cov(c_sp, c_sq, spq)
-    R = g.R_base_snake_base
-    Mp = R[:, :, 0] * ex[:, None] + R[:, :, 1] * ey[:, None]
-    Mq = -R[:, :, 0] * ey[:, None] + R[:, :, 1] * ex[:, None]
-    sclera = Mp * fs_p[:, None] + Mq * fs_q[:, None]
-    sclera_var = Mp ** 2 * v_p[:, None] + 2 * Mp * Mq * v_pq[:, None] + Mq ** 2 * v_q[:, None]
+    fs_p = sp0 * P0 + sp1 * P1 + sp2 * P2
+    fs_q = sq0 * Q0 + sq1 * Q1 + sq2 * Q2
+    v_p = var0 * (sp0 * sp0 * spp0 + sp1 * sp1 * spp1 + sp2 * sp2 * spp2)
+    v_q = var0 * (sq0 * sq0 * sqq0 + sq1 * sq1 * sqq1 + sq2 * sq2 * sqq2)
+    v_pq = var0 * (sp0 * sq0 * spq0 + sp1 * sq1 * spq1 + sp2 * sq2 * spq2)
+
+    def sclera_part(row):
+        """A component of the sclera force in B from its row of R_BS, and its std."""
+        r0, r1_ = row[0], row[1]
+        mp, mq = r0 * ex + r1_ * ey, -r0 * ey + r1_ * ex
+        var = mp * mp * v_p + 2 * mp * mq * v_pq + mq * mq * v_q
+        return mp * fs_p + mq * fs_q, sqrt(maximum(var, 0.0))
+
+    R = g.R_bs
+    (s0, ss0), (s1, ss1), (s2, ss2) = map(sclera_part, R)
 
     # ---- contact location: weighted least squares of h = d·Fs' over both directions --------
-    fq, fp = val(fsq_c, Q), val(fsp_c, P)
-    hq, hp = val(hq_c, Q), val(hp_c, P)
-    vq, vp, vqp = cov(rq_c, rq_c, sqq), cov(rp_c, rp_c, spp), cov(rq_c, rp_c, spq)
-    nuis2 = np.where(straight, 0.0, ((d - aI) * (rho / pn) * s.axial_force_bound) ** 2)
-    wp = vq / (vp + nuis2)  # weight of the in-bend direction relative to the one across
-    S = fq ** 2 + wp * fp ** 2
+    fq = fs_q0 * Q0 + n_inv_dl * Q1 + inv_dl * Q2
+    fp = fs_p0 * P0 + n_inv_dl * P1 + inv_dl * P2
+    hq = h_q0 * Q0 + h1 * Q1 + h2 * Q2
+    hp = h_p0 * P0 + h1 * P1 + h2 * P2
+    vq = var0 * (r_q0 * r_q0 * sqq0 + r11 * sqq1 + r22 * sqq2)
+    vp = var0 * (r_p0 * r_p0 * spp0 + r11 * spp1 + r22 * spp2)
+    vqp = var0 * (r_q0 * r_p0 * spq0 + r11 * spq1 + r22 * spq2)
+    lever_share = (d - aI) * (rho / pn) * s.axial_force_bound
+    nuis2 = where(straight, 0.0, lever_share * lever_share)
+    vpn = vp + nuis2
+    wp = vq / vpn  # weight of the in-bend direction relative to the one across
+    fq2, fp2 = fq * fq, fp * fp
+    S = fq2 + wp * fp2
     located = S > 1e-24  # some locating force at all (> 1e-12 N); else no depth, no overflow
-    S_safe = np.where(located, S, 1.0)
+    S_safe = where(located, S, 1.0)
     depth = (hq * fq + wp * hp * fp) / S_safe
     k1, k2 = fq / S_safe, wp * fp / S_safe
-    depth_std = np.sqrt(np.maximum(k1 ** 2 * vq + 2 * k1 * k2 * vqp + k2 ** 2 * (vp + nuis2),
-                                   0.0))
-    loc = np.sqrt(fq ** 2 + fp ** 2 * vp / (vp + nuis2))
-    depth_known = ~sclera_unknown & (loc >= s.depth_force_threshold) & located
-    mismatch = depth_known & (np.abs(depth - d) > s.mismatch_sigma * depth_std)
+    depth_std = sqrt(maximum(k1 * k1 * vq + 2 * k1 * k2 * vqp + k2 * k2 * vpn, 0.0))
+    loc = sqrt(fq2 + fp2 * vp / vpn)
+    depth_known = (sclera_unknown ^ True) & (loc >= s.depth_force_threshold) & located
+    depth_unknown = depth_known ^ True
+    mismatch = depth_known & (abs(depth - d) > s.mismatch_sigma * depth_std)
 
-    status |= np.where(~observable, int(Status.AXIAL_UNOBSERVABLE), 0)
-    status |= np.where(~depth_known, int(Status.DEPTH_UNKNOWN), 0)
-    status |= np.where(mismatch, int(Status.CONTACT_MISMATCH), 0)
-    status |= np.where(tip_unknown, int(Status.TIP_UNKNOWN), 0)
-    status |= np.where(sclera_unknown, int(Status.SCLERA_UNKNOWN), 0)
+    status = status | _AXIAL_UNOBSERVABLE * (observable ^ True) | _DEPTH_UNKNOWN * depth_unknown \
+        | _CONTACT_MISMATCH * mismatch | _TIP_UNKNOWN * tip_unknown \
+        | _SCLERA_UNKNOWN * sclera_unknown
 
-    def out(a, unknown=None, width=None):
-        shape = (n,) if width is None else (n, width)
-        a = np.broadcast_to(a, shape)
-        if unknown is None:
-            return np.array(a, dtype=float)
-        mask = np.broadcast_to(unknown, (n,))
-        return np.where(mask if width is None else mask[:, None], np.nan, a)
-
-    contact = g.snake_base_in_base - np.where(depth_known, depth, 0.0)[:, None] \
-        * R[:, :, 2]
-    return {
-        "tip_force_in_tip": out(tip, tip_unknown, 3),
-        "tip_force_std_in_tip": out(np.sqrt(np.maximum(tip_var, 0.0)), tip_unknown, 3),
-        "axial_observable": np.broadcast_to(observable, (n,)).copy(),
-        "lever_direction_in_tip": out(M[:, :, 2], None, 3),
-        "axial_std": out(f_std, sclera_unknown),
-        "sclera_force_in_base": out(sclera, sclera_unknown, 3),
-        "sclera_force_std_in_base": out(np.sqrt(np.maximum(sclera_var, 0.0)), sclera_unknown, 3),
-        "insertion_depth": out(depth, ~depth_known),
-        "insertion_depth_std": out(depth_std, ~depth_known),
-        "locating_force": out(loc, sclera_unknown),
-        "contact_point_in_base": out(contact, ~depth_known, 3),
-        "kinematic_insertion_depth": out(d),
-        "status": np.broadcast_to(status, (n,)).astype(np.int64),
-        "bad_gratings": bad,
-    }
+    shown = where(depth_known, depth, 0.0)
+    c = g.s
+    contact = (c[0] - shown * R[0][2], c[1] - shown * R[1][2], c[2] - shown * R[2][2])
+    return ((t0, t1, t2), (ts0, ts1, ts2), observable, (M[0][2], M[1][2], M[2][2]), f_std,
+            (s0, s1, s2), (ss0, ss1, ss2), depth, depth_std, loc, contact, d, status,
+            bad), (tip_unknown, sclera_unknown, depth_unknown)

@@ -7,13 +7,15 @@ observability rule and the depth weighting are documented there and in docs/forc
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..kinematics import checks
-from .closed_form import FIELDS, ReadoutModel, solve
-from .geometry import ShaftGeometry, ShaftKinematics
+from .closed_form import FIELDS, UNKNOWN_WHEN, ReadoutModel, solve
+from .geometry import Columns, ShaftGeometry, ShaftKinematics
+from .ops import ARRAYS, FLOAT_ERRORS, FLOATS, columns
 from .params import GRATINGS, Calibration, SensorParams, from_robot_params
 from .status import Status, dead_mask, format_status
 
@@ -104,18 +106,24 @@ class ForceEstimator:
         """Estimates for shifts (N, 9) or (9,) (m, interrogator order; NaN/inf allowed, they
         are flagged) at joints q (7,) or (1, 7) for all samples, or (N, 7) (m, rad).
         ``n_averaged``: each row is the mean of that many interrogator samples.
-        ``dead_gratings``: indices or a (9,) mask."""
+        ``dead_gratings``: indices or a (9,) mask.
+
+        One sample at one configuration runs on floats (~20 µs instead of ~0.4 ms), with the
+        same numbers as that sample in a batch."""
         x = _shifts(shifts)
         q = np.asarray(q, dtype=float)
         q = checks.vector("q", q, 7)[None] if q.ndim == 1 else checks.batch("q", q, 7)
+        sigma = self._sigma(n_averaged)
+        dead = dead_mask(dead_gratings)
         if len(q) == 1:
-            return self._run(x, lambda lo, hi, g=self.kinematics.geometry(q): g,
-                             n_averaged, dead_gratings)
+            geometry = self.kinematics.columns_one(q[0])
+            if len(x) == 1:
+                return self._one(x[0], geometry, sigma, dead)
+            return self._run(x, lambda lo, hi: geometry, sigma, dead)
         if len(q) != len(x):
             raise ValueError(f"q: expected 1 or {len(x)} configurations (got {len(q)})")
         # the kinematics chunk by chunk too: its outputs then stay in cache
-        return self._run(x, lambda lo, hi: self.kinematics.geometry(q[lo:hi]), n_averaged,
-                         dead_gratings)
+        return self._run(x, lambda lo, hi: self.kinematics.columns(q[lo:hi]), sigma, dead)
 
     def estimate_from_geometry(self, shifts, geometry: ShaftGeometry, *, n_averaged: int = 1,
                                dead_gratings=None) -> ForceEstimate:
@@ -124,16 +132,91 @@ class ForceEstimator:
         if len(geometry) not in (1, len(x)):
             raise ValueError(f"geometry: expected 1 or {len(x)} configurations "
                              f"(got {len(geometry)})")
-        if len(geometry) == 1:
-            return self._run(x, lambda lo, hi: geometry, n_averaged, dead_gratings)
-        return self._run(x, lambda lo, hi: _rows(geometry, lo, hi), n_averaged, dead_gratings)
-
-    def _run(self, x, geometry_rows, n_averaged, dead_gratings) -> ForceEstimate:
-        sigma = max(self.params.averaged_noise_std(n_averaged), SIGMA_FLOOR)
+        sigma = self._sigma(n_averaged)
         dead = dead_mask(dead_gratings)
-        parts = [solve(self.model, x[lo:lo + CHUNK], geometry_rows(lo, lo + CHUNK), sigma, dead)
-                 for lo in range(0, len(x), CHUNK)]
+        if len(geometry) == 1:
+            columns = Columns.of(geometry)  # floats
+            if len(x) == 1:
+                return self._one(x[0], columns, sigma, dead)
+            return self._run(x, lambda lo, hi: columns, sigma, dead)
+        return self._run(x, lambda lo, hi: Columns.of(_rows(geometry, lo, hi)), sigma, dead)
+
+    def _sigma(self, n_averaged) -> float:
+        return max(self.params.averaged_noise_std(n_averaged), SIGMA_FLOOR)
+
+    def _one(self, x: np.ndarray, geometry: Columns, sigma: float, dead) -> ForceEstimate:
+        """One sample on floats; on a float division by zero or overflow, as a batch of one
+        (numpy's inf/NaN semantics)."""
+        try:
+            parts = solve(FLOATS, self.model, x.tolist(), geometry, sigma, dead.tolist())
+        except FLOAT_ERRORS:
+            return self._run(x[None], lambda lo, hi: geometry, sigma, dead)
+        return ForceEstimate(**pack_one(parts))
+
+    def _run(self, x, geometry_columns, sigma, dead) -> ForceEstimate:
+        dead = dead.tolist()
+        parts = []
+        with np.errstate(invalid="ignore"):  # NaN shifts are flagged, not warned about
+            for lo in range(0, len(x), CHUNK):
+                chunk = x[lo:lo + CHUNK]
+                solved = solve(ARRAYS, self.model, list(columns(chunk)),
+                               geometry_columns(lo, lo + CHUNK), sigma, dead)
+                parts.append(pack(solved, len(chunk)))
+        if len(parts) == 1:
+            return ForceEstimate(**parts[0])
         return ForceEstimate(**{k: np.concatenate([p[k] for p in parts]) for k in FIELDS})
+
+
+#: Field widths (0: one number per sample) and dtypes of the outputs of ``solve``.
+_WIDTH = {"tip_force_in_tip": 3, "tip_force_std_in_tip": 3, "lever_direction_in_tip": 3,
+          "sclera_force_in_base": 3, "sclera_force_std_in_base": 3, "contact_point_in_base": 3,
+          "bad_gratings": GRATINGS}
+_DTYPE = {"axial_observable": bool, "status": np.int64, "bad_gratings": bool}
+
+
+def pack(solved, n: int) -> dict:
+    """The arrays of ``ForceEstimate`` for n samples from :func:`solve` on arrays."""
+    values, unknown = solved
+    out = {}
+    for name, value, when in zip(FIELDS, values, UNKNOWN_WHEN):
+        width = _WIDTH.get(name, 0)
+        a = np.empty((n, width) if width else n, dtype=_DTYPE.get(name, float))
+        if width:
+            for i in range(width):
+                a[:, i] = value[i]
+        else:
+            a[:] = value
+        if when is not None:
+            a[np.broadcast_to(unknown[when], (n,))] = np.nan
+        out[name] = a
+    return out
+
+
+_NAN = math.nan
+
+
+def pack_one(solved) -> dict:
+    """The arrays of ``ForceEstimate`` (N = 1) from :func:`solve` on floats: the float fields
+    in one buffer (this order), handed out as views."""
+    (tip, tip_std, observable, lever, axial_std, sclera, sclera_std, depth, depth_std, loc,
+     contact, d, status, bad), (tip_unknown, sclera_unknown, depth_unknown) = solved
+    if tip_unknown:
+        tip = tip_std = (_NAN,) * 3
+    if sclera_unknown:
+        axial_std = loc = _NAN
+        sclera = sclera_std = (_NAN,) * 3
+    if depth_unknown:
+        depth = depth_std = _NAN
+        contact = (_NAN,) * 3
+    b = np.array((*tip, *tip_std, *lever, *sclera, *sclera_std, *contact, axial_std, depth,
+                  depth_std, loc, d))
+    return {"tip_force_in_tip": b[None, 0:3], "tip_force_std_in_tip": b[None, 3:6],
+            "axial_observable": np.array([observable]), "lever_direction_in_tip": b[None, 6:9],
+            "axial_std": b[18:19], "sclera_force_in_base": b[None, 9:12],
+            "sclera_force_std_in_base": b[None, 12:15], "insertion_depth": b[19:20],
+            "insertion_depth_std": b[20:21], "locating_force": b[21:22],
+            "contact_point_in_base": b[None, 15:18], "kinematic_insertion_depth": b[22:23],
+            "status": np.array([status], dtype=np.int64), "bad_gratings": np.array([bad])}
 
 
 def _shifts(shifts) -> np.ndarray:

@@ -7,6 +7,7 @@ rad, N, K; wavelength shifts in m (1 pm = 1e-12 m).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,7 +151,7 @@ class SensorParams:
         if isinstance(n_averaged, bool) or not isinstance(n_averaged, (int, np.integer)) \
                 or n_averaged < 1:
             raise ValueError(f"n_averaged: expected an integer >= 1 (got {n_averaged!r})")
-        return self.noise_std / float(np.sqrt(n_averaged))
+        return self.noise_std / math.sqrt(n_averaged)
 
 
 def from_section(data: Any, path: str = SECTION) -> SensorParams:

@@ -17,10 +17,13 @@ on its straight base): the physics still holds, and the estimator flags such sam
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..kinematics import checks
-from .geometry import ShaftGeometry, ShaftKinematics
+from .geometry import Columns, ShaftGeometry, ShaftKinematics
+from .ops import FLOAT_ERRORS, columns, cross3, matmul3, matTvec3, matvec3
 from .params import SEGMENT_GRATINGS, Calibration, SensorParams, from_robot_params
 
 
@@ -50,32 +53,65 @@ def _per_segment(name: str, value, n: int) -> np.ndarray:
     return a
 
 
+def _one_per_segment(name: str, value) -> list:
+    """Temperature change (K) of one sample: a number or (3,) → 3 floats."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        t = [float(value)] * 3
+    else:
+        a = np.asarray(value, dtype=float)
+        if a.ndim == 0:
+            t = [float(a)] * 3
+        elif a.shape == (3,):
+            t = a.tolist()
+        else:
+            raise ValueError(f"{name}: expected a number, (1,) or (1, 3) (got shape {a.shape})")
+    if not math.isfinite(t[0] + t[1] + t[2]):
+        raise ValueError(f"{name}: must be finite (got {t!r})")
+    return t
+
+
+def load_columns(a, lever_I: float, c: Columns, f_tip_in_tip, f_sclera_in_base):
+    """What each segment's fibres sense, ``[(l0, l1)] * 3`` (numbers of :mod:`.ops`): segment
+    I's lateral force at the nominal lever arm (N), segments II and III's lateral moment in S
+    (N·m), for segments ``a`` (m proximal of S)."""
+    R_bs, s, dist = c.R_bs, c.s, c.dist
+    z0, z1, z2 = R_bs[0][2], R_bs[1][2], R_bs[2][2]  # the shaft axis in B
+    f = matvec3(matmul3(R_bs, c.R_st), f_tip_in_tip)  # the tip force in B
+    Rp = matvec3(R_bs, c.p)
+    tip = (s[0] + Rp[0], s[1] + Rp[1], s[2] + Rp[2])
+    contact = (s[0] - dist * z0, s[1] - dist * z1, s[2] - dist * z2)
+    out = []
+    for j, a_j in enumerate(a):
+        section = (s[0] - a_j * z0, s[1] - a_j * z1, s[2] - a_j * z2)
+        m = cross3((tip[0] - section[0], tip[1] - section[1], tip[2] - section[2]), f)
+        ms = cross3((contact[0] - section[0], contact[1] - section[1],
+                     contact[2] - section[2]), f_sclera_in_base)
+        loaded = a_j > dist  # the sclera force only loads sections proximal to it
+        if loaded is True or loaded is False:  # one configuration: a bool
+            m = (m[0] + ms[0], m[1] + ms[1], m[2] + ms[2]) if loaded else \
+                (m[0] + 0.0, m[1] + 0.0, m[2] + 0.0)
+        else:
+            m = (m[0] + np.where(loaded, ms[0], 0.0), m[1] + np.where(loaded, ms[1], 0.0),
+                 m[2] + np.where(loaded, ms[2], 0.0))
+        m_x, m_y, _ = matTvec3(R_bs, m)  # in S
+        out.append((m_y / lever_I, -m_x / lever_I) if j == 0 else (m_x, m_y))
+    return out
+
+
 def segment_loads(params: SensorParams, lever_I: float, geometry: ShaftGeometry,
                   tip_force_in_tip, sclera_force_in_base) -> np.ndarray:
     """(N, 3, 2) what each segment's fibres sense: segment I's lateral force at the nominal
     lever arm (N), segments II and III's lateral moment in S (N·m)."""
-    g = geometry
-    R_bs = g.R_base_snake_base
-    z = g.shaft_axis_in_base
-    tip_in_base = g.tip_in_base
-    f_tip = (R_bs @ g.R_snake_base_tip
-             @ np.asarray(tip_force_in_tip, dtype=float)[..., None])[..., 0]
-    f_sclera = np.asarray(sclera_force_in_base, dtype=float)
-    contact = g.point_on_shaft_in_base(g.dist)
-    n = max(len(f_tip), len(f_sclera), len(g))
-    loads = np.empty((n, 3, 2))
-    for j, a in enumerate(params.segment_positions):
-        section = g.point_on_shaft_in_base(a)
-        moment = np.cross(tip_in_base - section, f_tip)
-        loaded = (a > g.dist)[:, None]  # the sclera force only loads sections proximal to it
-        moment = moment + np.where(loaded, np.cross(contact - section, f_sclera), 0.0)
-        m = (np.swapaxes(R_bs, 1, 2) @ moment[..., None])[..., 0]  # in S
-        if j == 0:
-            loads[:, 0, 0] = m[:, 1] / lever_I
-            loads[:, 0, 1] = -m[:, 0] / lever_I
-        else:
-            loads[:, j] = m[:, :2]
-    return loads
+    f_tip = columns(np.atleast_2d(np.asarray(tip_force_in_tip, dtype=float)))
+    f_sclera = columns(np.atleast_2d(np.asarray(sclera_force_in_base, dtype=float)))
+    loads = load_columns(params.segment_positions.tolist(), lever_I, Columns.of(geometry),
+                         f_tip, f_sclera)
+    n = max(f_tip.shape[-1], f_sclera.shape[-1], len(geometry))
+    out = np.empty((n, 3, 2))
+    for j in range(3):
+        for k in range(2):
+            out[:, j, k] = loads[j][k]
+    return out
 
 
 class FbgSensor:
@@ -93,6 +129,11 @@ class FbgSensor:
         self.calibration = calibration or params.calibration
         self.lever_I = params.nominal_lever_I(robot.params.snake.length)
         self.kinematics = ShaftKinematics(robot)
+        # the parameters as floats, read once (the math runs on floats for one sample)
+        self._a = params.segment_positions.tolist()
+        self._K = [K.tolist() for K in self.calibration.matrices]
+        self._bias = self.calibration.bias.tolist()
+        self._c_T = float(params.temperature_coefficient)
 
     @classmethod
     def from_robot(cls, robot, calibration: Calibration | None = None) -> FbgSensor:
@@ -108,44 +149,64 @@ class FbgSensor:
         (3,) N in the tip frame T and the sclera force (3,) N in the base frame at the trocar
         point on the shaft (its component along the shaft is not sensed). ``temperature_change``
         (K): a number or one per segment (3,). ``noise``: add white noise of ``noise_std``
-        (divided by ``sqrt(n_averaged)``, for the mean of that many samples) from ``rng``."""
+        (divided by ``sqrt(n_averaged)``, for the mean of that many samples) from ``rng``.
+
+        The same numbers as a row of :meth:`wavelength_shifts_batch`, computed on floats."""
         q = checks.vector("q", q, 7)
-        t = np.asarray(temperature_change, dtype=float)
-        if t.shape == (3,):
-            t = t[None, :]
-        return self.wavelength_shifts_batch(
-            q[None], checks.vector("tip_force_in_tip", tip_force_in_tip, 3)[None],
-            checks.vector("sclera_force_in_base", sclera_force_in_base, 3)[None],
-            temperature_change=t, noise=noise, rng=rng, n_averaged=n_averaged)[0]
+        f_tip = checks.vector("tip_force_in_tip", tip_force_in_tip, 3).tolist()
+        f_sclera = checks.vector("sclera_force_in_base", sclera_force_in_base, 3).tolist()
+        dT = _one_per_segment("temperature_change", temperature_change)
+        sigma = self.params.averaged_noise_std(n_averaged)
+        try:
+            shifts = np.array(self._shift_columns(self.kinematics.columns_one(q), f_tip,
+                                                  f_sclera, dT))
+        except FLOAT_ERRORS:  # numpy's inf/NaN semantics: the sample as a batch of one
+            shifts = self.wavelength_shifts_batch(q[None], f_tip, f_sclera,
+                                                  temperature_change=[dT])[0]
+        return self._finish(shifts, noise, rng, sigma)
 
     def wavelength_shifts_batch(self, q, tip_force_in_tip, sclera_force_in_base, *,
                                 temperature_change=0.0, noise=False, rng=None,
                                 n_averaged: int = 1) -> np.ndarray:
         """(N, 9) shifts for q (N, 7), tip forces (N, 3) in T and sclera forces (N, 3) in B
         (each may also be a single (3,) for all); temperature change a number, (N,) or (N, 3)."""
-        geometry = self.kinematics.geometry(checks.batch("q", q, 7))
-        return self.shifts_from_geometry(geometry, tip_force_in_tip, sclera_force_in_base,
-                                         temperature_change=temperature_change, noise=noise,
-                                         rng=rng, n_averaged=n_averaged)
+        q = checks.batch("q", q, 7)
+        return self._shifts_batch(self.kinematics.columns(q), len(q), tip_force_in_tip,
+                                  sclera_force_in_base, temperature_change, noise, rng,
+                                  n_averaged)
 
     def shifts_from_geometry(self, geometry: ShaftGeometry, tip_force_in_tip,
                              sclera_force_in_base, *, temperature_change=0.0, noise=False,
                              rng=None, n_averaged: int = 1) -> np.ndarray:
         """:meth:`wavelength_shifts_batch` for a given :class:`ShaftGeometry`."""
-        n = len(geometry)
-        f_tip = _rows("tip_force_in_tip", tip_force_in_tip, n, 3)
-        f_sclera = _rows("sclera_force_in_base", sclera_force_in_base, n, 3)
-        dT = _per_segment("temperature_change", temperature_change, n)
+        return self._shifts_batch(Columns.of(geometry), len(geometry), tip_force_in_tip,
+                                  sclera_force_in_base, temperature_change, noise, rng,
+                                  n_averaged)
+
+    def _shifts_batch(self, c: Columns, n: int, tip_force_in_tip, sclera_force_in_base,
+                      temperature_change, noise, rng, n_averaged) -> np.ndarray:
+        f_tip = columns(_rows("tip_force_in_tip", tip_force_in_tip, n, 3))
+        f_sclera = columns(_rows("sclera_force_in_base", sclera_force_in_base, n, 3))
+        dT = columns(_per_segment("temperature_change", temperature_change, n))
         sigma = self.params.averaged_noise_std(n_averaged)
-        loads = segment_loads(self.params, self.lever_I, geometry, f_tip, f_sclera)
         shifts = np.empty((n, 9))
-        cal = self.calibration
-        for j, K in enumerate(cal.matrices):
-            idx = list(SEGMENT_GRATINGS[j])
-            shifts[:, idx] = loads[:, j] @ K.T + self.params.temperature_coefficient * dT[:, [j]]
-        shifts += cal.bias
+        for k, column in enumerate(self._shift_columns(c, f_tip, f_sclera, dT)):
+            shifts[:, k] = column
+        return self._finish(shifts, noise, rng, sigma)
+
+    def _shift_columns(self, c: Columns, f_tip, f_sclera, dT) -> list:
+        """The 9 noise-free shifts before saturation, numbers of :mod:`.ops`."""
+        loads = load_columns(self._a, self.lever_I, c, f_tip, f_sclera)
+        out = [0.0] * 9
+        for j, idx in enumerate(SEGMENT_GRATINGS):
+            (l0, l1), K, t = loads[j], self._K[j], self._c_T * dT[j]
+            for r, k in enumerate(idx):
+                out[k] = (K[r][0] * l0 + K[r][1] * l1 + t) + self._bias[k]
+        return out
+
+    def _finish(self, shifts: np.ndarray, noise, rng, sigma: float) -> np.ndarray:
+        """Noise, then the band edge: in place."""
         if noise:
-            rng = np.random.default_rng(rng)
-            shifts += rng.normal(0.0, sigma, shifts.shape)
+            shifts += np.random.default_rng(rng).normal(0.0, sigma, shifts.shape)
         limit = self.params.saturation
-        return np.clip(shifts, -limit, limit)
+        return np.minimum(np.maximum(shifts, -limit, out=shifts), limit, out=shifts)

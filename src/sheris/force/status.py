@@ -8,10 +8,12 @@ component, an unknown depth) keep the outputs that remain valid and say what is 
 from __future__ import annotations
 
 from enum import IntFlag
+from functools import reduce
+from operator import and_, or_
 
 import numpy as np
 
-from .params import GRATINGS, SEGMENT_GRATINGS
+from .params import GRATINGS
 
 
 class Status(IntFlag):
@@ -28,6 +30,10 @@ class Status(IntFlag):
     CONTACT_MISMATCH = 256   #: sensed insertion depth disagrees with the kinematic one
     TIP_UNKNOWN = 512        #: the tip force could not be estimated (NaN)
     SCLERA_UNKNOWN = 1024    #: the sclera force could not be estimated (NaN)
+
+
+_NONFINITE, _SATURATED, _DEAD = (int(Status.NONFINITE), int(Status.SATURATED),
+                                 int(Status.DEAD_GRATING))
 
 
 def status_names(code: int) -> tuple[str, ...]:
@@ -59,22 +65,15 @@ def dead_mask(dead_gratings) -> np.ndarray:
     return mask
 
 
-def grating_faults(shifts: np.ndarray, saturation: float, dead: np.ndarray):
-    """Per-sample grating faults of shifts (N, 9): ``(bad (N, 9), status (N,))``."""
-    finite = np.isfinite(shifts)
-    with np.errstate(invalid="ignore"):
-        saturated = finite & (np.abs(shifts) >= saturation)
-    status = np.where(~finite.all(axis=1), int(Status.NONFINITE), 0)
-    status |= np.where(saturated.any(axis=1), int(Status.SATURATED), 0)
-    if dead.any():
-        status |= int(Status.DEAD_GRATING)
-    bad = ~finite | saturated | dead[None, :]
+def grating_faults(ops, shifts, saturation: float, dead):
+    """Faults of the 9 shift components (numbers of :mod:`sheris.force.ops`: floats of one
+    sample or arrays) given the 9 known-dead flags: ``(bad (9 flags), status)``."""
+    finite = list(map(ops.isfinite, shifts))
+    saturated = [f & (abs(v) >= saturation) for f, v in zip(finite, shifts)]
+    bad = [(f ^ True) | s | d for f, s, d in zip(finite, saturated, dead)]
+    status = _NONFINITE * (reduce(and_, finite) ^ True) | _SATURATED * reduce(or_, saturated) \
+        | (_DEAD if any(dead) else 0)
     return bad, status
-
-
-def segment_faults(bad: np.ndarray) -> np.ndarray:
-    """(N, 3) whether any grating of segment I, II, III is faulty."""
-    return np.stack([bad[:, list(idx)].any(axis=1) for idx in SEGMENT_GRATINGS], axis=1)
 
 
 def detect_dead_gratings(samples, noise_std: float, fraction: float = 0.1) -> np.ndarray:
