@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 from sheris.force import Status
 from sheris.force.campaign import random_configurations
+from sheris.force.closed_form import RHO_EPS
 from sheris.force.geometry import ShaftGeometry
 from sheris.force.params import SEGMENT_GRATINGS
 
@@ -44,17 +45,21 @@ def test_noise_free_round_trip(robot, sensor, estimator, exact_estimator, q_eye,
     g, sclera_lat = truth(estimator, q[None], tip, sclera)
     e = estimator.estimate(shifts, q)
     assert e.status[0] & (Status.SATURATED | Status.SCLERA_UNKNOWN) == 0
-    np.testing.assert_allclose(e.sclera_force_in_base, sclera_lat, atol=1e-12)
+    # a tip within RHO_EPS of the shaft axis is solved as a straight snake: the moment of the
+    # tip force about that offset then reads as a lateral force of |F| offset / lever_I
+    offset = np.hypot(*g.tip_in_snake_base[0, :2])
+    atol = 1e-12 + (2.0 * np.linalg.norm(tip) * offset / estimator.lever_I
+                    if offset < RHO_EPS else 0.0)
+    np.testing.assert_allclose(e.sclera_force_in_base, sclera_lat, atol=atol)
     if e.axial_observable[0]:
         np.testing.assert_allclose(e.tip_force_in_tip, tip, atol=1e-12)
     else:  # the lateral-only estimate is exactly the part perpendicular to the lever
         assert e.status[0] & Status.AXIAL_UNOBSERVABLE
         np.testing.assert_allclose(e.tip_force_in_tip, projected(tip, e.lever_direction_in_tip),
-                                   atol=1e-12)
+                                   atol=atol)
     # with a zero noise model every bent configuration (tip off the axis by 10 µm or more)
     # resolves the full tip force
     x = exact_estimator.estimate(shifts, q)
-    offset = np.hypot(*g.tip_in_snake_base[0, :2])
     assert x.axial_observable[0] or offset < 1e-5
     assert not x.axial_observable[0] or offset > 0.0
     if x.axial_observable[0]:
