@@ -88,7 +88,7 @@ class ReadoutModel:
         # floats for solve(): W's nonzero blocks (segment j: 3 gratings x 2), covariances
         self.W_blocks = [W[list(idx), 2 * j:2 * j + 2].tolist()
                          for j, idx in enumerate(SEGMENT_GRATINGS)]
-        self.cov_floats = self.unit_cov.tolist()
+        self.cov_entries = [(C[0][0], C[0][1], C[1][1]) for C in self.unit_cov.tolist()]
         self.bias = calibration.bias.tolist()
         self.a_floats = self.a.tolist()
         self.saturation = float(params.saturation)
@@ -116,18 +116,26 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     bad, status = grating_faults(ops, x, m.saturation, dead)
     # a faulty grating reads zero (its outputs are NaN below): no NaN in the math
     x = ops.differences(x, m.bias, bad)
-    seg_bad, y, drift = [], [], False
-    third = 1.0 / 3.0
-    for (i0, i1, i2), ((w00, w01), (w10, w11), (w20, w21)) in zip(SEGMENT_GRATINGS, m.W_blocks):
-        faulty = bad[i0] | bad[i1] | bad[i2]
-        x0, x1, x2 = x[i0], x[i1], x[i2]
-        common = x0 * third + x1 * third + x2 * third
-        # a faulty grating leaves its segment's common mode unknown, not drifting
-        drift = drift | ((abs(common) > s.drift_limit) & (faulty ^ True))
-        seg_bad.append(faulty)
-        # y_I, y_II, y_III as (along x_S, along y_S) pairs
-        y += (x0 * w00 + x1 * w10 + x2 * w20, x0 * w01 + x1 * w11 + x2 * w21)
+    # interrogator order is fibre by fibre: grating k of segment j is shift 3k + j
+    xI0, xII0, xIII0, xI1, xII1, xIII1, xI2, xII2, xIII2 = x
+    bI = bad[0] | bad[3] | bad[6]
+    bII = bad[1] | bad[4] | bad[7]
+    bIII = bad[2] | bad[5] | bad[8]
+    # a segment's common mode (temperature, axial strain); a faulty grating leaves it unknown,
+    # not drifting
+    third, limit = 1.0 / 3.0, s.drift_limit
+    drift = (abs(xI0 * third + xI1 * third + xI2 * third) > limit) & (bI ^ True) \
+        | (abs(xII0 * third + xII1 * third + xII2 * third) > limit) & (bII ^ True) \
+        | (abs(xIII0 * third + xIII1 * third + xIII2 * third) > limit) & (bIII ^ True)
     status = status | _DRIFT * drift
+    # y_I, y_II, y_III as (along x_S, along y_S) pairs: each segment's three gratings @ W
+    (w00, w01), (w10, w11), (w20, w21) = m.W_blocks[0]
+    yI0, yI1 = xI0 * w00 + xI1 * w10 + xI2 * w20, xI0 * w01 + xI1 * w11 + xI2 * w21
+    (w00, w01), (w10, w11), (w20, w21) = m.W_blocks[1]
+    yII0, yII1 = xII0 * w00 + xII1 * w10 + xII2 * w20, xII0 * w01 + xII1 * w11 + xII2 * w21
+    (w00, w01), (w10, w11), (w20, w21) = m.W_blocks[2]
+    yIII0 = xIII0 * w00 + xIII1 * w10 + xIII2 * w20
+    yIII1 = xIII0 * w01 + xIII1 * w11 + xIII2 * w21
 
     # ---- geometry: lateral basis e (toward the tip's offset), e⊥; levers --------------------
     aI, aII, aIII = m.a_floats
@@ -152,19 +160,19 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
 
     # readings along e (P) and e⊥ (Q), per segment, and their unit-noise covariances
     ney = -ey
-    yI0, yI1, yII0, yII1, yIII0, yIII1 = y
     P0, P1, P2 = ex * yI0 + ey * yI1, ex * yII0 + ey * yII1, ex * yIII0 + ey * yIII1
     Q0, Q1, Q2 = ney * yI0 + ex * yI1, ney * yII0 + ex * yII1, ney * yIII0 + ex * yIII1
     ex2, ey2, exy, exy2 = ex * ex, ey * ey, ex * ey, 2 * ex * ey
-    c2 = ex2 - ey2
+    cos2 = ex2 - ey2
 
-    def turned(C):
-        """(s_PP, s_QQ, s_PQ) of a segment from its covariance of (along x_S, along y_S)."""
-        (C00, C01), (_, C11) = C
-        return (ex2 * C00 + exy2 * C01 + ey2 * C11, ey2 * C00 - exy2 * C01 + ex2 * C11,
-                exy * (C11 - C00) + c2 * C01)
-
-    (spp0, sqq0, spq0), (spp1, sqq1, spq1), (spp2, sqq2, spq2) = map(turned, m.cov_floats)
+    # (s_PP, s_QQ, s_PQ) per segment from its covariance of (along x_S, along y_S)
+    (C00, C01, C11), (D00, D01, D11), (E00, E01, E11) = m.cov_entries
+    spp0, sqq0 = ex2 * C00 + exy2 * C01 + ey2 * C11, ey2 * C00 - exy2 * C01 + ex2 * C11
+    spp1, sqq1 = ex2 * D00 + exy2 * D01 + ey2 * D11, ey2 * D00 - exy2 * D01 + ex2 * D11
+    spp2, sqq2 = ex2 * E00 + exy2 * E01 + ey2 * E11, ey2 * E00 - exy2 * E01 + ex2 * E11
+    spq0 = exy * (C11 - C00) + cos2 * C01
+    spq1 = exy * (D11 - D00) + cos2 * D01
+    spq2 = exy * (E11 - E00) + cos2 * E01
     var0 = sigma ** 2
 
     # ---- coefficient triples on (segment I, II, III) readings --------------------------------
@@ -199,8 +207,8 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     outside_I = d <= aI
     inside_II = d >= aII
     status = status | (_SEGMENT_I_OUTSIDE * outside_I | _SEGMENT_II_INSIDE * inside_II)
-    tip_unknown = seg_bad[0] | outside_I
-    sclera_unknown = tip_unknown | seg_bad[1] | seg_bad[2] | inside_II
+    tip_unknown = bI | outside_I
+    sclera_unknown = tip_unknown | bII | bIII | inside_II
     observable = (straight ^ True) & (f_std <= s.axial_std_limit) & (sclera_unknown ^ True)
     obs = 1.0 * observable
 
@@ -211,13 +219,15 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     ou2 = obs * u2
     wc22, wc02, wc12 = obs * obs * cu22, obs * cu02, obs * cu12
 
-    def tip_part(a0, a1, a2):
-        """A component of the tip force in T from its row of M, and its std."""
-        var = a0 * a0 * cu00 + a1 * a1 * cu11 + a2 * a2 * wc22 + 2.0 * (a0 * a1 * cu01) \
-            + 2.0 * (a0 * a2 * wc02) + 2.0 * (a1 * a2 * wc12)
-        return a0 * u0 + a1 * u1 + a2 * ou2, sqrt(maximum(var, 0.0))
-
-    (t0, ts0), (t1, ts1), (t2, ts2) = map(tip_part, *zip(*M))
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = M  # rows: x_T, y_T, z_T of e⊥, m, n
+    t0, t1, t2 = a0 * u0 + a1 * u1 + a2 * ou2, b0 * u0 + b1 * u1 + b2 * ou2, \
+        c0 * u0 + c1 * u1 + c2 * ou2
+    tv0 = a0 * a0 * cu00 + a1 * a1 * cu11 + a2 * a2 * wc22 + 2.0 * (a0 * a1 * cu01) \
+        + 2.0 * (a0 * a2 * wc02) + 2.0 * (a1 * a2 * wc12)
+    tv1 = b0 * b0 * cu00 + b1 * b1 * cu11 + b2 * b2 * wc22 + 2.0 * (b0 * b1 * cu01) \
+        + 2.0 * (b0 * b2 * wc02) + 2.0 * (b1 * b2 * wc12)
+    tv2 = c0 * c0 * cu00 + c1 * c1 * cu11 + c2 * c2 * wc22 + 2.0 * (c0 * c1 * cu01) \
+        + 2.0 * (c0 * c2 * wc02) + 2.0 * (c1 * c2 * wc12)
 
     # ---- sclera force in B ------------------------------------------------------------------
     fs_p = sp0 * P0 + sp1 * P1 + sp2 * P2
@@ -226,15 +236,14 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     v_q = var0 * (sq0 * sq0 * sqq0 + sq1 * sq1 * sqq1 + sq2 * sq2 * sqq2)
     v_pq = var0 * (sp0 * sq0 * spq0 + sp1 * sq1 * spq1 + sp2 * sq2 * spq2)
 
-    def sclera_part(row):
-        """A component of the sclera force in B from its row of R_BS, and its std."""
-        r0, r1_ = row[0], row[1]
-        mp, mq = r0 * ex + r1_ * ey, -r0 * ey + r1_ * ex
-        var = mp * mp * v_p + 2 * mp * mq * v_pq + mq * mq * v_q
-        return mp * fs_p + mq * fs_q, sqrt(maximum(var, 0.0))
-
-    R = g.R_bs
-    (s0, ss0), (s1, ss1), (s2, ss2) = map(sclera_part, R)
+    # rows of [e, e⊥] in B: R_BS (e_x, e_y, 0) and R_BS (-e_y, e_x, 0)
+    (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = g.R_bs
+    mp0, mp1, mp2 = R00 * ex + R01 * ey, R10 * ex + R11 * ey, R20 * ex + R21 * ey
+    mq0, mq1, mq2 = -R00 * ey + R01 * ex, -R10 * ey + R11 * ex, -R20 * ey + R21 * ex
+    s0, s1, s2 = mp0 * fs_p + mq0 * fs_q, mp1 * fs_p + mq1 * fs_q, mp2 * fs_p + mq2 * fs_q
+    sv0 = mp0 * mp0 * v_p + 2 * mp0 * mq0 * v_pq + mq0 * mq0 * v_q
+    sv1 = mp1 * mp1 * v_p + 2 * mp1 * mq1 * v_pq + mq1 * mq1 * v_q
+    sv2 = mp2 * mp2 * v_p + 2 * mp2 * mq2 * v_pq + mq2 * mq2 * v_q
 
     # ---- contact location: weighted least squares of h = d·Fs' over both directions --------
     fq = fs_q0 * Q0 + n_inv_dl * Q1 + inv_dl * Q2
@@ -265,8 +274,10 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
         | _SCLERA_UNKNOWN * sclera_unknown
 
     shown = where(depth_known, depth, 0.0)
-    c = g.s
-    contact = (c[0] - shown * R[0][2], c[1] - shown * R[1][2], c[2] - shown * R[2][2])
-    return ((t0, t1, t2), (ts0, ts1, ts2), observable, (M[0][2], M[1][2], M[2][2]), f_std,
-            (s0, s1, s2), (ss0, ss1, ss2), depth, depth_std, loc, contact, d, status,
-            bad), (tip_unknown, sclera_unknown, depth_unknown)
+    o0, o1, o2 = g.s
+    contact = (o0 - shown * R02, o1 - shown * R12, o2 - shown * R22)
+    tip_std = (sqrt(maximum(tv0, 0.0)), sqrt(maximum(tv1, 0.0)), sqrt(maximum(tv2, 0.0)))
+    sclera_std = (sqrt(maximum(sv0, 0.0)), sqrt(maximum(sv1, 0.0)), sqrt(maximum(sv2, 0.0)))
+    return ((t0, t1, t2), tip_std, observable, (a2, b2, c2), f_std, (s0, s1, s2), sclera_std,
+            depth, depth_std, loc, contact, d, status, bad), \
+        (tip_unknown, sclera_unknown, depth_unknown)

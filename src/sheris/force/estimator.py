@@ -112,13 +112,14 @@ class ForceEstimator:
         same numbers as that sample in a batch."""
         x = _shifts(shifts)
         q = np.asarray(q, dtype=float)
-        q = checks.vector("q", q, 7)[None] if q.ndim == 1 else checks.batch("q", q, 7)
+        q = checks.vector("q", q, 7) if q.ndim == 1 else checks.batch("q", q, 7)
         sigma = self._sigma(n_averaged)
-        dead = dead_mask(dead_gratings)
-        if len(q) == 1:
-            geometry = self.kinematics.columns_one(q[0])
+        dead = _dead(dead_gratings)
+        if q.ndim == 1 or len(q) == 1:
+            geometry = self.kinematics.columns_one(q if q.ndim == 1 else q[0])
             if len(x) == 1:
                 return self._one(x[0], geometry, sigma, dead)
+            geometry = geometry.arrays()
             return self._run(x, lambda lo, hi: geometry, sigma, dead)
         if len(q) != len(x):
             raise ValueError(f"q: expected 1 or {len(x)} configurations (got {len(q)})")
@@ -133,11 +134,12 @@ class ForceEstimator:
             raise ValueError(f"geometry: expected 1 or {len(x)} configurations "
                              f"(got {len(geometry)})")
         sigma = self._sigma(n_averaged)
-        dead = dead_mask(dead_gratings)
+        dead = _dead(dead_gratings)
         if len(geometry) == 1:
             columns = Columns.of(geometry)  # floats
             if len(x) == 1:
                 return self._one(x[0], columns, sigma, dead)
+            columns = columns.arrays()
             return self._run(x, lambda lo, hi: columns, sigma, dead)
         return self._run(x, lambda lo, hi: Columns.of(_rows(geometry, lo, hi)), sigma, dead)
 
@@ -148,13 +150,13 @@ class ForceEstimator:
         """One sample on floats; on a float division by zero or overflow, as a batch of one
         (numpy's inf/NaN semantics)."""
         try:
-            parts = solve(FLOATS, self.model, x.tolist(), geometry, sigma, dead.tolist())
+            parts = solve(FLOATS, self.model, x.tolist(), geometry, sigma, dead)
         except FLOAT_ERRORS:
+            geometry = geometry.arrays()
             return self._run(x[None], lambda lo, hi: geometry, sigma, dead)
-        return ForceEstimate(**pack_one(parts))
+        return pack_one(parts)
 
     def _run(self, x, geometry_columns, sigma, dead) -> ForceEstimate:
-        dead = dead.tolist()
         parts = []
         with np.errstate(invalid="ignore"):  # NaN shifts are flagged, not warned about
             for lo in range(0, len(x), CHUNK):
@@ -195,28 +197,42 @@ def pack(solved, n: int) -> dict:
 _NAN = math.nan
 
 
-def pack_one(solved) -> dict:
-    """The arrays of ``ForceEstimate`` (N = 1) from :func:`solve` on floats: the float fields
-    in one buffer (this order), handed out as views."""
+def pack_one(solved) -> ForceEstimate:
+    """The ``ForceEstimate`` (N = 1) of :func:`solve` on floats: the float fields in one
+    buffer (this order), the flags in another, handed out as views."""
     (tip, tip_std, observable, lever, axial_std, sclera, sclera_std, depth, depth_std, loc,
      contact, d, status, bad), (tip_unknown, sclera_unknown, depth_unknown) = solved
     if tip_unknown:
-        tip = tip_std = (_NAN,) * 3
+        tip = tip_std = _NAN3
     if sclera_unknown:
         axial_std = loc = _NAN
-        sclera = sclera_std = (_NAN,) * 3
+        sclera = sclera_std = _NAN3
     if depth_unknown:
         depth = depth_std = _NAN
-        contact = (_NAN,) * 3
+        contact = _NAN3
     b = np.array((*tip, *tip_std, *lever, *sclera, *sclera_std, *contact, axial_std, depth,
                   depth_std, loc, d))
-    return {"tip_force_in_tip": b[None, 0:3], "tip_force_std_in_tip": b[None, 3:6],
-            "axial_observable": np.array([observable]), "lever_direction_in_tip": b[None, 6:9],
-            "axial_std": b[18:19], "sclera_force_in_base": b[None, 9:12],
-            "sclera_force_std_in_base": b[None, 12:15], "insertion_depth": b[19:20],
-            "insertion_depth_std": b[20:21], "locating_force": b[21:22],
-            "contact_point_in_base": b[None, 15:18], "kinematic_insertion_depth": b[22:23],
-            "status": np.array([status], dtype=np.int64), "bad_gratings": np.array([bad])}
+    flags = np.array((observable, *bad))
+    # the dataclass's fields set at once: its frozen __init__ would set them one by one
+    # through object.__setattr__ (~1.5 µs, a twentieth of the call)
+    e = object.__new__(ForceEstimate)
+    e.__dict__.update(
+        tip_force_in_tip=b[None, 0:3], tip_force_std_in_tip=b[None, 3:6],
+        axial_observable=flags[0:1], lever_direction_in_tip=b[None, 6:9], axial_std=b[18:19],
+        sclera_force_in_base=b[None, 9:12], sclera_force_std_in_base=b[None, 12:15],
+        insertion_depth=b[19:20], insertion_depth_std=b[20:21], locating_force=b[21:22],
+        contact_point_in_base=b[None, 15:18], kinematic_insertion_depth=b[22:23],
+        status=np.array((status,), dtype=np.int64), bad_gratings=flags[None, 1:])
+    return e
+
+
+def _dead(dead_gratings):
+    """The 9 known-dead flags as Python bools."""
+    return _ALIVE if dead_gratings is None else dead_mask(dead_gratings).tolist()
+
+
+_ALIVE = (False,) * GRATINGS
+_NAN3 = (_NAN,) * 3
 
 
 def _shifts(shifts) -> np.ndarray:

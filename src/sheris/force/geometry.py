@@ -17,7 +17,7 @@ import numpy as np
 from .. import _core
 from ..geometry.arrays import frozen_array as _frozen
 from ..kinematics import checks
-from .ops import columns, matmul3, matmul3_bt, matvec3
+from .ops import columns, matmul3_bt
 
 SNAKE_BASE = "snake_base"
 
@@ -92,30 +92,57 @@ class Columns(NamedTuple):
         return cls(columns(g.tip_in_snake_base), columns(g.R_snake_base_tip),
                    columns(g.R_base_snake_base), columns(g.snake_base_in_base), g.dist)
 
+    @property
+    def is_one(self) -> bool:
+        """Whether the numbers are floats (one configuration)."""
+        return isinstance(self.dist, float)
+
+    def arrays(self) -> Columns:
+        """The same with (1,) arrays in place of floats: numpy's inf/NaN semantics (a float
+        division by zero raises) for one configuration used against many samples."""
+        if not self.is_one:
+            return self
+        return Columns(*(np.array(v, dtype=float)[..., None] for v in self))
+
     def geometry(self) -> ShaftGeometry:
         """Back to rows: a read-only :class:`ShaftGeometry`."""
-        return ShaftGeometry(_rows(self.p, 1), _rows(self.R_st, 2), _rows(self.R_bs, 2),
-                             _rows(self.s, 1), _rows(self.dist, 0))
+        if self.is_one:
+            return ShaftGeometry(_row(self.p), _row(self.R_st), _row(self.R_bs), _row(self.s),
+                                 _row(self.dist))
+        return ShaftGeometry(*(_frozen(np.moveaxis(np.asarray(v), -1, 0)) for v in self))
 
 
-def _rows(c, ndim: int) -> np.ndarray:
-    a = np.array(c, dtype=float)
-    if a.ndim == ndim:  # floats: one configuration
-        a = a[..., None]
-    return _frozen(np.moveaxis(a, -1, 0))
+def _row(c) -> np.ndarray:
+    a = np.array((c,))  # one configuration: a leading dimension of 1
+    a.setflags(write=False)
+    return a
 
 
-def shaft_columns(R_base_tip, tip_in_base, R_zero, tip_zero, R0_t, p0, trocar) -> Columns:
-    """The geometry from the tip pose (``R_base_tip``, ``tip_in_base``) and the tip pose with
-    SHER's joints at zero (``R_zero``, ``tip_zero``), given the snake base at q = 0 (``R0_t``
-    its rotation transposed, ``p0`` its origin) and the trocar, all in B."""
-    R_st = matmul3(R0_t, R_zero)
-    p = matvec3(R0_t, (tip_zero[0] - p0[0], tip_zero[1] - p0[1], tip_zero[2] - p0[2]))
-    R_bs = matmul3_bt(R_base_tip, R_st)
-    Rp = matvec3(R_bs, p)
-    s = (tip_in_base[0] - Rp[0], tip_in_base[1] - Rp[1], tip_in_base[2] - Rp[2])
-    dist = R_bs[0][2] * (s[0] - trocar[0]) + R_bs[1][2] * (s[1] - trocar[1]) \
-        + R_bs[2][2] * (s[2] - trocar[2])
+def shaft_columns(T_base_tip, T_zero, R0_t, p0, trocar) -> Columns:
+    """The geometry from the tip pose ``T_base_tip`` and the tip pose with SHER's joints at
+    zero ``T_zero`` (their rows 0-2, ``T[i][j]`` for j = 0..3), given the snake base at q = 0
+    (``R0_t`` its rotation transposed, ``p0`` its origin) and the trocar, all in B. Products
+    written out, summed in index order."""
+    (t00, t01, t02, t03), (t10, t11, t12, t13), (t20, t21, t22, t23) = T_base_tip[:3]
+    (z00, z01, z02, z03), (z10, z11, z12, z13), (z20, z21, z22, z23) = T_zero[:3]
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R0_t
+    # R_ST = R0ᵀ R_zero; p_TS = R0ᵀ (p_zero - p0)
+    R_st = ((a00 * z00 + a01 * z10 + a02 * z20, a00 * z01 + a01 * z11 + a02 * z21,
+             a00 * z02 + a01 * z12 + a02 * z22),
+            (a10 * z00 + a11 * z10 + a12 * z20, a10 * z01 + a11 * z11 + a12 * z21,
+             a10 * z02 + a11 * z12 + a12 * z22),
+            (a20 * z00 + a21 * z10 + a22 * z20, a20 * z01 + a21 * z11 + a22 * z21,
+             a20 * z02 + a21 * z12 + a22 * z22))
+    d0, d1, d2 = z03 - p0[0], z13 - p0[1], z23 - p0[2]
+    p = (a00 * d0 + a01 * d1 + a02 * d2, a10 * d0 + a11 * d1 + a12 * d2,
+         a20 * d0 + a21 * d1 + a22 * d2)
+    # R_BS = R_BT R_STᵀ; p_S = p_T - R_BS p_TS
+    R_bs = matmul3_bt(((t00, t01, t02), (t10, t11, t12), (t20, t21, t22)), R_st)
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = R_bs
+    p0_, p1_, p2_ = p
+    s = (t03 - (b00 * p0_ + b01 * p1_ + b02 * p2_), t13 - (b10 * p0_ + b11 * p1_ + b12 * p2_),
+         t23 - (b20 * p0_ + b21 * p1_ + b22 * p2_))
+    dist = b02 * (s[0] - trocar[0]) + b12 * (s[1] - trocar[1]) + b22 * (s[2] - trocar[2])
     return Columns(p, R_st, R_bs, s, dist)
 
 
@@ -147,21 +174,22 @@ class ShaftKinematics:
 
     def columns(self, q: np.ndarray) -> Columns:
         """Array columns for a checked q (N, 7)."""
-        T = self._poses(q)
         n = len(q)
-        R, p = columns(T[:, :3, :3]), columns(T[:, :3, 3])
-        return shaft_columns(R[..., :n], p[:, :n], R[..., n:], p[:, n:], self._R0_t,
-                             self._p0, self._trocar)
+        T = columns(self._poses(q)[:, :3])  # (3, 4, 2N)
+        return shaft_columns(T[..., :n], T[..., n:], self._R0_t, self._p0, self._trocar)
 
     def columns_one(self, q: np.ndarray) -> Columns:
         """Float columns for one checked q (7,)."""
-        T = self._poses(q[None])
-        R, p = T[:, :3, :3].tolist(), T[:, :3, 3].tolist()
-        return shaft_columns(R[0], p[0], R[1], p[1], self._R0_t, self._p0, self._trocar)
+        both = np.zeros((2, 7))
+        both[0] = q
+        both[1, 5:] = q[5:]
+        T, Z = _core.forward_batch(self._model, both).tolist()
+        return shaft_columns(T, Z, self._R0_t, self._p0, self._trocar)
 
     def geometry(self, q) -> ShaftGeometry:
         """Geometry for q (7,) (N = 1) or (N, 7) (m, rad)."""
         q = np.asarray(q, dtype=float)
         if q.ndim == 1:
             return self.columns_one(checks.vector("q", q, 7)).geometry()
-        return self.columns(checks.batch("q", q, 7)).geometry()
+        q = checks.batch("q", q, 7)
+        return (self.columns_one(q[0]) if len(q) == 1 else self.columns(q)).geometry()

@@ -11,19 +11,22 @@ function call would cost more than the operation. Status bits are ``FLAG * condi
 
 Both give the same IEEE results (``sqrt`` is correctly rounded in both, ``hypot`` is numpy's
 in both), so one sample on floats equals the same sample in a batch, bit for bit. A float
-division by zero or an overflow raises where numpy would return inf or NaN; callers of the
-float path catch :data:`FLOAT_ERRORS` and rerun the sample on arrays, for numpy's semantics.
+division by zero, an overflow or the square root of a negative raises where numpy would return
+inf or NaN; callers of the float path catch :data:`FLOAT_ERRORS` and rerun the sample on
+(1,) arrays, for numpy's semantics.
 """
 
 from __future__ import annotations
 
 import math
+from operator import sub
 from typing import Callable, NamedTuple
 
 import numpy as np
 
-#: What the float path raises where numpy returns inf or NaN.
-FLOAT_ERRORS = (ArithmeticError,)
+#: What the float path raises where numpy returns inf or NaN: a division by zero, an
+#: overflow, ``math.sqrt`` of a negative (round-off) number.
+FLOAT_ERRORS = (ArithmeticError, ValueError)
 
 
 class Ops(NamedTuple):
@@ -46,7 +49,8 @@ def _hypot(a: float, b: float) -> float:
 
 
 def _float_differences(x, c, bad):
-    return [0.0 if b else v - o for v, o, b in zip(x, c, bad)]
+    d = list(map(sub, x, c))
+    return [0.0 if b else v for v, b in zip(d, bad)] if True in bad else d
 
 
 def _array_differences(x, c, bad):

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..kinematics import checks
 from .geometry import Columns, ShaftGeometry, ShaftKinematics
-from .ops import FLOAT_ERRORS, columns, cross3, matmul3, matTvec3, matvec3
+from .ops import columns, cross3, matmul3, matTvec3, matvec3
 from .params import SEGMENT_GRATINGS, Calibration, SensorParams, from_robot_params
 
 
@@ -54,18 +54,20 @@ def _per_segment(name: str, value, n: int) -> np.ndarray:
 
 
 def _one_per_segment(name: str, value) -> list:
-    """Temperature change (K) of one sample: a number or (3,) → 3 floats."""
+    """Temperature change (K) of one sample: a number, (1,), or one per segment (3,) or
+    (1, 3) → 3 floats."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         t = [float(value)] * 3
     else:
         a = np.asarray(value, dtype=float)
-        if a.ndim == 0:
-            t = [float(a)] * 3
-        elif a.shape == (3,):
-            t = a.tolist()
+        if a.size == 1 and a.ndim <= 1:
+            t = [float(a.reshape(()))] * 3
+        elif a.shape in ((3,), (1, 3)):
+            t = a.reshape(3).tolist()
         else:
-            raise ValueError(f"{name}: expected a number, (1,) or (1, 3) (got shape {a.shape})")
-    if not math.isfinite(t[0] + t[1] + t[2]):
+            raise ValueError(f"{name}: expected a number or one per segment, (3,) "
+                             f"(got shape {a.shape})")
+    if not all(map(math.isfinite, t)):
         raise ValueError(f"{name}: must be finite (got {t!r})")
     return t
 
@@ -157,12 +159,7 @@ class FbgSensor:
         f_sclera = checks.vector("sclera_force_in_base", sclera_force_in_base, 3).tolist()
         dT = _one_per_segment("temperature_change", temperature_change)
         sigma = self.params.averaged_noise_std(n_averaged)
-        try:
-            shifts = np.array(self._shift_columns(self.kinematics.columns_one(q), f_tip,
-                                                  f_sclera, dT))
-        except FLOAT_ERRORS:  # numpy's inf/NaN semantics: the sample as a batch of one
-            shifts = self.wavelength_shifts_batch(q[None], f_tip, f_sclera,
-                                                  temperature_change=[dT])[0]
+        shifts = self._one(self.kinematics.columns_one(q), f_tip, f_sclera, dT)
         return self._finish(shifts, noise, rng, sigma)
 
     def wavelength_shifts_batch(self, q, tip_force_in_tip, sclera_force_in_base, *,
@@ -171,9 +168,10 @@ class FbgSensor:
         """(N, 9) shifts for q (N, 7), tip forces (N, 3) in T and sclera forces (N, 3) in B
         (each may also be a single (3,) for all); temperature change a number, (N,) or (N, 3)."""
         q = checks.batch("q", q, 7)
-        return self._shifts_batch(self.kinematics.columns(q), len(q), tip_force_in_tip,
-                                  sclera_force_in_base, temperature_change, noise, rng,
-                                  n_averaged)
+        k = self.kinematics
+        return self._shifts_batch(k.columns_one(q[0]) if len(q) == 1 else k.columns(q), len(q),
+                                  tip_force_in_tip, sclera_force_in_base, temperature_change,
+                                  noise, rng, n_averaged)
 
     def shifts_from_geometry(self, geometry: ShaftGeometry, tip_force_in_tip,
                              sclera_force_in_base, *, temperature_change=0.0, noise=False,
@@ -185,14 +183,25 @@ class FbgSensor:
 
     def _shifts_batch(self, c: Columns, n: int, tip_force_in_tip, sclera_force_in_base,
                       temperature_change, noise, rng, n_averaged) -> np.ndarray:
-        f_tip = columns(_rows("tip_force_in_tip", tip_force_in_tip, n, 3))
-        f_sclera = columns(_rows("sclera_force_in_base", sclera_force_in_base, n, 3))
-        dT = columns(_per_segment("temperature_change", temperature_change, n))
+        """``c``: float columns when n = 1 (one sample on floats), else arrays."""
+        f_tip = _rows("tip_force_in_tip", tip_force_in_tip, n, 3)
+        f_sclera = _rows("sclera_force_in_base", sclera_force_in_base, n, 3)
+        dT = _per_segment("temperature_change", temperature_change, n)
         sigma = self.params.averaged_noise_std(n_averaged)
-        shifts = np.empty((n, 9))
-        for k, column in enumerate(self._shift_columns(c, f_tip, f_sclera, dT)):
-            shifts[:, k] = column
+        if n == 1:
+            shifts = self._one(c, f_tip[0].tolist(), f_sclera[0].tolist(), dT[0].tolist())[None]
+        else:
+            shifts = np.empty((n, 9))
+            for k, column in enumerate(self._shift_columns(c.arrays(), columns(f_tip),
+                                                           columns(f_sclera), columns(dT))):
+                shifts[:, k] = column
         return self._finish(shifts, noise, rng, sigma)
+
+    def _one(self, c: Columns, f_tip, f_sclera, dT) -> np.ndarray:
+        """(9,) shifts of one sample from float columns and 3-lists. The forward model only
+        adds and multiplies (and divides by the positive lever_I), so floats never raise where
+        numpy would not (an overflow is inf in both)."""
+        return np.array(self._shift_columns(c, f_tip, f_sclera, dT))
 
     def _shift_columns(self, c: Columns, f_tip, f_sclera, dT) -> list:
         """The 9 noise-free shifts before saturation, numbers of :mod:`.ops`."""

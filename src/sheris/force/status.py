@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from enum import IntFlag
 from functools import reduce
-from operator import and_, or_
+from itertools import repeat
+from operator import and_, ge, or_, xor
 
 import numpy as np
 
@@ -67,10 +68,11 @@ def dead_mask(dead_gratings) -> np.ndarray:
 
 def grating_faults(ops, shifts, saturation: float, dead):
     """Faults of the 9 shift components (numbers of :mod:`sheris.force.ops`: floats of one
-    sample or arrays) given the 9 known-dead flags: ``(bad (9 flags), status)``."""
+    sample or arrays) given the 9 known-dead flags: ``(bad (9 flags), status)``. Element by
+    element through ``map`` and the operator module (no Python loop for one sample)."""
     finite = list(map(ops.isfinite, shifts))
-    saturated = [f & (abs(v) >= saturation) for f, v in zip(finite, shifts)]
-    bad = [(f ^ True) | s | d for f, s, d in zip(finite, saturated, dead)]
+    saturated = list(map(and_, finite, map(ge, map(abs, shifts), repeat(saturation))))
+    bad = list(map(or_, map(or_, map(xor, finite, repeat(True)), saturated), dead))
     status = _NONFINITE * (reduce(and_, finite) ^ True) | _SATURATED * reduce(or_, saturated) \
         | (_DEAD if any(dead) else 0)
     return bad, status
