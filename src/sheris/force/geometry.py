@@ -106,16 +106,13 @@ class Columns(NamedTuple):
 
     def geometry(self) -> ShaftGeometry:
         """Back to rows: a read-only :class:`ShaftGeometry`."""
-        if self.is_one:
-            return ShaftGeometry(_row(self.p), _row(self.R_st), _row(self.R_bs), _row(self.s),
-                                 _row(self.dist))
+        if self.is_one:  # one read-only buffer, handed out as views
+            (r0, r1, r2), (u0, u1, u2) = self.R_st, self.R_bs
+            b = np.array((*self.p, *r0, *r1, *r2, *u0, *u1, *u2, *self.s, self.dist))
+            b.setflags(write=False)
+            return ShaftGeometry(b[None, 0:3], b[3:12].reshape(1, 3, 3),
+                                 b[12:21].reshape(1, 3, 3), b[None, 21:24], b[24:25])
         return ShaftGeometry(*(_frozen(np.moveaxis(np.asarray(v), -1, 0)) for v in self))
-
-
-def _row(c) -> np.ndarray:
-    a = np.array((c,))  # one configuration: a leading dimension of 1
-    a.setflags(write=False)
-    return a
 
 
 def shaft_columns(T_base_tip, T_zero, R0_t, p0, trocar) -> Columns:

@@ -53,6 +53,24 @@ def _per_segment(name: str, value, n: int) -> np.ndarray:
     return a
 
 
+def _one_row(name: str, value, width: int) -> list:
+    """:func:`_rows` for a batch of one, as floats ((width,) or (1, width); same checks)."""
+    a = np.asarray(value, dtype=float)
+    if a.shape == (width,):
+        return checks.vector(name, a, width).tolist()
+    if a.shape == (1, width) and math.isfinite(sum(a[0].tolist())):
+        return a[0].tolist()
+    return _rows(name, a, 1, width)[0].tolist()  # the other shapes, or raises naming the row
+
+
+def _one_temperature(name: str, value) -> list:
+    """:func:`_per_segment` for a batch of one, as floats (a number, (1,) or (1, 3))."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0 and math.isfinite(a):
+        return [float(a)] * 3
+    return _per_segment(name, a, 1)[0].tolist()
+
+
 def _one_per_segment(name: str, value) -> list:
     """Temperature change (K) of one sample: a number, (1,), or one per segment (3,) or
     (1, 3) → 3 floats."""
@@ -184,13 +202,15 @@ class FbgSensor:
     def _shifts_batch(self, c: Columns, n: int, tip_force_in_tip, sclera_force_in_base,
                       temperature_change, noise, rng, n_averaged) -> np.ndarray:
         """``c``: float columns when n = 1 (one sample on floats), else arrays."""
-        f_tip = _rows("tip_force_in_tip", tip_force_in_tip, n, 3)
-        f_sclera = _rows("sclera_force_in_base", sclera_force_in_base, n, 3)
-        dT = _per_segment("temperature_change", temperature_change, n)
         sigma = self.params.averaged_noise_std(n_averaged)
         if n == 1:
-            shifts = self._one(c, f_tip[0].tolist(), f_sclera[0].tolist(), dT[0].tolist())[None]
+            shifts = self._one(c, _one_row("tip_force_in_tip", tip_force_in_tip, 3),
+                               _one_row("sclera_force_in_base", sclera_force_in_base, 3),
+                               _one_temperature("temperature_change", temperature_change))[None]
         else:
+            f_tip = _rows("tip_force_in_tip", tip_force_in_tip, n, 3)
+            f_sclera = _rows("sclera_force_in_base", sclera_force_in_base, n, 3)
+            dT = _per_segment("temperature_change", temperature_change, n)
             shifts = np.empty((n, 9))
             for k, column in enumerate(self._shift_columns(c.arrays(), columns(f_tip),
                                                            columns(f_sclera), columns(dT))):
