@@ -40,6 +40,7 @@ def test_run_metrics_match_the_recording(robot, short_run):
     assert row["tip RMS [um]"] == pytest.approx(m.position_rms * 1e6)
     # the controller's own clearances are those of the state it was given: sample i
     np.testing.assert_allclose(run.control.clearances[:, 0], rec.rcm_error[:-1], atol=1e-12)
+    np.testing.assert_allclose(run.control.clearances[:, 2], s.lens[:-1], atol=1e-12)
     np.testing.assert_allclose(run.control.clearances[:, 3], s.light_pipe[:-1], atol=1e-12)
 
 
@@ -102,3 +103,13 @@ def test_report_cli_prints_the_table_and_fails_clearly(robot, short_run, tmp_pat
     # the metrics need the run's own robot: another one is refused
     assert main(["--robot", offset_robot.params.source, "report", str(path)]) == 2
     assert "differ from those the run was recorded with" in capsys.readouterr().err
+
+
+def test_a_directory_of_runs_reads_in_the_order_evaluate_writes_them(tmp_path):
+    from sheris.cli.control import _run_files
+
+    for name in ("zeta", "cannulation", "circle", "alpha"):
+        (tmp_path / f"{name}.npz").write_bytes(b"")
+    (tmp_path / "notes.txt").write_text("not a run")
+    names = [p.name for p in _run_files([tmp_path, tmp_path / "circle.npz"])]
+    assert names == ["circle.npz", "cannulation.npz", "alpha.npz", "zeta.npz", "circle.npz"]

@@ -147,11 +147,15 @@ def _runs_directory(path):
 
 
 def _run_files(paths) -> list[Path]:
-    """The run files named on the command line, a directory standing for its ``*.npz``."""
+    """The run files named on the command line, a directory standing for its ``*.npz`` (the
+    standard trajectories' files first, in the order ``evaluate`` runs them)."""
+    from ..trajectories import STANDARD
+
+    order = {name: i for i, name in enumerate(STANDARD)}
     files = []
     for p in map(Path, paths):
         if p.is_dir():
-            found = sorted(p.glob("*.npz"))
+            found = sorted(p.glob("*.npz"), key=lambda f: (order.get(f.stem, len(order)), f.name))
             if not found:
                 raise ValueError(f"RUN: no .npz run files in the directory (got {str(p)!r})")
             files += found

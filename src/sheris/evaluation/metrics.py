@@ -2,16 +2,17 @@
 simulated or loaded from its file): from its recording, reference and controller log.
 
 Tracking errors compare the recorded tip with the run's reference at the same instant. Distances
-are recomputed from the recorded joints with the controller's geometry (the retina: depth of
-the snake's axis inside the sphere; the light pipe: gap between the surfaces) and, for the lens,
-the exact point-ellipsoid distance from the tool's surface (the controller itself uses a lower
-bound of it). Forces: the simulation's true ones, and the estimates of ``sheris.force`` from the
-recorded FBG wavelengths, averaged over the last 20 samples as an interrogator would.
+are recomputed from the recorded joints with the controller's geometry, in numpy (independent
+of the core's): the retina, depth of the snake's axis inside the sphere; the lens, the exact
+signed distance from the tool's surface to the ellipsoid (the snake's axis points, and the
+shaft inside the eye as a segment); the light pipe, the gap between the surfaces. Forces: the
+simulation's true ones, and the estimates of ``sheris.force`` from the recorded FBG
+wavelengths, averaged over the last 20 samples as an interrogator would.
 
 A *violation* is a recorded sample beyond one of the controller's constraints (RCM tolerance,
-retina margin, lens and light-pipe clearances by the controller's own measure, joint position
-limits) or a command beyond a joint speed limit, each by more than :data:`TOLERANCE` (the
-solver's and the simulation's numerical noise).
+retina margin, lens and light-pipe clearances, joint position limits) or a command beyond a
+joint speed limit, each by more than :data:`TOLERANCE` (the solver's and the simulation's
+numerical noise).
 """
 
 from __future__ import annotations
@@ -21,22 +22,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
-from ..control.geometry import (lens_clearance, lens_distance, point_segment,
-                                segment_lens_clearance_batch, segment_segment_batch)
+from ..control.geometry import (lens_clearance, point_segment, segment_lens_clearance_batch,
+                                segment_segment_batch)
 from .runfile import STATUSES
 
 #: Slack (m, or m/s and rad/s for speeds) before a sample counts as a violation.
 TOLERANCE = 1e-9
 #: FBG samples averaged (causal moving mean) before the force estimate (20 ms at 1 kHz).
 FBG_AVERAGE = 20
-#: Samples along the shaft inside the eye for its exact lens distance.
-SHAFT_SAMPLES = 33
 
 
 @dataclass(frozen=True)
 class Series:
     """Per-sample series of a run (N samples at the sensor rate), SI units: t, position_error,
-    direction_error (rad), rcm_error, retina (depth, m), lens (exact gap, m), light_pipe (gap,
+    direction_error (rad), rcm_error, retina (depth, m), lens (exact signed gap, m), light_pipe (gap,
     m), tip_force and sclera_force (true, N), tip_force_estimate and sclera_force_estimate (N,
     NaN where the estimator gives none), tip positions and reference positions (N, 3) in E."""
 
@@ -132,12 +131,8 @@ def series(robot, run) -> Series:
     retina = eye.radius - np.linalg.norm(snake - eye.centre_in_base, axis=-1)
     body = robot.params.snake.radius
     shaft_r = robot.params.tool.shaft_radius
-    # exact lens distance of the tool's surface: the snake's axis points and the shaft inside
-    # the eye sampled every ~0.5 mm (the distance is smooth: its sampling error is second order)
-    shaft = a[:, None, :] + np.linspace(0.0, 1.0, SHAFT_SAMPLES)[None, :, None] \
-        * (b - a)[:, None, :]
-    lens_snake = lens_distance(snake.reshape(-1, 3), eye).reshape(N, -1).min(axis=1) - body
-    lens_shaft = lens_distance(shaft.reshape(-1, 3), eye).reshape(N, -1).min(axis=1) - shaft_r
+    lens_snake = lens_clearance(snake.reshape(-1, 3), eye).reshape(N, -1).min(axis=1) - body
+    lens_shaft = segment_lens_clearance_batch(a, b, eye) - shaft_r
     pipe_a, pipe_b = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
     pipe_snake, _ = point_segment(snake.reshape(-1, 3), pipe_a, pipe_b)
     pipe_shaft = segment_segment_batch(a, b, pipe_a, pipe_b)
@@ -164,20 +159,13 @@ def violations(robot, run, s: Series) -> dict:
     c = run.config
     rec = run.recording
     eye = robot.eye
-    frames, a, b, _ = _geometry(robot, rec.q)
-    snake = frames[:, SNAKE_BASE_FRAME:, :3, 3]
-    # the lens by the controller's own (lower-bound) measure
-    lens_bound = np.minimum(
-        lens_clearance(snake.reshape(-1, 3), eye).reshape(len(rec.t), -1).min(axis=1)
-        - robot.params.snake.radius,
-        segment_lens_clearance_batch(a, b, eye) - robot.params.tool.shaft_radius)
     tol = TOLERANCE
     joints = (rec.q < robot.lower - tol) | (rec.q > robot.upper + tol)
     speed = np.abs(run.control.qd) > robot.velocity_limit + tol
     return {
         "rcm": int(np.sum(s.rcm_error > c.rcm_tolerance + tol)),
         "retina": int(np.sum(s.retina < eye.retina_margin - tol)),
-        "lens": int(np.sum(lens_bound < c.lens_clearance - tol)),
+        "lens": int(np.sum(s.lens < c.lens_clearance - tol)),
         "light_pipe": int(np.sum(s.light_pipe < c.light_pipe_clearance - tol)),
         "joint_limits": int(np.sum(joints.any(axis=1))),
         "joint_speed": int(np.sum(speed.any(axis=1))),
