@@ -10,7 +10,7 @@ SOURCES := pyproject.toml CMakeLists.txt $(shell find cpp -name '*.cpp' -o -name
 .PHONY: demo tour test install bench clean
 
 demo: $(STAMP)
-	mkdir -p out && $(VENV)/bin/sheris evaluate -o out/evaluation.html
+	mkdir -p out && $(VENV)/bin/sheris evaluate --save-runs out/runs -o out/evaluation.html
 
 tour: $(STAMP)
 	$(VENV)/bin/sheris tour
