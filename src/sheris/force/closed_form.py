@@ -239,7 +239,7 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     # rows of [e, e⊥] in B: R_BS (e_x, e_y, 0) and R_BS (-e_y, e_x, 0)
     (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = g.R_bs
     mp0, mp1, mp2 = R00 * ex + R01 * ey, R10 * ex + R11 * ey, R20 * ex + R21 * ey
-    mq0, mq1, mq2 = -R00 * ey + R01 * ex, -R10 * ey + R11 * ex, -R20 * ey + R21 * ex
+    mq0, mq1, mq2 = R00 * ney + R01 * ex, R10 * ney + R11 * ex, R20 * ney + R21 * ex
     s0, s1, s2 = mp0 * fs_p + mq0 * fs_q, mp1 * fs_p + mq1 * fs_q, mp2 * fs_p + mq2 * fs_q
     sv0 = mp0 * mp0 * v_p + 2 * mp0 * mq0 * v_pq + mq0 * mq0 * v_q
     sv1 = mp1 * mp1 * v_p + 2 * mp1 * mq1 * v_pq + mq1 * mq1 * v_q

@@ -38,6 +38,9 @@ class Ops(NamedTuple):
     maximum: Callable
     isfinite: Callable
     differences: Callable  #: differences(x, c, bad): [x_k - c_k, or 0 where bad_k]
+    #: in_band(x, limit): True if every x_k is finite with |x_k| < limit, known at once (one
+    #: sample; arrays answer False and take the element-wise path)
+    in_band: Callable
 
 
 def _where(condition, a, b):
@@ -57,10 +60,16 @@ def _array_differences(x, c, bad):
     return [np.where(b, 0.0, v - o) for v, o, b in zip(x, c, bad)]
 
 
-FLOATS = Ops(math.sqrt, _hypot, _where, max, math.isfinite,
-             _float_differences)
-ARRAYS = Ops(np.sqrt, np.hypot, np.where, np.maximum, np.isfinite,
-             _array_differences)
+def _float_in_band(x, limit) -> bool:
+    # a NaN or inf makes the sum so (max would skip a NaN); a finite sum that overflows is
+    # out of band anyway
+    return math.isfinite(sum(x)) and max(map(abs, x)) < limit
+
+
+FLOATS = Ops(math.sqrt, _hypot, _where, max, math.isfinite, _float_differences,
+             _float_in_band)
+ARRAYS = Ops(np.sqrt, np.hypot, np.where, np.maximum, np.isfinite, _array_differences,
+             lambda x, limit: False)
 
 
 # Small vectors and 3x3 matrices (rows of components), products summed in index order.

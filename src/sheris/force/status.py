@@ -70,6 +70,8 @@ def grating_faults(ops, shifts, saturation: float, dead):
     """Faults of the 9 shift components (numbers of :mod:`sheris.force.ops`: floats of one
     sample or arrays) given the 9 known-dead flags: ``(bad (9 flags), status)``. Element by
     element through ``map`` and the operator module (no Python loop for one sample)."""
+    if ops.in_band(shifts, saturation):  # one sample with every grating good: no search
+        return list(dead), _DEAD if True in dead else 0
     finite = list(map(ops.isfinite, shifts))
     saturated = list(map(and_, finite, map(ge, map(abs, shifts), repeat(saturation))))
     bad = list(map(or_, map(or_, map(xor, finite, repeat(True)), saturated), dead))
