@@ -17,28 +17,40 @@ Speed: estimation time per sample for N samples with a configuration each (kinem
 included) and for one configuration, against two baselines that solve the same 6-reading,
 5-unknown linear model (tip force 3, sclera force 2) by weighted least squares: a per-sample
 loop (``Robot.link_frames`` + ``numpy.linalg.solve``) and the batched ``numpy.linalg.solve``
-on stacked normal equations. Medians of the repeats, run interleaved; the machine is shared,
-so the numbers carry the load of the moment.
+on stacked normal equations. One sample per call, as a 1 kHz loop calls them (a different
+configuration each call): ``FbgSensor.wavelength_shifts``, ``ForceEstimator.estimate`` and
+the simulation's FBG read (``kinematics.geometry`` of one row + ``shifts_from_geometry``),
+side by side with the batched time per sample of the same work. Medians of the repeats, run
+interleaved; the machine is shared, so the numbers carry the load of the moment.
+
+OpenBLAS runs single-threaded here (unless OPENBLAS_NUM_THREADS is set): only the baselines
+call it (sheris.force uses no BLAS), and after their LAPACK calls its idle threads spin on the
+2 cores, which measured the single-sample loops up to 2x slower; the batched baseline is no
+slower single-threaded (its matrices are 5x5).
 
     .venv/bin/python benchmarks/force.py [--samples 4000] [--speed 100000] [--repeats 7] [--json]
 """
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import json
-import statistics
-import time
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads OpenBLAS
 
-from sheris import Robot
-from sheris.force import FbgSensor, ForceEstimator
-from sheris.force.campaign import random_configurations, random_loads
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sheris import Robot  # noqa: E402
+from sheris.force import FbgSensor, ForceEstimator  # noqa: E402
+from sheris.force.campaign import random_configurations, random_loads  # noqa: E402
 
 AVERAGED = 200
-TARGETS = {"tip_mN": 0.3, "sclera_mN": 2.0, "depth_mm": 0.5, "time_us": 2.0}
+TARGETS = {"tip_mN": 0.3, "sclera_mN": 2.0, "depth_mm": 0.5, "time_us": 2.0, "one_call_us": 30.0}
 
 
 def rms(a) -> float:
@@ -200,7 +212,10 @@ def speed(robot, sensor, estimator, n, repeats, rng) -> dict:
                 float(np.abs(sclera_B - ref.sclera_force_in_base).max()))
     assert np.allclose(base.batched(clean, q[:50]), x, rtol=1e-9, atol=1e-12)
     geometry = estimator.kinematics.geometry(q)
+    n_one = min(n, 2000)  # one sample per call: a loop over this many
+    kin = sensor.kinematics
     cases = {
+        "sensor_per_sample_q": lambda: sensor.wavelength_shifts_batch(q, tip, sclera),
         "estimate_per_sample_q": lambda: estimator.estimate(shifts, q, n_averaged=AVERAGED),
         "kinematics_only": lambda: estimator.kinematics.geometry(q),
         "estimator_only": lambda: estimator.estimate_from_geometry(shifts, geometry,
@@ -208,14 +223,29 @@ def speed(robot, sensor, estimator, n, repeats, rng) -> dict:
         "estimate_one_q": lambda: estimator.estimate(shifts, q[0], n_averaged=AVERAGED),
         "baseline_batched_solve": lambda: base.batched(shifts, q),
     }
-    results = {k: [] for k in cases}
+    one_call = {
+        "sensor_one_call": lambda: [sensor.wavelength_shifts(q[i], tip[i], sclera[i])
+                                    for i in range(n_one)],
+        "estimate_one_call": lambda: [estimator.estimate(shifts[i], q[i], n_averaged=AVERAGED)
+                                      for i in range(n_one)],
+        "sim_fbg_read_one_call": lambda: [sensor.shifts_from_geometry(
+            kin.geometry(q[i:i + 1]), tip[i:i + 1], sclera[i:i + 1], noise=True, rng=rng)
+            for i in range(n_one)],
+    }
+    results = {k: [] for k in (*cases, *one_call)}
     loop = []
     for _ in range(repeats):  # interleaved, so the machine's load hits all cases alike
         for k, f in cases.items():
             results[k].append(timed(f, 1) / n * 1e6)
+        for k, f in one_call.items():
+            results[k].append(timed(f, 1) / n_one * 1e6)
     for _ in range(max(1, repeats // 3)):
         loop.append(timed(lambda: base.loop(shifts[:n_loop], q[:n_loop]), 1) / n_loop * 1e6)
     out = {k: statistics.median(v) for k, v in results.items()}
+    out["ratio_sensor_one_call_over_batched"] = out["sensor_one_call"] / out[
+        "sensor_per_sample_q"]
+    out["ratio_estimate_one_call_over_batched"] = out["estimate_one_call"] / out[
+        "estimate_per_sample_q"]
     out["baseline_loop_solve"] = statistics.median(loop)
     out["ratio_loop_over_ours"] = out["baseline_loop_solve"] / out["estimate_per_sample_q"]
     out["ratio_batched_over_ours"] = out["baseline_batched_solve"] / out["estimate_per_sample_q"]
@@ -236,11 +266,13 @@ def main() -> None:
     sensor = FbgSensor.from_robot(robot)
     estimator = ForceEstimator.from_robot(robot)
     rng = np.random.default_rng(args.seed)
+    load_start = os.getloadavg()
     acc = accuracy(robot, sensor, estimator, args.samples, rng)
     spd = speed(robot, sensor, estimator, args.speed, args.repeats, rng)
+    load = {"start": load_start, "end": os.getloadavg()}
     if args.json:
-        print(json.dumps({"accuracy": acc, "speed_us_per_sample": spd, "targets": TARGETS},
-                         indent=2))
+        print(json.dumps({"accuracy": acc, "speed_us_per_sample": spd, "targets": TARGETS,
+                          "load_average": load}, indent=2))
         return
     print(f"accuracy: {acc['samples']} configurations, 1.5 pm noise, {AVERAGED}-sample means")
     rows = [
@@ -276,6 +308,20 @@ def main() -> None:
     print(f"  ratio loop / ours {spd['ratio_loop_over_ours']:.0f}x, batched solve / ours "
           f"{spd['ratio_batched_over_ours']:.1f}x (baselines agree to "
           f"{spd['baseline_agrees_N']:.1e} N noise-free); target <= {TARGETS['time_us']} µs")
+    limit = TARGETS["one_call_us"]
+    print(f"one sample per call (a new configuration each), µs per call, against the batched "
+          f"µs per sample; target <= {limit} µs a call")
+    for name, one, batched in (("sensor, wavelength_shifts", "sensor_one_call",
+                                "sensor_per_sample_q"),
+                               ("estimator, estimate", "estimate_one_call",
+                                "estimate_per_sample_q")):
+        ok = "ok" if spd[one] <= limit else "MISSED"
+        print(f"  {name:<28} {spd[one]:9.2f}  batched {spd[batched]:6.3f}  "
+              f"ratio {spd[one] / spd[batched]:5.1f}x  {ok}")
+    print(f"  {'simulation FBG read':<28} {spd['sim_fbg_read_one_call']:9.2f}  (geometry of "
+          f"one row + shifts_from_geometry, with noise)")
+    print("load average (1, 5, 15 min) at the start {:.2f} {:.2f} {:.2f}, at the end "
+          "{:.2f} {:.2f} {:.2f}".format(*load["start"], *load["end"]))
 
 
 if __name__ == "__main__":

@@ -140,7 +140,7 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     # ---- geometry: lateral basis e (toward the tip's offset), e⊥; levers --------------------
     aI, aII, aIII = m.a_floats
     dl, abar, da_II, da_III, neg_da_II, n_inv_dl, inv_dl, h1, h2 = m.lever_constants
-    p0, p1, p2 = g.p
+    (p0, p1, p2), R_st, R_bs, origin, d = g
     rho = ops.hypot(p0, p1)
     straight = rho < RHO_EPS
     rho_safe = where(straight, 1.0, rho)
@@ -153,7 +153,6 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     nu = where(straight, 1.0, rho / pn)
     kq_II, kq_III = al_II / al_I, al_III / al_I                     # across the bend
     kp_II, kp_III = (al_II * al_I + rho2) / pn2, (al_III * al_I + rho2) / pn2  # in it
-    d = g.dist
     l_II, l_III = aII - d, aIII - d
     D = -dl * (d - aI)
     D = where(D == 0.0, 1.0, D)
@@ -215,7 +214,7 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     # the basis [e⊥, m, n] in S (columns), then in T: M = R_STᵀ basis
     basis = ((ney, al_I * ex / pn, rho * ex / pn), (ex, al_I * ey / pn, rho * ey / pn),
              (0.0, -rho / pn, al_I / pn))
-    M = matTmul3(g.R_st, basis)
+    M = matTmul3(R_st, basis)
     ou2 = obs * u2
     wc22, wc02, wc12 = obs * obs * cu22, obs * cu02, obs * cu12
 
@@ -237,7 +236,7 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     v_pq = var0 * (sp0 * sq0 * spq0 + sp1 * sq1 * spq1 + sp2 * sq2 * spq2)
 
     # rows of [e, e⊥] in B: R_BS (e_x, e_y, 0) and R_BS (-e_y, e_x, 0)
-    (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = g.R_bs
+    (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = R_bs
     mp0, mp1, mp2 = R00 * ex + R01 * ey, R10 * ex + R11 * ey, R20 * ex + R21 * ey
     mq0, mq1, mq2 = R00 * ney + R01 * ex, R10 * ney + R11 * ex, R20 * ney + R21 * ex
     s0, s1, s2 = mp0 * fs_p + mq0 * fs_q, mp1 * fs_p + mq1 * fs_q, mp2 * fs_p + mq2 * fs_q
@@ -274,7 +273,7 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
         | _SCLERA_UNKNOWN * sclera_unknown
 
     shown = where(depth_known, depth, 0.0)
-    o0, o1, o2 = g.s
+    o0, o1, o2 = origin
     contact = (o0 - shown * R02, o1 - shown * R12, o2 - shown * R22)
     tip_std = (sqrt(maximum(tv0, 0.0)), sqrt(maximum(tv1, 0.0)), sqrt(maximum(tv2, 0.0)))
     sclera_std = (sqrt(maximum(sv0, 0.0)), sqrt(maximum(sv1, 0.0)), sqrt(maximum(sv2, 0.0)))

@@ -212,17 +212,21 @@ def pack_one(solved) -> ForceEstimate:
         contact = _NAN3
     b = np.array((*tip, *tip_std, *lever, *sclera, *sclera_std, *contact, axial_std, depth,
                   depth_std, loc, d))
-    flags = np.array((observable, *bad))
+    flags = np.zeros(1 + GRATINGS, dtype=bool)  # axial_observable, bad_gratings
+    if observable:
+        flags[0] = True
+    if True in bad:
+        flags[1:] = bad
     # the dataclass's fields set at once: its frozen __init__ would set them one by one
     # through object.__setattr__ (~1.5 µs, a twentieth of the call)
     e = object.__new__(ForceEstimate)
+    v0, v1, v2, v3, v4, v5, s0, s1, s2, s3, s4 = _VIEWS  # index keys, built once
     e.__dict__.update(
-        tip_force_in_tip=b[None, 0:3], tip_force_std_in_tip=b[None, 3:6],
-        axial_observable=flags[0:1], lever_direction_in_tip=b[None, 6:9], axial_std=b[18:19],
-        sclera_force_in_base=b[None, 9:12], sclera_force_std_in_base=b[None, 12:15],
-        insertion_depth=b[19:20], insertion_depth_std=b[20:21], locating_force=b[21:22],
-        contact_point_in_base=b[None, 15:18], kinematic_insertion_depth=b[22:23],
-        status=np.array((status,), dtype=np.int64), bad_gratings=flags[None, 1:])
+        tip_force_in_tip=b[v0], tip_force_std_in_tip=b[v1], axial_observable=flags[_OBSERVABLE],
+        lever_direction_in_tip=b[v2], axial_std=b[s0], sclera_force_in_base=b[v3],
+        sclera_force_std_in_base=b[v4], insertion_depth=b[s1], insertion_depth_std=b[s2],
+        locating_force=b[s3], contact_point_in_base=b[v5], kinematic_insertion_depth=b[s4],
+        status=np.array((status,), dtype=np.int64), bad_gratings=flags[_BAD])
     return e
 
 
@@ -233,6 +237,10 @@ def _dead(dead_gratings):
 
 _ALIVE = (False,) * GRATINGS
 _NAN3 = (_NAN,) * 3
+#: pack_one's buffer: six 3-vectors as (1, 3) views, then five numbers as (1,) views
+_VIEWS = (*((None, slice(3 * k, 3 * k + 3)) for k in range(6)),
+          *(slice(k, k + 1) for k in range(18, 23)))
+_OBSERVABLE, _BAD = slice(0, 1), (None, slice(1, None))  # in the flags buffer
 
 
 def _shifts(shifts) -> np.ndarray:
