@@ -4,16 +4,18 @@ The sensor model, its geometry and the estimator's closed form are written on co
 vector is a sequence of 3 numbers, a rotation a nested 3x3 sequence, and each number is either
 a Python float (one sample) or a numpy array over the samples (component-major: shape (N,),
 or anything that broadcasts). Plain arithmetic (``+ - * /``, comparisons, ``& |``, ``abs``)
-is the same for both; the few functions that differ are here. A condition (a bool or a bool
-array) is negated as ``c ^ True``: ``~`` is wrong on a Python bool (``~True == -2``), and a
-function call would cost more than the operation. Status bits are ``FLAG * condition``. A Python float operation costs
+is the same for both; the few functions that differ are here. A Python float operation costs
 ~20-40 ns, a numpy call on a one-element array ~1 µs: that is what makes one sample cheap.
+Two idioms keep calls out of the math: a condition (a bool or a bool array) is negated as
+``c ^ True`` (``~`` is wrong on a Python bool: ``~True == -2``), and a status bit is set as
+``FLAG * condition``.
 
-Both give the same IEEE results (``sqrt`` is correctly rounded in both, ``hypot`` is numpy's
-in both), so one sample on floats equals the same sample in a batch, bit for bit. A float
-division by zero, an overflow or the square root of a negative raises where numpy would return
-inf or NaN; callers of the float path catch :data:`FLOAT_ERRORS` and rerun the sample on
-(1,) arrays, for numpy's semantics.
+Both give the same IEEE results (no BLAS, no FMA: sums in index order; ``sqrt`` is correctly
+rounded in both, ``hypot`` is numpy's in both), so one sample on floats equals the same sample
+in a batch, bit for bit. A float division by zero, an overflow in ``**`` or the square root of
+a negative raises where numpy would return inf or NaN; the estimator catches
+:data:`FLOAT_ERRORS` and reruns the sample on (1,) arrays, for numpy's semantics (the sensor
+model only adds and multiplies, and divides by a positive constant).
 """
 
 from __future__ import annotations
