@@ -1,8 +1,10 @@
 """Forces and insertion depth from the 9 wavelength shifts, vectorised over samples.
 
 :class:`ForceEstimator` holds an immutable readout model (built once from the calibration) and
-applies the closed form of :mod:`sheris.force.closed_form` chunk by chunk; the derivation, the
-observability rule and the depth weighting are documented there and in docs/force.md.
+applies the closed form of :mod:`sheris.force.closed_form` chunk by chunk on arrays, or to one
+sample on Python floats (the same code, the same numbers: :mod:`sheris.force.ops`); the
+derivation, the observability rule and the depth weighting are documented there and in
+docs/force.md.
 """
 
 from __future__ import annotations
@@ -108,8 +110,8 @@ class ForceEstimator:
         ``n_averaged``: each row is the mean of that many interrogator samples.
         ``dead_gratings``: indices or a (9,) mask.
 
-        One sample at one configuration runs on floats (~20 µs instead of ~0.4 ms), with the
-        same numbers as that sample in a batch."""
+        One sample at one configuration runs on Python floats (~28 µs a call, against ~0.44 ms
+        on one-element arrays), with the numbers that sample gets in a batch, bit for bit."""
         x = _shifts(shifts)
         q = np.asarray(q, dtype=float)
         q = checks.vector("q", q, 7) if q.ndim == 1 else checks.batch("q", q, 7)

@@ -5,6 +5,9 @@ on the snake's bend), the orientation of S in the base frame, and ``dist``: how 
 base has passed the trocar along the shaft (``Robot.to_eye``), so the sclera touches the shaft
 ``dist`` proximal of S. Segment j sits ``a_j`` proximal of S, so the tip frame seen from
 segment j has the orientation of ``R_ST`` and the origin ``p_TS + a_j z``.
+
+:class:`ShaftGeometry` holds it as rows (N, ...); :class:`Columns` component-major, floats for
+one configuration or arrays, for the math of :mod:`sheris.force.ops`.
 """
 
 from __future__ import annotations

@@ -76,11 +76,6 @@ ARRAYS = Ops(np.sqrt, np.hypot, np.where, np.maximum, np.isfinite, _array_differ
 
 # Small vectors and 3x3 matrices (rows of components), products summed in index order.
 
-def dot3(a, b):
-    """a · b."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 def cross3(a, b):
     """a × b, as ``numpy.cross`` computes it (the same products and differences)."""
     a0, a1, a2 = a
