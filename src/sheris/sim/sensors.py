@@ -2,7 +2,7 @@
 
 The FBG wavelengths are a pure function of a sample (joints, forces, temperature) plus noise,
 and nothing in the physics depends on them, so they are computed for many samples at once
-(``FbgSensor.wavelength_shifts_batch``: ~1.4 µs a sample, against ~0.3 ms for one call)
+(``FbgSensor.wavelength_shifts_batch``: ~1 µs a sample, against ~28 µs for one call)
 when one is read, and at the latest every ``CHUNK`` samples. The noise comes from one
 generator, drawn sample after sample, so the values do not depend on when the batches are cut.
 
