@@ -41,6 +41,7 @@ from baselines.numpy_ik import NumpyEyeIK  # noqa: E402
 from baselines.pinocchio_ik import PinocchioDLS  # noqa: E402
 
 from sheris import Robot  # noqa: E402
+from sheris.kinematics.workspace import random_reachable  # noqa: E402
 
 TOL_P, TOL_D = 1e-7, 1e-6
 #: Performance targets of issue 2 (µs, and bytes for the model).
@@ -50,21 +51,8 @@ TARGETS = {"ik_batched_us": 5.0, "ik_single_us": 15.0, "ik_vs_pinocchio": 50.0,
 
 def reachable_targets(robot: Robot, n: int, rng: np.random.Generator):
     """n random reachable targets: (q (n,7), positions in E (n,3), directions (n,3))."""
-    lo, hi = robot.lower, robot.upper
-    qs = []
-    while sum(len(a) for a in qs) < n:
-        m = 4 * n
-        x = np.column_stack([rng.uniform(0.0, 0.025, m), rng.uniform(lo[3], hi[3], m),
-                             rng.uniform(lo[4], hi[4], m), rng.uniform(lo[6], hi[6], m),
-                             rng.uniform(lo[5], hi[5], m)])
-        q = robot.from_eye_batch(x)
-        tips = robot.forward_batch(q)
-        ok = (np.all((q >= lo) & (q <= hi), axis=1)
-              & (robot.eye.depth_inside(tips[:, :3, 3]) >= robot.eye.retina_margin))
-        qs.append(q[ok])
-    q = np.concatenate(qs)[:n]
-    tips = robot.forward_batch(q)
-    return q, robot.eye.to_eye(tips[:, :3, 3]), np.ascontiguousarray(tips[:, :3, 2])
+    sample = random_reachable(robot, n, rng)
+    return sample.q, sample.positions_in_eye, sample.directions
 
 
 def solution_stats(robot: Robot, res, P, D=None) -> dict:

@@ -14,6 +14,7 @@ from scipy.optimize import minimize
 
 from sheris import Robot
 from sheris.kinematics import STATUS_NAMES, PositionObjective
+from sheris.kinematics.workspace import random_reachable
 
 from .fd import derivative
 
@@ -24,27 +25,9 @@ L = 0.005      # the solver's default length scale (m)
 
 
 def _sample_configurations(robot: Robot, n: int, seed: int):
-    """n random reachable configurations: eye coordinates uniform within the joint limits and
-    0 <= dist <= 25 mm, kept when the robot joints are within limits and the tip lies at least
-    retina_margin inside the eye. Returns (q (n,7), q_eye (n,5), tip positions in E, directions)."""
-    rng = np.random.default_rng(seed)
-    lo, hi = robot.lower, robot.upper
-    out_q, out_x = [], []
-    while sum(len(a) for a in out_q) < n:
-        m = 4 * n
-        x = np.column_stack([rng.uniform(0.0, 0.025, m), rng.uniform(lo[3], hi[3], m),
-                             rng.uniform(lo[4], hi[4], m), rng.uniform(lo[6], hi[6], m),
-                             rng.uniform(lo[5], hi[5], m)])
-        q = robot.from_eye_batch(x)
-        tips = robot.forward_batch(q)
-        inside = robot.eye.depth_inside(tips[:, :3, 3]) >= robot.eye.retina_margin
-        ok = np.all((q >= lo) & (q <= hi), axis=1) & inside
-        out_q.append(q[ok])
-        out_x.append(x[ok])
-    q = np.concatenate(out_q)[:n]
-    x = np.concatenate(out_x)[:n]
-    tips = robot.forward_batch(q)
-    return q, x, robot.eye.to_eye(tips[:, :3, 3]), tips[:, :3, 2].copy()
+    """n random reachable configurations (see ``random_reachable``): (q, q_eye, tip positions in
+    E, directions)."""
+    return random_reachable(robot, n, np.random.default_rng(seed))
 
 
 def _errors(robot: Robot, q, positions, directions):
@@ -417,3 +400,16 @@ def test_position_only_success_and_solutions(any_robot):
         one = any_robot.solve_ik_position(p[i])
         np.testing.assert_array_equal(one.q, res.q[i])
         assert one.iterations == res.iterations[i]
+
+
+def test_random_reachable_samples_are_reachable_and_checked(robot):
+    s = random_reachable(robot, 50, np.random.default_rng(1))
+    assert s.q.shape == (50, 7) and s.q_eye.shape == (50, 5)
+    assert np.all((s.q >= robot.lower) & (s.q <= robot.upper))
+    tips = robot.forward_batch(s.q)
+    assert np.allclose(robot.eye.to_eye(tips[:, :3, 3]), s.positions_in_eye, atol=1e-15)
+    assert np.all(robot.eye.depth_inside(tips[:, :3, 3]) >= robot.eye.retina_margin)
+    assert np.allclose(robot.to_eye_batch(s.q)[0], s.q_eye, atol=1e-12)
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(ValueError, match="n: expected"):
+            random_reachable(robot, bad, np.random.default_rng(1))
