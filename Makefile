@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.sheris-installed
-BUILD_DEPS := scikit-build-core>=0.10 nanobind>=2.4 cmeel-eigen>=3.4
+BUILD_DEPS := 'scikit-build-core>=0.10' 'nanobind>=2.4' 'cmeel-eigen>=3.4'
 SOURCES := pyproject.toml CMakeLists.txt $(shell find cpp -name '*.cpp' -o -name '*.hpp')
 
 .PHONY: demo tour test install bench clean
