@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from sheris import Robot
+from sheris.cli.main import main as cli_main
 from sheris.model.params import reference_path
 
 DATA = Path(__file__).parent / "data"
@@ -74,3 +75,18 @@ def write_params(tmp_path):
 def any_robot(request) -> Robot:
     """Each test using it runs on the nominal robot and on the one with random joint origins."""
     return request.getfixturevalue("robot" if request.param == "nominal" else "offset_robot")
+
+
+@pytest.fixture
+def cli_error(capsys):
+    """Run ``sheris ARGV...`` expecting a user error: exit code 2 and one line on stderr (no
+    traceback); returns that line."""
+
+    def run(*argv):
+        code = cli_main(list(argv))
+        err = capsys.readouterr().err
+        assert code == 2
+        assert err.count("\n") == 1, err  # one line, no traceback
+        return err
+
+    return run

@@ -23,14 +23,6 @@ def run(capsys, *argv):
     return out.out
 
 
-def run_error(capsys, *argv):
-    code = main(list(argv))
-    err = capsys.readouterr().err
-    assert code == 2
-    assert err.count("\n") == 1, err  # one line, no traceback
-    return err
-
-
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("force_cli")
@@ -100,39 +92,39 @@ def test_faults_and_dead_gratings_in_the_output(capsys, files, tmp_path):
     assert np.all(np.isfinite(est.numbers(("tip_fx",), finite=False)))
 
 
-def test_bad_input(capsys, files, tmp_path):
+def test_bad_input(files, tmp_path, cli_error):
     f = {k: str(v) for k, v in files.items()}
     out = str(tmp_path / "x.csv")
-    assert "missing column 'sher_x'" in run_error(capsys, "force", "estimate", f["rig.csv"],
-                                                       "-o", out)
+    assert "missing column 'sher_x'" in cli_error("force", "estimate", f["rig.csv"],
+                                                  "-o", out)
     rows = list(csv.reader(files["samples.csv"].open()))
     rows[3][rows[0].index("sher_tilt")] = "abc"
     bad = tmp_path / "bad.csv"
     with bad.open("w", newline="") as fh:
         csv.writer(fh).writerows(rows)
-    err = run_error(capsys, "force", "estimate", str(bad), "-o", out)
+    err = cli_error("force", "estimate", str(bad), "-o", out)
     assert "row 4, column 'sher_tilt': not a number (got 'abc')" in err
-    assert "cannot read" in run_error(capsys, "force", "estimate", str(tmp_path / "none.csv"),
+    assert "cannot read" in cli_error("force", "estimate", str(tmp_path / "none.csv"),
                                       "-o", out)
     broken = tmp_path / "cal.json"
     broken.write_text(json.dumps({"format": "other"}))
-    assert "format: unsupported calibration format" in run_error(
-        capsys, "force", "estimate", f["samples.csv"], "--calibration", str(broken), "-o", out)
-    assert "--dead" in run_error(capsys, "force", "estimate", f["samples.csv"], "--dead", "a",
+    assert "format: unsupported calibration format" in cli_error(
+        "force", "estimate", f["samples.csv"], "--calibration", str(broken), "-o", out)
+    assert "--dead" in cli_error("force", "estimate", f["samples.csv"], "--dead", "a",
                                  "-o", out)
-    assert "--averaged: must be >= 1" in run_error(capsys, "force", "estimate", f["samples.csv"],
+    assert "--averaged: must be >= 1" in cli_error("force", "estimate", f["samples.csv"],
                                                    "--averaged", "0", "-o", out)
-    assert "missing column 'tip_fx'" in run_error(capsys, "force", "calibrate", f["samples.csv"],
+    assert "missing column 'tip_fx'" in cli_error("force", "calibrate", f["samples.csv"],
                                                   "-o", str(tmp_path / "c.json"))
-    assert "--perturb" in run_error(capsys, "force", "simulate", "rig", "-o", out,
+    assert "--perturb" in cli_error("force", "simulate", "rig", "-o", out,
                                     "--perturb", "-1")
 
 
-def test_unwritable_output_is_a_one_line_error(capsys, files, tmp_path):
+def test_unwritable_output_is_a_one_line_error(files, tmp_path, cli_error):
     f = {k: str(v) for k, v in files.items()}
     nowhere = tmp_path / "missing-dir"
     for argv in (("force", "simulate", "samples", "--count", "3", "-o", str(nowhere / "s.csv")),
                  ("force", "calibrate", f["rig.csv"], "-o", str(nowhere / "c.json")),
                  ("force", "estimate", f["samples.csv"], "-o", str(nowhere / "e.csv"))):
-        assert "cannot write: No such file or directory" in run_error(capsys, *argv), argv
+        assert "cannot write: No such file or directory" in cli_error(*argv), argv
     assert not nowhere.exists()

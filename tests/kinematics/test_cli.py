@@ -21,14 +21,6 @@ def run_json(capsys, *argv):
     return json.loads(capsys.readouterr().out)
 
 
-def run_error(capsys, *argv):
-    code = main(list(argv))
-    err = capsys.readouterr().err
-    assert code == 2
-    assert err.count("\n") == 1, err  # one line, no traceback
-    return err
-
-
 # ---- info -----------------------------------------------------------------------------------
 
 def test_info_json(capsys, robot):
@@ -124,18 +116,18 @@ def test_fk_outside_limits_is_reported(capsys):
                                                   "0.0, nan, 0.0])"),
     (["fk", "0", "0", "0", "0", "0", "inf", "0"], "q: must be finite"),
 ])
-def test_fk_bad_input(capsys, argv, message):
-    err = run_error(capsys, *argv)
+def test_fk_bad_input(argv, message, cli_error):
+    err = cli_error(*argv)
     assert err.startswith("sheris fk: error: ")
     assert message in err
 
 
-def test_bad_parameter_file(capsys, reference_text, write_params):
+def test_bad_parameter_file(reference_text, write_params, cli_error):
     path = write_params(reference_text.replace("rolling_radius = 0.00005",
                                                "rolling_radius = -1.0"))
-    err = run_error(capsys, "--robot", str(path), "fk", *map(str, Q))
+    err = cli_error("--robot", str(path), "fk", *map(str, Q))
     assert "snake.rolling_radius: must be > 0 (got -1.0)" in err
-    err = run_error(capsys, "--robot", str(path.parent / "missing.toml"), "info")
+    err = cli_error("--robot", str(path.parent / "missing.toml"), "info")
     assert "file: cannot read" in err
 
 
@@ -164,8 +156,8 @@ def test_urdf_json_inline(capsys, robot):
     assert d["urdf"] == to_urdf(robot.params)
 
 
-def test_urdf_unwritable(capsys, tmp_path):
-    err = run_error(capsys, "urdf", "-o", str(tmp_path / "no" / "dir" / "x.urdf"))
+def test_urdf_unwritable(tmp_path, cli_error):
+    err = cli_error("urdf", "-o", str(tmp_path / "no" / "dir" / "x.urdf"))
     assert "urdf" in err and "x.urdf" in err
 
 
@@ -244,8 +236,8 @@ def test_ik_unreachable_exit_1(capsys, robot):
     (["ik", "0", "0", "-0.011", "0", "0", "-1", "--seed", "0", "0", "0", "0", "0", "0", "nan"],
      "seed: must be finite"),
 ])
-def test_ik_bad_input(capsys, argv, message):
-    err = run_error(capsys, *argv)
+def test_ik_bad_input(argv, message, cli_error):
+    err = cli_error(*argv)
     assert err.startswith("sheris ik: error: ")
     assert message in err
 
