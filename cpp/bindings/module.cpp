@@ -13,10 +13,12 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 #include "sheris/control.hpp"
 #include "sheris/ik.hpp"
 #include "sheris/kinematics.hpp"
+#include "sheris/sim.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -594,6 +596,148 @@ void bind_control(nb::module_& m) {
         "there.");
 }
 
+
+// ---- the simulation's per-step work (sheris/sim.hpp) ------------------------------------------
+using SimArray = nb::ndarray<double, nb::numpy, nb::c_contig, nb::device::cpu>;
+using SimBlock = nb::ndarray<double, nb::numpy, nb::shape<-1, sim::kRowWidth>, nb::c_contig,
+                             nb::device::cpu>;
+
+// The core stepper and the arrays it points into (kept alive as long as it is).
+struct SimStepper {
+  std::vector<SimArray> arrays;
+  SimBlock block;
+  std::optional<sim::Stepper> core;
+};
+
+void check_rows(const char* name, const SimArray& a, size_t width, int index) {
+  if (index < 0 || a.ndim() != 2 || a.shape(1) != width ||
+      static_cast<size_t>(index) >= a.shape(0))
+    throw std::invalid_argument(std::string(name) + ": index " + std::to_string(index) +
+                                " outside the array (or its shape is not (n, " +
+                                std::to_string(width) + "))");
+}
+
+void bind_sim(nb::module_& m) {
+  nb::class_<SimStepper>(m, "SimStepper",
+                         "The simulation's per-step work on MuJoCo's data (sheris/sim.hpp).")
+      .def("__init__",
+           [](SimStepper* self, const Model& model, nb::dict options, nb::dict views,
+              nb::dict indices) {
+             new (self) SimStepper();
+             auto opt = [&](const char* k) { return nb::cast<double>(options[k]); };
+             sim::Options o;
+             o.timestep = opt("timestep");
+             o.sensor_steps = nb::cast<int>(options["sensor_steps"]);
+             o.sclera_stiffness = opt("sclera_stiffness"), o.sclera_damping = opt("sclera_damping");
+             o.retina_stiffness = opt("retina_stiffness"), o.retina_damping = opt("retina_damping");
+             o.trocar_radius = opt("trocar_radius");
+             o.eye_rotation = nb::cast<bool>(options["eye_rotation"]);
+             o.coupled = nb::cast<bool>(options["coupled"]);
+             auto index = [&](const char* k) { return nb::cast<int>(indices[k]); };
+             auto list = [&](const char* k) { return nb::cast<std::vector<int>>(indices[k]); };
+             sim::Indices ix;
+             ix.qadr = index("qadr"), ix.dadr = index("dadr"), ix.tool = index("tool");
+             ix.tip_body = index("tip_body"), ix.eye_body = index("eye_body");
+             ix.tip_site = index("tip_site"), ix.trocar_site = index("trocar_site");
+             ix.robot_root = index("robot_root"), ix.eye_root = index("eye_root");
+             ix.eye_qadr = index("eye_qadr");
+             ix.snake_bodies = list("snake_bodies"), ix.tool_dofs = list("tool_dofs");
+             ix.tip_dofs = list("tip_dofs"), ix.eye_dofs = list("eye_dofs");
+             auto view = [&](const char* k) {
+               SimArray a = nb::cast<SimArray>(views[k]);
+               self->arrays.push_back(a);
+               return a;
+             };
+             SimArray qpos = view("qpos"), qvel = view("qvel"), ctrl = view("ctrl");
+             SimArray xpos = view("xpos"), xmat = view("xmat"), site_xpos = view("site_xpos");
+             SimArray site_xmat = view("site_xmat"), cvel = view("cvel"), cdof = view("cdof");
+             SimArray com = view("subtree_com"), qfrc = view("qfrc_applied");
+             const int nv = static_cast<int>(qfrc.size());
+             // Every index the stepper follows must lie inside its array.
+             if (qvel.size() != static_cast<size_t>(nv) || ix.dadr < 0 || ix.dadr + kJoints > nv ||
+                 ix.qadr < 0 || static_cast<size_t>(ix.qadr + kJoints) > qpos.size() ||
+                 ctrl.size() < static_cast<size_t>(kJoints))
+               throw std::invalid_argument("qadr, dadr: the 7 joints must lie inside qpos and qvel "
+                                           "(got qadr " + std::to_string(ix.qadr) + ", dadr " +
+                                           std::to_string(ix.dadr) + ", nv " + std::to_string(nv) +
+                                           "), and ctrl hold 7 commands");
+             if (o.eye_rotation && (ix.eye_qadr < 0 ||
+                                    static_cast<size_t>(ix.eye_qadr + 4) > qpos.size()))
+               throw std::invalid_argument("eye_qadr: outside qpos");
+             for (auto [name, b] : {std::pair{"tool", ix.tool}, {"tip_body", ix.tip_body},
+                                    {"eye_body", ix.eye_body}, {"robot_root", ix.robot_root},
+                                    {"eye_root", ix.eye_root}}) {
+               check_rows(name, xpos, 3, b), check_rows(name, xmat, 9, b);
+               check_rows(name, cvel, 6, b), check_rows(name, com, 3, b);
+             }
+             for (int b : ix.snake_bodies) check_rows("snake_bodies", xpos, 3, b);
+             for (auto [name, s] : {std::pair{"tip_site", ix.tip_site}, {"trocar_site", ix.trocar_site}})
+               check_rows(name, site_xpos, 3, s), check_rows(name, site_xmat, 9, s);
+             for (auto [name, dofs] : {std::pair{"tool_dofs", &ix.tool_dofs},
+                                       {"tip_dofs", &ix.tip_dofs}, {"eye_dofs", &ix.eye_dofs}})
+               for (int j : *dofs) check_rows(name, cdof, 6, j);
+             sim::Views v;
+             v.qpos = qpos.data(), v.qvel = qvel.data(), v.ctrl = ctrl.data();
+             v.xpos = xpos.data(), v.xmat = xmat.data(), v.site_xpos = site_xpos.data();
+             v.site_xmat = site_xmat.data(), v.cvel = cvel.data(), v.cdof = cdof.data();
+             v.subtree_com = com.data(), v.qfrc_applied = qfrc.data(), v.nv = nv;
+             self->core.emplace(model, o, v, std::move(ix));
+           },
+           "model"_a, "options"_a, "views"_a, "indices"_a)
+      .def("update", [](SimStepper& s) { s.core->update(); },
+           "Tissue forces for the current state, into qfrc_applied.")
+      .def("sample", [](SimStepper& s) { s.core->sample(); },
+           "Write the current sample into the next row of the block.")
+      .def("advance", [](SimStepper& s) { return s.core->advance(); },
+           "After a MuJoCo step: count it, update, sample at the sensor rate; True when the "
+           "block is full.")
+      .def("set_block",
+           [](SimStepper& s, SimBlock block, int rows) {
+             s.core->set_block(block.data(), static_cast<int>(block.shape(0)), rows);
+             s.block = block;
+           },
+           "block"_a, "rows"_a)
+      .def_prop_ro("rows", [](const SimStepper& s) { return s.core->rows(); })
+      .def_prop_rw("steps", [](const SimStepper& s) { return s.core->steps; },
+                   [](SimStepper& s, std::int64_t n) { s.core->steps = n; })
+      .def_prop_ro("rcm_error", [](const SimStepper& s) { return s.core->rcm_error; })
+      .def_prop_ro("tip_pose",
+                   [](SimStepper& s) {
+                     return nb::ndarray<nb::numpy, const double, nb::shape<4, 4>>(
+                         s.core->tip_pose, {4, 4}, nb::handle());
+                   },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("tip_force",
+                   [](SimStepper& s) {
+                     return nb::ndarray<nb::numpy, const double, nb::shape<3>>(
+                         s.core->tip_force, {3}, nb::handle());
+                   },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("sclera_force",
+                   [](SimStepper& s) {
+                     return nb::ndarray<nb::numpy, const double, nb::shape<3>>(
+                         s.core->sclera_force, {3}, nb::handle());
+                   },
+                   nb::rv_policy::reference_internal);
+  m.def("sim_shaft_in_port",
+        [](const Eigen::Vector3d& origin, const Eigen::Vector3d& axis,
+           const Eigen::Vector3d& trocar, double shaft_length, double port_radius) {
+          return sim::shaft_in_port(origin, axis, trocar, shaft_length, port_radius);
+        },
+        "origin"_a, "axis"_a, "trocar"_a, "shaft_length"_a, "port_radius"_a);
+  m.def("sim_sphere_entry",
+        [](BatchIn<3> points, const Eigen::Vector3d& centre,
+           double radius) -> std::optional<Eigen::Vector3d> {
+          std::vector<Eigen::Vector3d> p(points.shape(0));
+          for (size_t i = 0; i < p.size(); ++i) p[i] = Eigen::Vector3d(points.data() + 3 * i);
+          Eigen::Vector3d entry;
+          if (p.empty() || !sim::sphere_entry(p.data(), static_cast<int>(p.size()), centre,
+                                              radius, &entry))
+            return std::nullopt;
+          return entry;
+        },
+        "points"_a, "centre"_a, "radius"_a);
+}
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -602,4 +746,5 @@ NB_MODULE(_core, m) {
   bind_kinematics(m);
   bind_ik(m);
   bind_control(m);
+  bind_sim(m);
 }

@@ -12,11 +12,20 @@ calls on 3-vectors cost ~1 µs each, more than the whole computation).
 - Retina: a one-sided spring (and optional damper) on the tip's penetration beyond the retina
   sphere, along its outward normal ``n``: ``F = -max(0, k d + c d_dot) n`` on the tip.
 
-The sclera holds the rigid shaft: it acts while the trocar's foot on the shaft axis lies on the
-shaft, between the tool frame S0 and the snake base S (:func:`shaft_at_trocar`; during the
-first millimetres of an insertion the snake alone crosses the trocar and is not held). The
-retina acts while the tool is in the eye: S0 before the trocar, the tip beyond it
-(:func:`tool_inserted`).
+Where the contacts exist (the geometry decides, never the shaft axis alone):
+
+- The sclera holds the shaft only while the shaft passes through the trocar's port
+  (:func:`shaft_in_port`): the trocar's foot on the shaft axis lies on the rigid shaft, between
+  the tool frame S0 and the snake base S, and the shaft line passes within the port radius of
+  the trocar point. During the first millimetres of an insertion the snake alone crosses the
+  trocar and is not held; a shaft beside the trocar or far from the eye is not held.
+- The tool is in the eye (:func:`tool_in_eye`) while it enters the eye sphere through the port:
+  the shaft is in the port, or the tool's centre line (S0, S, the snake's joints, the tip), walked
+  from S0, first enters the sphere within the port radius of the trocar (:func:`sphere_entry`).
+- The retina pushes the tip back in when the tool is in the eye and the tip beyond the sphere.
+- The outer wall: a tip that enters the eye anywhere else (poking the sclera from outside,
+  away from the port) is pushed back out by the same one-sided spring on its depth inside the
+  sphere (:func:`outer_wall_force`). A tool wholly outside the sphere gets no force at all.
 """
 
 from __future__ import annotations
@@ -26,23 +35,54 @@ import math
 Vec = tuple[float, float, float]
 
 
-def shaft_at_trocar(shaft_origin, shaft_axis, trocar, shaft_length: float) -> bool:
-    """Whether the trocar's foot on the shaft axis lies on the rigid shaft (S0 to S)."""
-    ux, uy, uz = shaft_axis
-    s = (ux * (trocar[0] - shaft_origin[0]) + uy * (trocar[1] - shaft_origin[1])
-         + uz * (trocar[2] - shaft_origin[2]))
-    return 0.0 <= s <= shaft_length
-
-
-def tool_inserted(shaft_origin, shaft_axis, tip, trocar) -> bool:
-    """Whether the tool passes through the trocar: S0 before it and the tip beyond it, along
-    the shaft axis ``shaft_axis`` (unit)."""
+def shaft_in_port(shaft_origin, shaft_axis, trocar, shaft_length: float,
+                  port_radius: float) -> bool:
+    """Whether the rigid shaft passes through the trocar's port: the trocar's foot on the shaft
+    axis ``shaft_axis`` (unit) lies on the shaft (S0 to S, ``shaft_length`` m from
+    ``shaft_origin``) and the shaft line passes within ``port_radius`` (m) of ``trocar``."""
     ox, oy, oz = shaft_origin
     ux, uy, uz = shaft_axis
-    tx, ty, tz = trocar
-    px, py, pz = tip
-    return (ux * (tx - ox) + uy * (ty - oy) + uz * (tz - oz) >= 0.0
-            and ux * (px - tx) + uy * (py - ty) + uz * (pz - tz) > 0.0)
+    dx, dy, dz = trocar[0] - ox, trocar[1] - oy, trocar[2] - oz
+    s = ux * dx + uy * dy + uz * dz
+    if not 0.0 <= s <= shaft_length:
+        return False
+    ex, ey, ez = dx - s * ux, dy - s * uy, dz - s * uz
+    return ex * ex + ey * ey + ez * ez <= port_radius * port_radius
+
+
+def sphere_entry(points, centre, radius: float):
+    """The first point (m) where the polyline ``points`` (walked from the first) enters the
+    sphere of ``centre`` and ``radius`` from outside, or None: when it never does, or when it
+    starts inside (a tool base inside the eye enters nowhere)."""
+    cx, cy, cz = centre
+    r2 = radius * radius
+    ax, ay, az = points[0]
+    fx, fy, fz = ax - cx, ay - cy, az - cz
+    if fx * fx + fy * fy + fz * fz <= r2:
+        return None
+    for b in points[1:]:
+        bx, by, bz = b
+        dx, dy, dz = bx - ax, by - ay, bz - az
+        dd = dx * dx + dy * dy + dz * dz
+        fd = fx * dx + fy * dy + fz * dz
+        disc = fd * fd - dd * (fx * fx + fy * fy + fz * fz - r2)
+        if dd > 0.0 and disc >= 0.0 and fd < 0.0:
+            t = (-fd - math.sqrt(disc)) / dd  # the nearer root: where the segment enters
+            if t <= 1.0:
+                return ax + t * dx, ay + t * dy, az + t * dz
+        ax, ay, az = bx, by, bz
+        fx, fy, fz = ax - cx, ay - cy, az - cz
+    return None
+
+
+def tool_in_eye(points, centre, radius: float, trocar, port_radius: float) -> bool:
+    """Whether the tool's centre line ``points`` (S0 first, the tip last) first enters the eye
+    sphere within ``port_radius`` (m) of ``trocar``: through the port."""
+    p = sphere_entry(points, centre, radius)
+    if p is None:
+        return False
+    dx, dy, dz = p[0] - trocar[0], p[1] - trocar[1], p[2] - trocar[2]
+    return dx * dx + dy * dy + dz * dz <= port_radius * port_radius
 
 
 def point_velocity(cvel, reference_point, point) -> Vec:
@@ -93,3 +133,19 @@ def retina_force(tip, tip_velocity, eye_centre, radius: float, stiffness: float,
     rate = nx * tip_velocity[0] + ny * tip_velocity[1] + nz * tip_velocity[2]
     magnitude = max(0.0, stiffness * depth + damping * rate)
     return (-magnitude * nx, -magnitude * ny, -magnitude * nz), depth
+
+
+def outer_wall_force(tip, tip_velocity, eye_centre, radius: float, stiffness: float,
+                     damping: float) -> tuple[Vec, float]:
+    """``(force, depth)``: the eye wall's force on a tip that entered the sphere from outside
+    away from the port (N), and the tip's depth inside the sphere (m, >= 0). One-sided along
+    the outward normal ``n``: ``F = max(0, k d + c d_dot) n``, it pushes out, never pulls."""
+    rx, ry, rz = tip[0] - eye_centre[0], tip[1] - eye_centre[1], tip[2] - eye_centre[2]
+    dist = math.sqrt(rx * rx + ry * ry + rz * rz)
+    depth = radius - dist
+    if depth <= 0.0 or dist == 0.0:
+        return (0.0, 0.0, 0.0), max(depth, 0.0)
+    nx, ny, nz = rx / dist, ry / dist, rz / dist
+    rate = -(nx * tip_velocity[0] + ny * tip_velocity[1] + nz * tip_velocity[2])
+    magnitude = max(0.0, stiffness * depth + damping * rate)
+    return (magnitude * nx, magnitude * ny, magnitude * nz), depth

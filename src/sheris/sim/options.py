@@ -30,6 +30,9 @@ class SimOptions:
         sclera_damping: damper on the shaft's lateral velocity at the trocar (N s/m).
         retina_stiffness: spring on the tip's penetration beyond the retina sphere (N/m).
         retina_damping: damper on the penetration rate while in contact (N s/m).
+        trocar_radius: radius of the trocar's port (m): the sclera holds the shaft, and the
+            tool is in the eye, only through this disc about the trocar point (beyond it the
+            shaft is out of the port and the tissue lets go).
         eye_rotation: let the eyeball turn in its orbit (ball joint at its centre) on a
             rotational spring, so the trocars move with it.
         eye_stiffness: the orbit's rotational spring (N m/rad); eye_damping its damper
@@ -55,6 +58,7 @@ class SimOptions:
     sclera_damping: float = 0.5
     retina_stiffness: float = 20.0
     retina_damping: float = 0.0
+    trocar_radius: float = 0.002
     eye_rotation: bool = False
     eye_stiffness: float = 0.02
     eye_damping: float = 2e-4
@@ -77,7 +81,7 @@ class SimOptions:
         for name in ("sclera_stiffness", "sclera_damping", "retina_stiffness", "retina_damping",
                      "eye_damping"):
             check_number(f + name, getattr(self, name), nonnegative=True)
-        for name in ("eye_stiffness", "sensor_rate", "actuator_lag"):
+        for name in ("eye_stiffness", "sensor_rate", "actuator_lag", "trocar_radius"):
             check_number(f + name, getattr(self, name), positive=True)
         check_number(f + "temperature_change", self.temperature_change)
         for name in ("eye_rotation", "fbg_noise", "realtime"):

@@ -1,5 +1,9 @@
 """The sensor log: samples at the sensor rate, FBG wavelengths computed in batches.
 
+The rows are written by the simulation's stepper (``_core.SimStepper``: one row per sample,
+straight into the current block); the log owns the blocks, computes their FBG columns and
+keeps them while recording.
+
 The FBG wavelengths are a pure function of a sample (joints, forces, temperature) plus noise,
 and nothing in the physics depends on them, so they are computed for many samples at once
 (``FbgSensor.wavelength_shifts_batch``: ~1 µs a sample, against ~28 µs for one call)
@@ -7,7 +11,7 @@ when one is read, and at the latest every ``CHUNK`` samples. The noise comes fro
 generator, drawn sample after sample, so the values do not depend on when the batches are cut.
 
 Samples live in chunks of ``CHUNK`` rows; a full chunk is never reused (a new one is
-allocated), so a reading handed out earlier still finds its row.
+allocated, :meth:`SensorLog.retire`), so a reading handed out earlier still finds its row.
 """
 
 from __future__ import annotations
@@ -32,47 +36,53 @@ FBG = _COLUMNS["fbg"]
 
 
 class SensorLog:
-    """Rows of samples; keeps them while recording, otherwise only the latest chunk."""
+    """Rows of samples; keeps them while recording, otherwise only the latest chunk.
+
+    ``writer`` writes the rows: ``writer.set_block(chunk, rows)`` hands it a chunk with
+    ``rows`` already used, ``writer.rows`` is how many it holds now (the stepper)."""
 
     def __init__(self, fbg_sensor, rng: np.random.Generator, noise: bool,
-                 temperature_change: float):
+                 temperature_change: float, writer):
         self._sensor = fbg_sensor
         self._rng = rng
         self._noise = noise
         self._temperature = temperature_change
-        self._chunk = np.zeros((CHUNK, WIDTH))
-        self._n = 0            # rows in the current chunk
+        self._writer = writer
         self._done = 0         # rows of the current chunk whose FBG is computed
         self._kept: list[np.ndarray] = []
-        self._latest: tuple[np.ndarray, int] | None = None  # (chunk, row) of the last sample
+        self._previous: np.ndarray | None = None  # the last full chunk (holds the latest row)
+        self._new_chunk()
         self.recording = False
 
-    def add(self, t, q, qd, q_cmd, tip_pose, rcm_error, tip_force, sclera_force, eye_rotation):
-        """Append one sample (the FBG column is filled later)."""
-        if self._n == CHUNK:
-            self._retire()
-        row = self._chunk[self._n]
-        row[0] = t
-        row[1:8] = q
-        row[8:15] = qd
-        row[15:22] = q_cmd
-        row[22:38] = tip_pose.ravel()
-        row[38] = rcm_error
-        row[39:42] = tip_force
-        row[42:45] = sclera_force
-        row[54:57] = eye_rotation
-        self._latest = (self._chunk, self._n)
-        self._n += 1
+    def _new_chunk(self, first_row: np.ndarray | None = None) -> None:
+        self._chunk = np.zeros((CHUNK, WIDTH))
+        n = 0
+        if first_row is not None:
+            self._chunk[0] = first_row
+            n = 1
+        self._done = n
+        self._writer.set_block(self._chunk, n)
+
+    def _latest(self) -> tuple[np.ndarray, int] | None:
+        """(chunk, row) of the latest sample."""
+        n = self._writer.rows
+        if n:
+            return self._chunk, n - 1
+        if self._previous is not None:
+            return self._previous, CHUNK - 1
+        return None
 
     def set_latest_command(self, q_cmd) -> None:
         """Replace the latest sample's command: a command given at a sample's instant is the
         one in effect from that sample on."""
-        if self._latest is not None:
-            chunk, i = self._latest
+        latest = self._latest()
+        if latest is not None:
+            chunk, i = latest
             chunk[i, 15:22] = q_cmd
 
     def _compute_fbg(self) -> None:
-        rows = self._chunk[self._done:self._n]
+        n = self._writer.rows
+        rows = self._chunk[self._done:n]
         if not len(rows):
             return
         q = rows[:, _COLUMNS["q"]]
@@ -88,21 +98,24 @@ class SensorLog:
         rows[:, FBG] = self._sensor.shifts_from_geometry(
             geometry, tip_force_in_tip, sclera,
             temperature_change=self._temperature, noise=self._noise, rng=self._rng)
-        self._done = self._n
+        self._done = n
 
-    def _retire(self) -> None:
+    def retire(self) -> None:
+        """The current chunk is full: compute its FBG, keep it while recording, start a new
+        one."""
         self._compute_fbg()
         if self.recording:
             self._kept.append(self._chunk)
-        self._chunk = np.zeros((CHUNK, WIDTH))
-        self._n = self._done = 0
+        self._previous = self._chunk
+        self._new_chunk()
 
     def fbg_reader(self):
         """A function returning the FBG shifts (9,) of the latest sample, computing them (and
         every sample before) only when called."""
-        if self._latest is None:
+        latest = self._latest()
+        if latest is None:
             raise RuntimeError("no sample yet")
-        chunk, i = self._latest
+        chunk, i = latest
 
         def read() -> np.ndarray:
             if chunk is self._chunk and i >= self._done:
@@ -114,19 +127,17 @@ class SensorLog:
         """Keep the samples from now on (the latest one included, as the first row)."""
         self._compute_fbg()
         self._kept = []
-        if self._latest is not None:
-            chunk, i = self._latest
-            row = chunk[i].copy()
-            self._chunk = np.zeros((CHUNK, WIDTH))
-            self._chunk[0] = row
-            self._n = self._done = 1
-            self._latest = (self._chunk, 0)
+        latest = self._latest()
+        if latest is not None:
+            chunk, i = latest
+            self._new_chunk(chunk[i].copy())
+            self._previous = None
         self.recording = True
 
     def stop(self, meta: dict) -> Recording:
         """The samples kept since :meth:`start` as a :class:`Recording`."""
         self._compute_fbg()
-        rows = np.concatenate(self._kept + [self._chunk[:self._n]])
+        rows = np.concatenate(self._kept + [self._chunk[:self._writer.rows]])
         self._kept = []
         self.recording = False
         n = len(rows)

@@ -1,10 +1,14 @@
 """``Simulation``: SHER + I²RIS in the eye on MuJoCo, stepped with velocity commands.
 
-Each physics step: the tissue forces (``sheris.sim.contact``) are computed from the current
-positions and velocities and applied to the shaft (sclera, at the trocar point, with
-``mj_applyFT``) and to the tip (retina); the velocity actuators follow the commanded joint
-velocities; MuJoCo integrates (``implicitfast``). At the sensor rate a sample is logged: joints,
-tip pose, RCM error, the true forces and the 9 FBG wavelengths of the sensor model.
+Each physics step: the tissue forces (the sclera at the trocar's port, the retina, the eye's
+outer wall; geometry in ``sheris.sim.contact``) are computed from the current positions and
+velocities and applied to the shaft and the tip; the velocity actuators follow the commanded
+joint velocities; MuJoCo integrates (``implicitfast``). At the sensor rate a sample is logged:
+joints, tip pose, RCM error, the true forces and the 9 FBG wavelengths of the sensor model.
+
+The per-step work (the forces written into MuJoCo's ``qfrc_applied``, the sample written into
+the log's block of rows) is one call into the C++ core (``_core.SimStepper``, working on
+MjData's arrays as views); the FBG wavelengths are computed from the rows in batches.
 
 The step is split as MuJoCo's ``mj_step2`` then ``mj_step1``, so that after every step the
 positions, velocities and forces in MuJoCo's data all belong to the current time.
@@ -23,20 +27,28 @@ from ..description.coupling import virtual_joints
 from ..force import FbgSensor
 from ..kinematics import checks
 from ..kinematics.robot import Robot
-from . import contact
 from .mjcf import to_mjcf
 from .options import SimOptions
 from .recording import Recording, SimState
 from .sensors import SensorLog
 
-_ZERO3 = np.zeros(3)
-_ZERO_V = (0.0, 0.0, 0.0)
-
-
 def _readonly(a) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
     return a
+
+
+def dof_chain(m: mujoco.MjModel, body: int) -> list[int]:
+    """The dofs that move ``body`` (from its own back to the root), as ``mj_jac`` walks them."""
+    while body and not m.body_dofnum[body]:
+        body = int(m.body_parentid[body])
+    if not body:
+        return []
+    chain, i = [], int(m.body_dofadr[body] + m.body_dofnum[body] - 1)
+    while i >= 0:
+        chain.append(i)
+        i = int(m.dof_parentid[i])
+    return chain
 
 
 def _mat_to_quat(R: np.ndarray) -> np.ndarray:
@@ -90,9 +102,10 @@ class Simulation:
             self._mocap = np.array([m.body_mocapid[m.body(f"{name}_link").id]
                                     for name in robot.frame_names[7:-1]]
                                    + [m.body_mocapid[self._tip_body]])
-        self._radius2 = robot.eye.radius ** 2
-        self._shaft_length = robot.params.tool.shaft_length
+        snake = robot.frame_names[7:-1]  # the virtual snake joints, S to the tip
+        self._snake_bodies = np.array([m.body(f"{name}_link").id for name in snake])
         self._bind_views()
+        self._stepper = self._make_stepper()
         self._sensor_steps = options.sensor_steps
         self._control_steps = options.control_steps
         self.reset(np.clip(np.zeros(7), robot.lower, robot.upper))
@@ -113,13 +126,14 @@ class Simulation:
         self._q[:] = q0
         if self._coupled:
             d.qpos[self._virtual_qadr] = q0[self._virtual_master] * self._virtual_ratio
-        self._steps = 0
+        stepper = self._stepper
+        stepper.steps = 0
         self._cmd = np.zeros(7)
         self._log = SensorLog(self._fbg, np.random.default_rng(self.options.seed),
-                              self.options.fbg_noise, self.options.temperature_change)
+                              self.options.fbg_noise, self.options.temperature_change, stepper)
         mujoco.mj_forward(m, d)
-        self._update_forces()
-        self._sample()
+        stepper.update()
+        stepper.sample()
 
     def command_velocity(self, qd) -> None:
         """Command joint velocities ``qd`` (7,) (m/s, rad/s), held until the next command.
@@ -134,7 +148,7 @@ class Simulation:
                              f"±{vmax[i]!r} (got {qd[i]!r})")
         self._cmd = qd
         self._data.ctrl[:] = qd
-        if self._steps % self._sensor_steps == 0:  # the sample of this instant shows it
+        if self._stepper.steps % self._sensor_steps == 0:  # the sample of this instant shows it
             self._log.set_latest_command(qd)
 
     # ---- stepping --------------------------------------------------------------------------------
@@ -143,14 +157,12 @@ class Simulation:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n: expected a non-negative integer number of steps (got {n!r})")
         m, d = self.model, self._data
-        sensor_steps = self._sensor_steps
+        advance, step1, step2 = self._stepper.advance, mujoco.mj_step1, mujoco.mj_step2
         for _ in range(int(n)):
-            mujoco.mj_step2(m, d)
-            mujoco.mj_step1(m, d)
-            self._steps += 1
-            self._update_forces()
-            if self._steps % sensor_steps == 0:
-                self._sample()
+            step2(m, d)
+            step1(m, d)
+            if advance():  # the log's block of rows is full
+                self._log.retire()
 
     def run(self, duration: float, controller=None, record: bool = True, *, on_frame=None,
             frame_rate: float = 30.0) -> Recording | None:
@@ -228,14 +240,15 @@ class Simulation:
     @property
     def time(self) -> float:
         """Simulated time (s)."""
-        return self._steps * self.options.timestep
+        return self._stepper.steps * self.options.timestep
 
     def state(self) -> SimState:
         """The current :class:`SimState` (FBG: the latest sensor sample, computed when read)."""
+        stepper = self._stepper
         return SimState(t=self.time, q=self._q, qd=self._qd, q_cmd=self._cmd,
-                        tip_pose=self._tip_pose, rcm_error=self._rcm_error,
-                        tip_force_in_base=self._tip_force,
-                        sclera_force_in_base=self._sclera_force,
+                        tip_pose=stepper.tip_pose, rcm_error=stepper.rcm_error,
+                        tip_force_in_base=stepper.tip_force,
+                        sclera_force_in_base=stepper.sclera_force,
                         fbg_shifts=self._log.fbg_reader(), eye_rotation=self._eye_rotation())
 
     @property
@@ -287,22 +300,7 @@ class Simulation:
             raise RuntimeError("MJCF: the 7 actuated joints must come first, in order")
         self._q = d.qpos[a:a + 7]
         self._qd = d.qvel[b:b + 7]
-        self._qfrc_robot = d.qfrc_applied[b:b + 7]
-        self._tool_origin = d.xpos[self._tool]
-        self._tool_R = d.xmat[self._tool].reshape(3, 3)
-        self._tip_x = d.site_xpos[self._tip_site]
-        self._tip_R = d.site_xmat[self._tip_site].reshape(3, 3)
-        self._trocar_now = d.site_xpos[self._trocar_site]
         self._zero_rotation = _readonly(np.zeros(3))
-        # cvel: [w, v] of each body, v at the centre of mass of its kinematic tree's root
-        # (what mj_objectVelocity reads, at a tenth of the cost of calling it).
-        self._tool_cvel = d.cvel[self._tool]
-        self._tip_cvel = d.cvel[self._tip_body]
-        self._robot_com = d.subtree_com[m.body_rootid[self._tool]]
-        self._eye_cvel = d.cvel[self._eye_body]
-        self._eye_com = d.subtree_com[m.body_rootid[self._eye_body]]
-        self._trocar_fixed = tuple(self.robot.eye.instrument_trocar_in_base.tolist())
-        self._centre = tuple(self.robot.eye.centre_in_base.tolist())
 
     def _eye_rotation(self) -> np.ndarray:
         if not self.options.eye_rotation:
@@ -311,68 +309,27 @@ class Simulation:
         mujoco.mju_quat2Vel(out, self._data.qpos[self._eye_qadr:self._eye_qadr + 4], 1.0)
         return out
 
-    def _update_forces(self) -> None:
-        """Tissue forces for the current positions and velocities, applied for the next step."""
+    def _make_stepper(self):
+        """The per-step work: the core's stepper on MuJoCo's arrays."""
         m, d, opt = self.model, self._data, self.options
-        qfrc = d.qfrc_applied
-        qfrc[:] = 0.0
-        origin = self._tool_origin.tolist()
-        R = self._tool_R
-        axis = (float(R[0, 2]), float(R[1, 2]), float(R[2, 2]))
-        if opt.eye_rotation:
-            trocar = self._trocar_now.tolist()
-            trocar_v = contact.point_velocity(self._eye_cvel.tolist(), self._eye_com.tolist(),
-                                              trocar)
-        else:
-            trocar, trocar_v = self._trocar_fixed, (0.0, 0.0, 0.0)
-        if self._coupled:
-            tip_pose = np.eye(4)
-            tip_pose[:3, :3] = self._tip_R
-            tip_pose[:3, 3] = self._tip_x
-        else:
-            tip_pose = _core.forward(self._core, self._q)
-        tip = tip_pose[:3, 3].tolist()
-        sclera, point, e = contact.sclera_force(
-            trocar, trocar_v, origin, axis, self._tool_cvel.tolist(), self._robot_com.tolist(),
-            opt.sclera_stiffness, opt.sclera_damping)
-        force = tip_force = _ZERO3
-        if contact.shaft_at_trocar(origin, axis, trocar, self._shaft_length):
-            force = np.array(sclera)
-            mujoco.mj_applyFT(m, d, force, _ZERO3, np.array(point), self._tool, qfrc)
-            if opt.eye_rotation:
-                mujoco.mj_applyFT(m, d, -force, _ZERO3, np.array(trocar), self._eye_body, qfrc)
-        if contact.tool_inserted(origin, axis, tip, trocar):
-            r = (tip[0] - self._centre[0], tip[1] - self._centre[1], tip[2] - self._centre[2])
-            if r[0] * r[0] + r[1] * r[1] + r[2] * r[2] > self._radius2:
-                tip_force = self._retina(tip, qfrc)
-        self._tip_pose = tip_pose
-        self._rcm_error = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
-        self._sclera_force, self._tip_force = force, tip_force
-
-    def _retina(self, tip, qfrc) -> np.ndarray:
-        """Apply the retina's force on the tip (beyond the sphere); returns it (N)."""
-        m, d, opt = self.model, self._data, self.options
-        if self._coupled:
-            tip_v = contact.point_velocity(self._tip_cvel.tolist(), self._robot_com.tolist(), tip)
-        else:
-            J = _core.jacobian(self._core, self._q)[:3]
-            tip_v = (J @ self._qd).tolist() if opt.retina_damping else _ZERO_V
-        force, _ = contact.retina_force(tip, tip_v, self._centre, self.robot.eye.radius,
-                                        opt.retina_stiffness, opt.retina_damping)
-        force = np.array(force)
-        point = np.array(tip)
-        if self._coupled:
-            mujoco.mj_applyFT(m, d, force, _ZERO3, point, self._tip_body, qfrc)
-        else:  # the tip is placed by the core: its generalised force through the core's Jacobian
-            self._qfrc_robot += J.T @ force
-        if opt.eye_rotation:
-            mujoco.mj_applyFT(m, d, -force, _ZERO3, point, self._eye_body, qfrc)
-        return force
-
-    def _sample(self) -> None:
-        self._log.add(self._steps * self.options.timestep, self._q, self._qd, self._cmd,
-                      self._tip_pose, self._rcm_error, self._tip_force, self._sclera_force,
-                      self._eye_rotation())
+        options = {"timestep": opt.timestep, "sensor_steps": opt.sensor_steps,
+                   "sclera_stiffness": opt.sclera_stiffness, "sclera_damping": opt.sclera_damping,
+                   "retina_stiffness": opt.retina_stiffness, "retina_damping": opt.retina_damping,
+                   "trocar_radius": opt.trocar_radius, "eye_rotation": opt.eye_rotation,
+                   "coupled": self._coupled}
+        views = {name: getattr(d, name) for name in (
+            "qpos", "qvel", "ctrl", "xpos", "xmat", "site_xpos", "site_xmat", "cvel", "cdof",
+            "subtree_com", "qfrc_applied")}
+        indices = {"qadr": int(self._qadr[0]), "dadr": int(self._dadr[0]), "tool": self._tool,
+                   "tip_body": self._tip_body, "eye_body": self._eye_body,
+                   "tip_site": self._tip_site, "trocar_site": self._trocar_site,
+                   "robot_root": int(m.body_rootid[self._tool]),
+                   "eye_root": int(m.body_rootid[self._eye_body]),
+                   "eye_qadr": int(self._eye_qadr) if opt.eye_rotation else -1,
+                   "snake_bodies": self._snake_bodies.tolist(),
+                   "tool_dofs": dof_chain(m, self._tool), "tip_dofs": dof_chain(m, self._tip_body),
+                   "eye_dofs": dof_chain(m, self._eye_body)}
+        return _core.SimStepper(self._core, options, views, indices)
 
     def _meta(self) -> dict:
         return {"robot": self.robot.params.name, "source": self.robot.params.source,
