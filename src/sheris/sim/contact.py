@@ -1,8 +1,9 @@
 """The tissue models: pure functions of the tool's and the eye's geometry and velocities.
 
 Units: m, m/s, N. Every vector is in the base frame B, given as any 3-sequence; results are
-tuples of floats. They run in the simulation's step loop, in plain float arithmetic (numpy
-calls on 3-vectors cost ~1 µs each, more than the whole computation).
+tuples of floats, in plain float arithmetic. They are the reference: the simulation's step runs
+the same arithmetic in the C++ core (``_core.SimStepper``, cpp/src/sim_contact.cpp), tested
+against these functions and the Python step built on them (tests/sim/python_stepper.py).
 
 - Sclera: the tissue at the instrument trocar holds the shaft like a spring-damper on the
   offset from the trocar point to the shaft line (the RCM error vector ``e``):

@@ -41,8 +41,10 @@ class SimState:
         tip_pose: the tip frame T in the base frame (4x4).
         rcm_error: distance from the instrument trocar (where the eye holds it) to the shaft
             line (m).
-        tip_force_in_base: force ON the tool tip from the retina (N), base frame.
-        sclera_force_in_base: force ON the shaft from the sclera at the trocar (N), base frame.
+        tip_force_in_base: force ON the tool tip from the retina (N), base frame (or from the
+            eye's outer wall, for a tip that entered the eye away from the trocar's port).
+        sclera_force_in_base: force ON the shaft from the sclera at the trocar (N), base frame;
+            zero unless the shaft passes through the trocar's port.
         fbg_shifts: the 9 FBG wavelength shifts of the latest sensor sample (m). A
             simulation's state computes them when first read (the sensor model costs far more
             for one sample than per sample of a batch), so a controller that does not read
