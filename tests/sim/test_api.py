@@ -139,6 +139,8 @@ def test_bad_run_and_step_arguments(sim):
     ({"snake_model": "rigid"}, "SimOptions.snake_model"),
     ({"actuator_lag": 0.0}, "SimOptions.actuator_lag"),
     ({"eye_stiffness": 0.0}, "SimOptions.eye_stiffness"),
+    ({"trocar_radius": 0.0}, "SimOptions.trocar_radius"),
+    ({"trocar_radius": float("inf")}, "SimOptions.trocar_radius"),
     ({"temperature_change": "hot"}, "SimOptions.temperature_change")])
 def test_options_name_the_bad_field(kwargs, field):
     with pytest.raises(ParameterError, match=field.replace(".", r"\.")):
