@@ -439,6 +439,7 @@ ControlParams control_params(const nb::dict& d) {
       {"joint_margin", &ControlParams::joint_margin}, {"joint_eta", &ControlParams::joint_eta},
       {"speed_fraction", &ControlParams::speed_fraction},
       {"slack_weight", &ControlParams::slack_weight},
+      {"keepout_tightening", &ControlParams::keepout_tightening},
       {"reference_speed", &ControlParams::reference_speed},
       {"relaxed_slack", &ControlParams::relaxed_slack}};
   struct Vector { const char* name; Eigen::Vector3d ControlParams::*field; };
@@ -564,6 +565,36 @@ void bind_control(nb::module_& m) {
         "model"_a, "frames"_a, "rcm_error_vector"_a,
         "(rcm_error, retina, lens, light_pipe) in m from link frames (F x 4 x 4) and the RCM "
         "error vector.");
+
+  m.def("control_piece_distances",
+        [](const ControlModel& model, nb::ndarray<const double, nb::numpy, nb::shape<-1, 4, 4>, nb::c_contig, nb::device::cpu> frames) {
+          const int n = static_cast<int>(frames.shape(0));
+          std::vector<Eigen::Isometry3d> F(n);
+          for (int k = 0; k < n; ++k) F[k].matrix() = Eigen::Map<const Matrix4dRow>(frames.data() + 16 * k);
+          std::vector<std::array<PieceDistance, 2>> pieces;
+          piece_distances_from_frames(model, F.data(), n, pieces);
+          const size_t P = pieces.size();
+          double* dist = new double[2 * P];
+          double* s = new double[2 * P];
+          double* point = new double[6 * P];
+          double* grad = new double[6 * P];
+          for (size_t k = 0; k < P; ++k)
+            for (size_t kind = 0; kind < 2; ++kind) {
+              const PieceDistance& d = pieces[k][kind];
+              const size_t i = kind * P + k;
+              dist[i] = d.distance;
+              s[i] = d.s;
+              Eigen::Map<Eigen::Vector3d>{point + 3 * i} = d.point;
+              Eigen::Map<Eigen::Vector3d>{grad + 3 * i} = d.gradient;
+            }
+          return nb::make_tuple(owned_array(dist, {2, P}), owned_array(s, {2, P}),
+                                owned_array(point, {2, P, 3}), owned_array(grad, {2, P, 3}));
+        },
+        "model"_a, "frames"_a,
+        "(distance (2, P), s (2, P), point (2, P, 3), gradient (2, P, 3)) of the snake's P "
+        "rigid pieces (snake points k, k + 1) from link frames (F x 4 x 4): row 0 the lens "
+        "(signed, m), row 1 the light pipe's axis segment (m); s in [0, 1] where along the piece "
+        "the minimum is, the point there (base frame) and the distance's gradient.");
 
   m.def("control_lens_distance",
         [](const ControlModel& model, BatchIn<3> points) {

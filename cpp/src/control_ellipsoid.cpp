@@ -113,18 +113,33 @@ LensDistance lens_distance(const ControlModel& m, const Vector3d& p) {
 
 SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d& a,
                                           const Vector3d& b) {
+  return control_detail::segment_lens_distance(m, a, b, lens_distance(m, a), lens_distance(m, b));
+}
+
+namespace control_detail {
+
+SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d& a,
+                                          const Vector3d& b, const LensDistance& at_a,
+                                          const LensDistance& at_b) {
   const Vector3d ab = b - a;
   SegmentLensDistance out;
+  out.d = at_a;
+  out.point = a;
+  const double g0 = at_a.normal.dot(ab);
+  if (ab.squaredNorm() <= kTinySquare || g0 >= 0.0) return out;
+  const double g1 = at_b.normal.dot(ab);
+  if (g1 <= 0.0) {
+    out.t = 1.0;
+    out.point = b;
+    out.d = at_b;
+    return out;
+  }
   auto at = [&](double t) {
     out.t = t;
     out.point = a + t * ab;
     out.d = lens_distance(m, out.point);
     return out.d.normal.dot(ab);
   };
-  const double g0 = at(0.0), f_a = out.d.distance;
-  if (ab.squaredNorm() <= kTinySquare || g0 >= 0.0) return out;
-  const double g1 = at(1.0);
-  if (g1 <= 0.0) return out;
   // Illinois: regula falsi on the increasing f', the retained end's value halved when an end
   // is kept twice, so the bracket shrinks from both sides (superlinear), with a bisection
   // whenever two steps did not halve the bracket (f' jumps at a kink). It ends on the
@@ -153,8 +168,17 @@ SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d&
     }
   }
   const double best = -g_lo < g_hi ? t0 : t1;
-  if (out.t != best) at(best);
+  if (out.t != best) {
+    if (best == 0.0) {
+      out.t = 0.0, out.point = a, out.d = at_a;
+    } else if (best == 1.0) {
+      out.t = 1.0, out.point = b, out.d = at_b;
+    } else {
+      at(best);
+    }
+  }
   return out;
 }
 
+}  // namespace control_detail
 }  // namespace sheris

@@ -1,4 +1,5 @@
-// Internals of the controller's QP data (control_points.cpp, control_rows.cpp, control_qp.cpp).
+// Internals of the controller's QP data (control_points.cpp, control_rows.cpp, control_qp.cpp,
+// control_ellipsoid.cpp).
 #pragma once
 
 #include <algorithm>
@@ -29,11 +30,25 @@ Matrix3x7d tool_origin_jacobian(const ControlModel& m, const ToolPoints& tp);
 Matrix6x7d tip_jacobian(const ControlModel& m, const ToolPoints& tp);
 
 // Distances of every snake point to the retina (depth inside the sphere), the lens (signed
-// distance to the ellipsoid) and the light pipe's axis segment.
+// distance to the ellipsoid, with its gradient in lens_normal) and the light pipe's axis
+// segment.
 void snake_distances(const ControlModel& m, const ToolPoints& tp,
-                     std::vector<std::array<double, 3>>& dist);
+                     std::vector<std::array<double, 3>>& dist,
+                     std::vector<Vector3d>& lens_normal);
 // Gradient of snake point i's distance of a kind (0 retina, 1 lens, 2 light pipe).
 Vector3d distance_gradient(const ControlModel& m, const Vector3d& p, int kind);
+
+// The lens and light-pipe distance of every rigid piece of the snake (snake points k, k + 1),
+// from the points' lens distances of snake_distances: exact minima over each segment.
+void piece_distances(const ControlModel& m, const ToolPoints& tp,
+                     const std::vector<std::array<double, 3>>& dist,
+                     const std::vector<Vector3d>& lens_normal,
+                     std::vector<std::array<PieceDistance, 2>>& pieces);
+
+// segment_lens_distance with the ends' lens distances already known (control_ellipsoid.cpp).
+SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d& a,
+                                          const Vector3d& b, const LensDistance& at_a,
+                                          const LensDistance& at_b);
 
 // The shaft inside the eye: the segment from its point nearest the trocar to the snake base,
 // with its lens bound and light-pipe distance and where they are attained.
@@ -46,7 +61,10 @@ struct ShaftClearance {
 };
 ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e);
 
+// The clearances: retina at the snake points (a segment's deepest point inside a sphere is
+// one of its ends), lens and light pipe over the snake's pieces and the shaft.
 Clearances clearances_of(const ControlModel& m, const std::vector<std::array<double, 3>>& dist,
+                         const std::vector<std::array<PieceDistance, 2>>& pieces,
                          const ShaftClearance& shaft, const Vector3d& e);
 
 // The 18 rows A qd <= b (A, b in ws) and the clearances.

@@ -1,4 +1,5 @@
-// Points along the tool, their velocity Jacobians and their distances to the eye's keep-outs.
+// Points along the tool, their velocity Jacobians and the distances of the tool's points and
+// rigid pieces (the segments between consecutive snake points) to the eye's keep-outs.
 //
 // Snake point i: 0 the snake base S, then each virtual joint's rotation point, the last the
 // tip (the origins of link frames 6... of forward_frames). A point's velocity Jacobian is the
@@ -95,12 +96,15 @@ Matrix6x7d tip_jacobian(const ControlModel& m, const ToolPoints& tp) {
 }
 
 void snake_distances(const ControlModel& m, const ToolPoints& tp,
-                     std::vector<std::array<double, 3>>& dist) {
+                     std::vector<std::array<double, 3>>& dist,
+                     std::vector<Vector3d>& lens_normal) {
   const ControlParams& c = m.p;
   for (int i = 0; i < m.snake_points; ++i) {
     const Vector3d& p = tp.snake[i];
     dist[i][0] = c.eye_radius - (p - c.eye_centre).norm();
-    dist[i][1] = lens_distance(m, p).distance;
+    const LensDistance lens = lens_distance(m, p);
+    dist[i][1] = lens.distance;
+    lens_normal[i] = lens.normal;
     Vector3d rel = p - c.pipe_trocar;
     rel -= clamp01(rel.dot(m.pipe_d_over_len2)) * m.pipe_d;
     dist[i][2] = rel.norm();
@@ -123,7 +127,7 @@ namespace {
 // Closest points of the segments [p0, p1] and [q0, q1] (Ericson, Real-Time Collision
 // Detection, 5.1.9); returns the distance.
 double segment_segment(const Vector3d& p0, const Vector3d& p1, const Vector3d& q0,
-                       const Vector3d& q1, Vector3d& cp, Vector3d& cq) {
+                       const Vector3d& q1, Vector3d& cp, Vector3d& cq, double* s_out = nullptr) {
   const Vector3d d1 = p1 - p0, d2 = q1 - q0, r = p0 - q0;
   const double a = d1.squaredNorm(), e = d2.squaredNorm(), f = d2.dot(r);
   double s = 0, t = 0;
@@ -150,9 +154,34 @@ double segment_segment(const Vector3d& p0, const Vector3d& p1, const Vector3d& q
   }
   cp = p0 + s * d1;
   cq = q0 + t * d2;
+  if (s_out) *s_out = s;
   return (cp - cq).norm();
 }
 }  // namespace
+
+void piece_distances(const ControlModel& m, const ToolPoints& tp,
+                     const std::vector<std::array<double, 3>>& dist,
+                     const std::vector<Vector3d>& lens_normal,
+                     std::vector<std::array<PieceDistance, 2>>& pieces) {
+  const ControlParams& c = m.p;
+  for (int k = 0; k + 1 < m.snake_points; ++k) {
+    const Vector3d &a = tp.snake[k], &b = tp.snake[k + 1];
+    PieceDistance& lens = pieces[k][0];
+    const SegmentLensDistance seg = segment_lens_distance(
+        m, a, b, LensDistance{dist[k][1], lens_normal[k]},
+        LensDistance{dist[k + 1][1], lens_normal[k + 1]});
+    lens.distance = seg.d.distance;
+    lens.s = seg.t;
+    lens.point = seg.point;
+    lens.gradient = seg.d.normal;
+    PieceDistance& pipe = pieces[k][1];
+    Vector3d on_axis;
+    pipe.distance = segment_segment(a, b, c.pipe_trocar, c.pipe_tip, pipe.point, on_axis, &pipe.s);
+    // away from the light pipe's axis (envelope theorem: the closest points' slide along the
+    // two segments does not count)
+    pipe.gradient = (pipe.point - on_axis) / std::max(pipe.distance, kTinyDistance);
+  }
+}
 
 ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e) {
   const ControlParams& c = m.p;
@@ -169,10 +198,12 @@ ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, cons
 }
 
 Clearances clearances_of(const ControlModel& m, const std::vector<std::array<double, 3>>& dist,
+                         const std::vector<std::array<PieceDistance, 2>>& pieces,
                          const ShaftClearance& shaft, const Vector3d& e) {
   std::array<double, 3> lo = dist[0];
-  for (int i = 1; i < m.snake_points; ++i)
-    for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], dist[i][k]);
+  for (int i = 1; i < m.snake_points; ++i) lo[0] = std::min(lo[0], dist[i][0]);
+  for (int k = 0; k + 1 < m.snake_points; ++k)
+    for (int kind = 1; kind < 3; ++kind) lo[kind] = std::min(lo[kind], pieces[k][kind - 1].distance);
   const ControlParams& c = m.p;
   Clearances out;
   out.rcm_error = e.norm();
@@ -184,9 +215,10 @@ Clearances clearances_of(const ControlModel& m, const std::vector<std::array<dou
 
 }  // namespace control_detail
 
-Clearances clearances_from_frames(const ControlModel& m, const Eigen::Isometry3d* frames,
-                                  int frame_count, const Eigen::Vector3d& e) {
-  using namespace control_detail;
+namespace {
+// The tool frame and the snake points of link frames (as forward_frames), for recorded states.
+ToolPoints points_from_frames(const ControlModel& m, const Eigen::Isometry3d* frames,
+                              int frame_count) {
   if (frame_count != m.kin.frame_count()) throw std::invalid_argument("frames");
   constexpr int kTool = kSherJoints, kSnakeBase = kSherJoints + 1;
   ToolPoints tp;
@@ -194,9 +226,31 @@ Clearances clearances_from_frames(const ControlModel& m, const Eigen::Isometry3d
   tp.tool_origin = frames[kTool].translation();
   tp.snake.resize(m.snake_points);
   for (int i = 0; i < m.snake_points; ++i) tp.snake[i] = frames[kSnakeBase + i].translation();
+  return tp;
+}
+}  // namespace
+
+Clearances clearances_from_frames(const ControlModel& m, const Eigen::Isometry3d* frames,
+                                  int frame_count, const Eigen::Vector3d& e) {
+  using namespace control_detail;
+  const ToolPoints tp = points_from_frames(m, frames, frame_count);
   std::vector<std::array<double, 3>> dist(m.snake_points);
-  snake_distances(m, tp, dist);
-  return clearances_of(m, dist, shaft_clearance(m, tp, e), e);
+  std::vector<Vector3d> lens_normal(m.snake_points);
+  std::vector<std::array<PieceDistance, 2>> pieces(m.snake_points - 1);
+  snake_distances(m, tp, dist, lens_normal);
+  piece_distances(m, tp, dist, lens_normal, pieces);
+  return clearances_of(m, dist, pieces, shaft_clearance(m, tp, e), e);
+}
+
+void piece_distances_from_frames(const ControlModel& m, const Eigen::Isometry3d* frames,
+                                 int frame_count, std::vector<std::array<PieceDistance, 2>>& pieces) {
+  using namespace control_detail;
+  const ToolPoints tp = points_from_frames(m, frames, frame_count);
+  std::vector<std::array<double, 3>> dist(m.snake_points);
+  std::vector<Vector3d> lens_normal(m.snake_points);
+  pieces.resize(m.snake_points - 1);
+  snake_distances(m, tp, dist, lens_normal);
+  piece_distances(m, tp, dist, lens_normal, pieces);
 }
 
 }  // namespace sheris

@@ -47,7 +47,8 @@ ControlModel::ControlModel(const Model& kinematics, const ControlParams& params)
   const Named nonnegative[] = {
       {"retina_margin", c.retina_margin}, {"posture_weight", c.posture_weight},
       {"posture_gain", c.posture_gain}, {"lens_clearance", c.lens_clearance},
-      {"light_pipe_clearance", c.light_pipe_clearance}, {"joint_margin", c.joint_margin}};
+      {"light_pipe_clearance", c.light_pipe_clearance}, {"joint_margin", c.joint_margin},
+      {"keepout_tightening", c.keepout_tightening}};
   for (const Named& v : nonnegative) check(v.value >= 0 && std::isfinite(v.value), v.name, ">= 0");
   check(c.speed_fraction <= 1.0, "speed_fraction", "<= 1");
   check(c.joint_margin < 0.25, "joint_margin", "< 0.25");
@@ -76,9 +77,10 @@ ControlModel::ControlModel(const Model& kinematics, const ControlParams& params)
   const double group_eta[kGroups] = {c.rcm_eta, c.retina_eta, c.lens_eta, c.light_pipe_eta};
   for (int gi = 0, r = 0; gi < kGroups; ++gi)
     for (int k = 0; k < kGroupRows[gi]; ++k) eta[r++] = group_eta[gi];
-  const double pipe = c.pipe_radius + c.light_pipe_clearance;
-  const double lens_body = c.snake_radius + c.lens_clearance, pipe_body = c.snake_radius + pipe;
-  safe = {c.retina_margin, c.retina_margin, c.shaft_radius + c.lens_clearance,
+  const double pipe = c.pipe_radius + c.light_pipe_clearance + c.keepout_tightening;
+  const double lens = c.lens_clearance + c.keepout_tightening;
+  const double lens_body = c.snake_radius + lens, pipe_body = c.snake_radius + pipe;
+  safe = {c.retina_margin, c.retina_margin, c.shaft_radius + lens,
           lens_body, lens_body, lens_body, c.shaft_radius + pipe, pipe_body, pipe_body, pipe_body};
   lens_a2_min = c.lens_semi_axes.minCoeff() * c.lens_semi_axes.minCoeff();
   lens_shift = c.lens_semi_axes.cwiseAbs2().array() - lens_a2_min;
@@ -108,6 +110,8 @@ ControlWorkspace::ControlWorkspace(const ControlModel& m) : model(&m) {
   points.W.resize(m.snake_points);
   points.M.resize(m.snake_points);
   dist.resize(m.snake_points);
+  lens_normal.resize(m.snake_points);
+  pieces.resize(m.snake_points - 1);
 }
 
 void velocity_bounds(const ControlModel& m, const Vector7d& q, Vector7d& lo, Vector7d& hi) {

@@ -2,9 +2,15 @@
 //
 // Distance rows are vector-field inequalities: for a clearance h >= h_safe,
 // (-grad h . J) qd <= eta (h - h_safe). Row order: rcm (8), retina (tip, deepest other snake
-// point), lens (shaft, nearest snake point and its two neighbours), light pipe (the same).
-// Taking the nearest snake point and its neighbours keeps the QP's size fixed while the
-// nearest point slides along the snake.
+// point), lens (shaft, nearest snake piece and its two neighbours), light pipe (the same).
+// A piece is the rigid segment between two consecutive snake points (the last: the last link
+// and the tip); its distance is the minimum over the whole segment, and the row moves the
+// point that attains it: on a rigid piece point velocities are affine along it, so that
+// point's Jacobian is the blend (1 - s) J_k + s J_k+1 of its ends' (envelope theorem: the
+// minimiser's slide along the piece does not count). The retina needs only points (a
+// segment's deepest point inside a sphere is one of its ends). Taking the nearest piece and
+// its neighbours keeps the QP's size fixed while the nearest piece changes along the snake.
+// The lens and light-pipe safe distances include keepout_tightening (ControlModel::safe).
 #include <cmath>
 
 #include "control_internal.hpp"
@@ -18,6 +24,14 @@ int argmin(const std::vector<std::array<double, 3>>& dist, int kind, int end) {
   int best = 0;
   for (int i = 1; i < end; ++i)
     if (dist[i][kind] < dist[best][kind]) best = i;
+  return best;
+}
+
+// The first index of the smallest distance of a kind (0 lens, 1 light pipe) among the pieces.
+int argmin(const std::vector<std::array<PieceDistance, 2>>& pieces, int kind) {
+  int best = 0;
+  for (int k = 1; k < static_cast<int>(pieces.size()); ++k)
+    if (pieces[k][kind].distance < pieces[best][kind].distance) best = k;
   return best;
 }
 
@@ -39,23 +53,29 @@ void constraint_rows(const ControlModel& m, const Vector3d& e, const Matrix3x7d&
     b[k] = m.eta[k] * (m.rcm_delta - n.dot(e));
   }
 
-  snake_distances(m, tp, ws.dist);
+  snake_distances(m, tp, ws.dist, ws.lens_normal);
+  piece_distances(m, tp, ws.dist, ws.lens_normal, ws.pieces);
   const ShaftClearance shaft = shaft_clearance(m, tp, e);
-  ws.clearances = clearances_of(m, ws.dist, shaft, e);
+  ws.clearances = clearances_of(m, ws.dist, ws.pieces, shaft, e);
 
   const int tip = m.snake_points - 1;
-  const int lens0 = neighbours_start(argmin(ws.dist, 1, m.snake_points), tip);
-  const int pipe0 = neighbours_start(argmin(ws.dist, 2, m.snake_points), tip);
-  // (row, snake point, kind) of the snake-point rows
-  struct Pick { int row, point, kind; };
-  const Pick picks[8] = {{8, tip, 0},       {9, argmin(ws.dist, 0, tip), 0},
-                         {11, lens0, 1},    {12, lens0 + 1, 1},
-                         {13, lens0 + 2, 1}, {15, pipe0, 2},
-                         {16, pipe0 + 1, 2}, {17, pipe0 + 2, 2}};
-  for (const Pick& pk : picks) {
-    const Vector3d grad = distance_gradient(m, tp.snake[pk.point], pk.kind);
-    A.row(pk.row) = -(grad.transpose() * snake_point_jacobian(m, tp, pk.point));
-    b[pk.row] = ws.dist[pk.point][pk.kind];
+  for (const int row : {8, 9}) {  // retina: the tip, the deepest other snake point
+    const int i = row == 8 ? tip : argmin(ws.dist, 0, tip);
+    const Vector3d grad = distance_gradient(m, tp.snake[i], 0);
+    A.row(row) = -(grad.transpose() * snake_point_jacobian(m, tp, i));
+    b[row] = ws.dist[i][0];
+  }
+  const int last_piece = m.snake_points - 2;
+  for (int kind = 0; kind < 2; ++kind) {  // lens rows 11-13, light-pipe rows 15-17
+    const int first = neighbours_start(argmin(ws.pieces, kind), last_piece);
+    for (int j = 0; j < 3; ++j) {
+      const int k = first + j, row = (kind == 0 ? 11 : 15) + j;
+      const PieceDistance& pd = ws.pieces[k][kind];
+      const Vector3d& grad = pd.gradient;
+      A.row(row) = -((1.0 - pd.s) * (grad.transpose() * snake_point_jacobian(m, tp, k)) +
+                     pd.s * (grad.transpose() * snake_point_jacobian(m, tp, k + 1)));
+      b[row] = pd.distance;
+    }
   }
   // The shaft's two points move rigidly: their velocity is the affine blend of S0's and S's.
   const Matrix3x7d J_tool = tool_origin_jacobian(m, tp);

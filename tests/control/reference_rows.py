@@ -11,7 +11,10 @@ the joint axes of the parameter file) instead of central differences, so the com
 the core can be tight (~1e-12); ``test_bodies`` checks them against finite differences.
 
 Units: m, rad, s. Snake points are indexed along the snake's axis: 0 the snake base, then
-each virtual joint's rotation point, the last one the tool tip.
+each virtual joint's rotation point, the last one the tool tip. Snake piece k is the rigid
+segment between snake points k and k + 1; the lens and light-pipe rows and clearances are
+minima over pieces (the point that attains the minimum moves with the blend of its ends'
+velocities).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import numpy as np
 from sheris.control import Clearances
 from sheris.control import geometry as g
 from sheris.control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
+from sheris.control.constraints import KEEPOUT_TIGHTENING
 
 GROUP_ROWS = (8, 2, 4, 4)
 ROW_GROUP = np.repeat(np.arange(4), GROUP_ROWS)
@@ -160,14 +164,13 @@ class ReferenceRows:
                               config.light_pipe_eta], GROUP_ROWS)
         self.tip = self.points.tip_index
         body, shaft = self.snake_radius, self.shaft_radius
-        pipe = self.pipe_radius + config.light_pipe_clearance
-        lens = config.lens_clearance
+        pipe = self.pipe_radius + config.light_pipe_clearance + KEEPOUT_TIGHTENING
+        lens = config.lens_clearance + KEEPOUT_TIGHTENING
         self._centre = np.array(robot.eye.centre_in_base)
         self._radius = robot.eye.radius
         self._lens_centre = np.array(robot.eye.lens_centre_in_base)
         self._pipe_d = self.pipe_b - self.pipe_a
         self._pipe_unit_over_length = self._pipe_d / float(self._pipe_d @ self._pipe_d)
-        self._row_kind = np.array([0, 0, 1, 1, 1, 2, 2, 2])
         self._safe = np.array([robot.eye.retina_margin] * 2 + [shaft + lens] + [body + lens] * 3
                               + [shaft + pipe] + [body + pipe] * 3)
         self.speed = config.speed_fraction * robot.velocity_limit
@@ -192,6 +195,21 @@ class ReferenceRows:
         k = int(np.argmin(self.eye.lens_semi_axes))
         return dist < 0.0 and abs(point[k] - self._lens_centre[k]) < tol
 
+    def lens_kink_rows(self, frames, e, tol=1e-9):
+        """The lens rows (10: the shaft, 11-13: the snake pieces) whose minimising point lies
+        inside the lens within ``tol`` (m) of the plane of its larger semi-axes: on the medial
+        disc, where the signed distance has a kink (either closest point's normal is a
+        gradient, so the row is not unique)."""
+        rows = [10] if self.shaft_on_lens_kink(frames, e, tol) else []
+        snake = frames[self.points.snake_slice, :3, 3]
+        dist, s, _ = self.pieces(snake)
+        k_axis = int(np.argmin(self.eye.lens_semi_axes))
+        for j, k in enumerate(_neighbours(int(dist[0].argmin()), self.tip - 1)):
+            point = snake[k] + s[0, k] * (snake[k + 1] - snake[k])
+            if dist[0, k] < 0.0 and abs(point[k_axis] - self._lens_centre[k_axis]) < tol:
+                rows.append(11 + j)
+        return rows
+
     def clearances(self, frames, e):
         """The :class:`~sheris.control.Clearances` (m) of a configuration."""
         return self._snake_and_shaft(frames, e)[0]
@@ -211,16 +229,34 @@ class ReferenceRows:
         rel = rel - t[:, None] * self._pipe_d
         dist[2] = _norms(rel)
         grad[2] = rel / np.maximum(dist[2], 1e-12)[:, None]
+        pieces = self.pieces(snake)
         a, b = self.shaft_segment(frames, e)
         lens_shaft = segment_lens_clearance(a, b, self.eye)
         pipe_shaft = segment_segment(a, b, self.pipe_a, self.pipe_b)
-        mins = dist.min(axis=1).tolist()
         body = self.snake_radius
         clear = Clearances(
-            math.sqrt(float(e @ e)), mins[0],
-            min(mins[1] - body, lens_shaft[0] - self.shaft_radius),
-            min(mins[2] - body, pipe_shaft[0] - self.shaft_radius) - self.pipe_radius)
-        return clear, dist, grad, lens_shaft, pipe_shaft
+            math.sqrt(float(e @ e)), float(dist[0].min()),
+            min(float(pieces[0][0].min()) - body, lens_shaft[0] - self.shaft_radius),
+            min(float(pieces[0][1].min()) - body, pipe_shaft[0] - self.shaft_radius)
+            - self.pipe_radius)
+        return clear, dist, grad, pieces, lens_shaft, pipe_shaft
+
+    def pieces(self, snake):
+        """``(distance (2, P), s (2, P), gradient (2, P, 3))`` of the snake's P pieces (snake
+        points k, k + 1): row 0 the smallest signed lens distance (bisection), row 1 the
+        distance to the light pipe's axis segment; s where along the piece, and the distance's
+        gradient at that point."""
+        P = len(snake) - 1
+        dist, s, grad = np.empty((2, P)), np.empty((2, P)), np.empty((2, P, 3))
+        dist[0], s[0], _, grad[0] = g.segment_lens_distance_batch(snake[:-1], snake[1:], self.eye)
+        for k in range(P):
+            d, cp, cq = segment_segment(snake[k], snake[k + 1], self.pipe_a, self.pipe_b)
+            ab = snake[k + 1] - snake[k]
+            length2 = float(ab @ ab)
+            dist[1, k] = d
+            s[1, k] = float((cp - snake[k]) @ ab) / length2 if length2 > 1e-30 else 0.0
+            grad[1, k] = (cp - cq) / max(d, 1e-12)
+        return dist, s, grad
 
     def rows(self, frames, columns, e, J_e):
         """``(A (18, 7), b (18,), clearances)``: the rows ``A qd <= b``."""
@@ -229,15 +265,20 @@ class ReferenceRows:
         normals = _COS * frames[TOOL_FRAME, :3, 0] + _SIN * frames[TOOL_FRAME, :3, 1]
         A[:8] = normals @ J_e
         h[:8] = self.rcm_delta - normals @ e
-        clear, dist, grad, (lens_shaft, p_lens, g_lens), (pipe_shaft, p_pipe, p_on) = \
-            self._snake_and_shaft(frames, e)
+        clear, dist, grad, (p_dist, p_s, p_grad), (lens_shaft, p_lens, g_lens), \
+            (pipe_shaft, p_pipe, p_on) = self._snake_and_shaft(frames, e)
         tip = self.tip
-        i_lens = _neighbours(int(dist[1].argmin()), tip)
-        i_pipe = _neighbours(int(dist[2].argmin()), tip)
-        index = [tip, int(dist[0, :tip].argmin()), *i_lens, *i_pipe]
-        kind = self._row_kind
-        rows = np.einsum("jkc,kc->kj", columns[:, np.add(index, 1)], grad[kind, index])
-        d = dist[kind, index]
+        index = [tip, int(dist[0, :tip].argmin())]
+        rows = np.einsum("jkc,kc->kj", columns[:, np.add(index, 1)], grad[0, index])
+        d = list(dist[0, index])
+        piece_rows = []
+        for kind in range(2):  # lens, light pipe: the nearest piece and its neighbours
+            for k in _neighbours(int(p_dist[kind].argmin()), tip - 1):
+                sk = p_s[kind, k]
+                blend = (1.0 - sk) * columns[:, k + 1] + sk * columns[:, k + 2]  # (7, 3)
+                piece_rows.append(blend @ p_grad[kind, k])
+                d.append(p_dist[kind, k])
+        rows = np.vstack((rows, piece_rows))
         g_pipe = (p_pipe - p_on) / max(pipe_shaft, 1e-12)
         o = frames[TOOL_FRAME, :3, 3]
         axis = frames[SNAKE_BASE_FRAME, :3, 3] - o

@@ -65,11 +65,12 @@ def test_core_qp_equals_the_numpy_oracle(any_robot, task):
         assert status == 0
         frames = robot.link_frames(q)
         e, _ = robot.rcm_error_vector(q)
-        # the shaft's lens row on the medial disc (a kink: either normal is a gradient)
+        # lens rows on the medial disc (a kink: either normal is a gradient)
         rows = np.arange(ref.ROWS)
-        if oracle.shaft_on_lens_kink(frames, e):
+        kink_rows = oracle.lens_kink_rows(frames, e)
+        if kink_rows:
             kinks += 1
-            rows = rows[rows != 10]
+            rows = np.setdiff1d(rows, kink_rows)
         for name, actual in zip(QP_FIELDS, data.problem):
             _close(np.asarray(actual)[rows] if name == "C" else actual,
                    expected[name][rows] if name == "C" else expected[name])
@@ -114,11 +115,17 @@ def test_rows_are_clearance_rates(robot, seed):
     # retina: the tip
     depth = lambda x: ref.retina_clearance(_snake(robot, x)[-1:], eye)[0]
     assert -A[8] @ qd == pytest.approx(rate(depth), rel=1e-5, abs=1e-12)
-    # snake-point rows: each is minus the rate of some snake point's clearance
-    for rows, f in ((range(11, 14), lambda x: g.lens_clearance(_snake(robot, x), eye)),
-                    (range(15, 18), lambda x: g.point_segment(
-                        _snake(robot, x), eye.light_pipe_trocar_in_base,
-                        eye.light_pipe_tip_in_base)[0]),
+    # snake rows: each is minus the rate of some snake piece's (lens, light pipe) or snake
+    # point's (retina) clearance
+    def pieces(x):
+        snake = _snake(robot, x)
+        return snake[:-1], snake[1:]
+
+    for rows, f in ((range(11, 14), lambda x: g.piece_lens_distance(_snake(robot, x)[None],
+                                                                    eye)[0]),
+                    (range(15, 18), lambda x: g.segment_segment_batch(
+                        *pieces(x), eye.light_pipe_trocar_in_base,
+                        eye.light_pipe_tip_in_base)),
                     (range(9, 10), lambda x: ref.retina_clearance(_snake(robot, x), eye))):
         rates = rate(f)
         for r in rows:

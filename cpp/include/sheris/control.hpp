@@ -41,6 +41,9 @@ struct ControlParams {
          retina_eta = 0, lens_eta = 0, light_pipe_eta = 0, lens_clearance = 0,
          light_pipe_clearance = 0, joint_margin = 0, joint_eta = 0, speed_fraction = 1,
          slack_weight = 0;
+  // m: added to the lens and light-pipe rows' safe distances, so that the rows' first-order
+  // prediction error (its steady-state bias, error / (eta dt)) stays on the safe side
+  double keepout_tightening = 0;
   double reference_speed = 1e-3;  // m/s: the QP's residuals are divided by it
   double relaxed_slack = 1e-6;    // slack (reference speeds) above which a group is relaxed
 };
@@ -88,6 +91,15 @@ struct ToolPoints {
   Eigen::Matrix3d R_base_tip;
 };
 
+// A rigid piece of the snake (the segment between snake points k and k + 1; the last one the
+// last link with the tip) against a keep-out: the smallest distance of its axis to it (m; the
+// lens's signed, the light pipe's axis segment's), where it is attained (s in [0, 1] along the
+// piece, the point) and the distance's gradient with respect to that point of the piece.
+struct PieceDistance {
+  double distance = 0, s = 0;
+  Eigen::Vector3d point = Eigen::Vector3d::Zero(), gradient = Eigen::Vector3d::UnitZ();
+};
+
 // Per-cycle QP data and results (mutable; one per controller). Row-major so that numpy sees C
 // arrays.
 struct ControlWorkspace {
@@ -105,6 +117,8 @@ struct ControlWorkspace {
   double direction_error = 0;  // rad, 0 without a target direction
   ToolPoints points;
   std::vector<std::array<double, 3>> dist;  // per snake point: retina, lens, light pipe
+  std::vector<Eigen::Vector3d> lens_normal;  // per snake point: the lens distance's gradient
+  std::vector<std::array<PieceDistance, 2>> pieces;  // per snake piece: lens, light pipe
 };
 
 // Builds H, g, C, u, lower, upper (and A, b, the clearances and the tracking errors) at q for
@@ -121,6 +135,11 @@ void velocity_bounds(const ControlModel& model, const Vector7d& q, Vector7d& lo,
 // error vector e: for checking recorded states.
 Clearances clearances_from_frames(const ControlModel& model, const Eigen::Isometry3d* frames,
                                   int frame_count, const Eigen::Vector3d& e);
+
+// Per snake piece k (snake points k, k + 1) of the link frames (as forward_frames): the lens
+// and light-pipe PieceDistance (control_points.cpp); pieces has snake_points - 1 entries.
+void piece_distances_from_frames(const ControlModel& model, const Eigen::Isometry3d* frames,
+                                 int frame_count, std::vector<std::array<PieceDistance, 2>>& pieces);
 
 // The signed distance of point p to the lens ellipsoid (m; negative inside) and its gradient,
 // the outward unit normal at the closest surface point (control_ellipsoid.cpp).

@@ -14,11 +14,19 @@ h < h_safe already the row demands a recovery at the rate eta (h_safe - h). Grou
 - ``retina`` (2 rows): the tip, and the deepest other point of the snake's axis, stay at least
   the eye's ``retina_margin`` inside the sphere.
 - ``lens`` (4 rows): the shaft inside the eye (trocar to snake base) and the snake's three
-  nearest axis points keep ``lens_clearance`` between their surface and the lens (the exact
-  signed distance to the ellipsoid, negative inside; for the shaft its minimum over the segment,
-  see :mod:`.geometry`).
+  nearest rigid pieces keep ``lens_clearance`` between their surface and the lens (the exact
+  signed distance to the ellipsoid, negative inside, minimised over each segment, see
+  :mod:`.geometry`). A piece is the straight segment between two consecutive snake points
+  (joint rotation points; the last one the last link with the tip): the clearance is held along
+  the whole piece, not only at its ends. The row's gradient acts at the piece's closest point,
+  whose velocity Jacobian is the blend of its ends' (a rigid piece).
 - ``light_pipe`` (4 rows): the same parts keep ``light_pipe_clearance`` between their surface
-  and the light pipe's.
+  and the light pipe's (segment against the pipe's axis segment).
+
+The lens and light-pipe rows keep :data:`KEEPOUT_TIGHTENING` more than the clearance: a row
+predicts the distance to first order, and the error of that prediction over one cycle, e,
+settles into a standing overshoot e / (eta dt) of the vector-field inequality; the tightening
+absorbs it (docs/control.md, "How the clearances are measured").
 
 The rows, the objective and the joint box of a cycle are built by one call of the core
 (``_core.control_qp``, ``cpp/src/control_*.cpp``) from an immutable ``_core.ControlModel``
@@ -37,6 +45,11 @@ GROUPS = ("rcm", "retina", "lens", "light_pipe")
 GROUP_ROWS = (8, 2, 4, 4)
 ROWS = int(sum(GROUP_ROWS))
 
+#: Extra distance (m) the lens and light-pipe rows keep beyond their clearances: it covers the
+#: standing overshoot e / (eta dt) of the rows' first-order prediction error e per cycle
+#: (measured below 2 nm per cycle, 0.2 um of overshoot, on adversarial closed-loop runs).
+KEEPOUT_TIGHTENING = 1e-6
+
 #: Speed (m/s) that scales the QP's residuals to order one.
 REFERENCE_SPEED = 1e-3
 #: Slack (in units of REFERENCE_SPEED) above which a cycle counts as relaxed: well above the
@@ -47,8 +60,9 @@ RELAXED_SLACK = 1e-6
 class Clearances(NamedTuple):
     """The state's distance to each boundary (m): ``rcm_error`` the trocar's distance to the
     shaft line; ``retina`` the smallest depth of the snake's axis inside the sphere; ``lens`` and
-    ``light_pipe`` the smallest gap between the tool's surface and the keep-out (the lens value
-    is the exact signed distance: negative is a penetration)."""
+    ``light_pipe`` the smallest gap between the tool's surface and the keep-out, over the whole
+    shaft inside the eye and every rigid piece of the snake (not only at its points; the lens
+    value is the exact signed distance: negative is a penetration)."""
 
     rcm_error: float
     retina: float
@@ -74,7 +88,8 @@ def core_params(robot, config) -> dict:
         pipe_tip=np.array(eye.light_pipe_tip_in_base), pipe_radius=float(eye.light_pipe_radius),
         shaft_radius=float(robot.params.tool.shaft_radius),
         snake_radius=float(robot.params.snake.radius),
-        position_task=config.task == "position", reference_speed=REFERENCE_SPEED,
+        position_task=config.task == "position", keepout_tightening=KEEPOUT_TIGHTENING,
+        reference_speed=REFERENCE_SPEED,
         relaxed_slack=RELAXED_SLACK)
     return params
 

@@ -11,6 +11,10 @@ The control cycle computes the same measures, with their gradients, in the C++ c
   by safeguarded Newton and regula falsi: the two are independent implementations.
 - Light pipe: a straight rod (a segment with a radius): point-segment and segment-segment
   distances.
+- The snake is a chain of rigid pieces, the straight segments between consecutive axis points
+  (the last: the last link with the tip); its clearances are minima over whole pieces
+  (:func:`piece_lens_distance`), not over the points alone: a piece can pass a keep-out between
+  its ends.
 
 The planning area (``sheris.planning``) checks whole paths with its own collision geometry.
 """
@@ -188,3 +192,24 @@ def segment_lens_distance_batch(a, b, eye, iterations: int = 56):
     point = a + t[:, None] * ab
     dist, normal = lens_signed_distance(point, eye)
     return dist, t, point, normal
+
+
+def piece_lens_distance(chain_in_base, eye) -> np.ndarray:
+    """The smallest signed lens distance (m) over each rigid piece of chains of points
+    (N, S, 3): (N, S - 1), piece k the segment [p_k, p_k+1].
+
+    The signed distance is convex along a segment, so a piece's minimum is at an end unless
+    the slope ``n . (p_k+1 - p_k)`` is negative at its start and positive at its end; only
+    those pieces are bisected (:func:`segment_lens_distance_batch`)."""
+    chain = np.asarray(chain_in_base, dtype=float)
+    n, s = chain.shape[:2]
+    dist, normal = lens_signed_distance(chain.reshape(-1, 3), eye)
+    dist, normal = dist.reshape(n, s), normal.reshape(n, s, 3)
+    ab = chain[:, 1:] - chain[:, :-1]
+    out = np.minimum(dist[:, :-1], dist[:, 1:])
+    inner = (np.sum(ab * ab, axis=2) > 1e-30) & (np.sum(normal[:, :-1] * ab, axis=2) < 0.0) \
+        & (np.sum(normal[:, 1:] * ab, axis=2) > 0.0)
+    if np.any(inner):
+        out[inner] = segment_lens_distance_batch(chain[:, :-1][inner], chain[:, 1:][inner],
+                                                 eye)[0]
+    return out

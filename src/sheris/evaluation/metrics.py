@@ -4,8 +4,12 @@ simulated or loaded from its file): from its recording, reference and controller
 Tracking errors compare the recorded tip with the run's reference at the same instant. Distances
 are recomputed from the recorded joints with the controller's geometry, in numpy (independent
 of the core's): the retina, depth of the snake's axis inside the sphere; the lens, the exact
-signed distance from the tool's surface to the ellipsoid (the snake's axis points, and the
-shaft inside the eye as a segment); the light pipe, the gap between the surfaces. Forces: the
+signed distance from the tool's surface to the ellipsoid; the light pipe, the gap between the
+surfaces. Lens and light pipe are measured over rigid pieces, not points: the shaft inside the
+eye, and each straight piece of the snake between consecutive axis points (the last one the
+last link with the tip), so a piece crossing a keep-out between its ends is seen (the lens by
+the bisection of ``sheris.control.geometry``, the light pipe by the planner's segment
+distances, ``sheris.geometry.distances``). Forces: the
 simulation's true ones, and the estimates of ``sheris.force`` from the recorded FBG
 wavelengths, averaged over the last 20 samples as an interrogator would.
 
@@ -22,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
-from ..control.geometry import (lens_clearance, point_segment, segment_lens_clearance_batch,
-                                segment_segment_batch)
+from ..control.geometry import piece_lens_distance, segment_lens_clearance_batch
+from ..geometry.distances import segment_segment_distance
 from .runfile import STATUSES
 
 #: Slack (m, or m/s and rad/s for speeds) before a sample counts as a violation.
@@ -113,6 +117,36 @@ def _geometry(robot, q):
     return frames, a, b, foot - trocar
 
 
+def _pipe_distances(snake, a, b, eye):
+    """Axis distances (m) to the light pipe's axis segment of the snake's pieces (N, S - 1)
+    and of the shaft segments [a, b] (N,), with the planner's component-first primitives."""
+    pa = np.asarray(eye.light_pipe_trocar_in_base, dtype=float).reshape(3, 1, 1)
+    pb = np.asarray(eye.light_pipe_tip_in_base, dtype=float).reshape(3, 1, 1)
+    chain = np.moveaxis(snake, -1, 0)  # (3, N, S)
+    pieces = segment_segment_distance(chain[:, :, :-1], chain[:, :, 1:], pa, pb)
+    shaft = segment_segment_distance(a.T[:, :, None], b.T[:, :, None], pa, pb)[:, 0]
+    return pieces, shaft
+
+
+def keepout_series(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(retina, lens, light_pipe)`` (N,) of joint configurations q (N, 7), m: the smallest
+    depth of the snake's axis inside the sphere, and the smallest surface gaps to the lens
+    (signed) and to the light pipe over the shaft inside the eye and every rigid piece of the
+    snake (see the module doc)."""
+    eye = robot.eye
+    frames, a, b, _ = _geometry(robot, np.atleast_2d(np.asarray(q, dtype=float)))
+    snake = frames[:, SNAKE_BASE_FRAME:, :3, 3]  # snake base ... tip
+    retina = eye.radius - np.linalg.norm(snake - eye.centre_in_base, axis=-1)
+    body = robot.params.snake.radius
+    shaft_r = robot.params.tool.shaft_radius
+    lens_snake = piece_lens_distance(snake, eye).min(axis=1) - body
+    lens_shaft = segment_lens_clearance_batch(a, b, eye) - shaft_r
+    pipe_snake, pipe_shaft = _pipe_distances(snake, a, b, eye)
+    pipe = np.minimum(pipe_snake.min(axis=1) - body, pipe_shaft - shaft_r) \
+        - eye.light_pipe_radius
+    return retina.min(axis=1), np.minimum(lens_snake, lens_shaft), pipe
+
+
 def series(robot, run) -> Series:
     """The per-sample series of an :class:`~sheris.evaluation.runfile.EvaluationRun`."""
     from ..force import ForceEstimator
@@ -125,19 +159,7 @@ def series(robot, run) -> Series:
     cos = np.clip(np.sum(rec.tip_pose[:, :3, 2] * ref_d, axis=1), -1.0, 1.0)
     dir_err = np.arccos(cos)
 
-    N = len(rec.t)
-    frames, a, b, _ = _geometry(robot, rec.q)
-    snake = frames[:, SNAKE_BASE_FRAME:, :3, 3]  # snake base ... tip
-    retina = eye.radius - np.linalg.norm(snake - eye.centre_in_base, axis=-1)
-    body = robot.params.snake.radius
-    shaft_r = robot.params.tool.shaft_radius
-    lens_snake = lens_clearance(snake.reshape(-1, 3), eye).reshape(N, -1).min(axis=1) - body
-    lens_shaft = segment_lens_clearance_batch(a, b, eye) - shaft_r
-    pipe_a, pipe_b = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
-    pipe_snake, _ = point_segment(snake.reshape(-1, 3), pipe_a, pipe_b)
-    pipe_shaft = segment_segment_batch(a, b, pipe_a, pipe_b)
-    pipe = np.minimum(pipe_snake.reshape(N, -1).min(axis=1) - body, pipe_shaft - shaft_r) \
-        - eye.light_pipe_radius
+    retina, lens, pipe = keepout_series(robot, rec.q)
 
     # an interrogator averages many samples: a moving mean over FBG_AVERAGE samples
     k = min(FBG_AVERAGE, len(rec.t))
@@ -147,8 +169,7 @@ def series(robot, run) -> Series:
     est = ForceEstimator.from_robot(robot).estimate(fbg, rec.q, n_averaged=k)
     tip_est = np.linalg.norm(est.tip_force_in_tip, axis=1)
     sclera_est = np.linalg.norm(est.sclera_force_in_base, axis=1)
-    return Series(rec.t, pos_err, dir_err, rec.rcm_error, retina.min(axis=1),
-                  np.minimum(lens_snake, lens_shaft), pipe,
+    return Series(rec.t, pos_err, dir_err, rec.rcm_error, retina, lens, pipe,
                   np.linalg.norm(rec.tip_force_in_base, axis=1),
                   np.linalg.norm(rec.sclera_force_in_base, axis=1), tip_est, sclera_est,
                   tip_in_eye, ref_p)
