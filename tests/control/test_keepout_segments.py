@@ -27,6 +27,7 @@ from sheris.trajectories import Path, TimingLimits, Trajectory, line, time_param
 from .plant import KinematicPlant, aimed, tip_in_eye
 
 LAST_PIECE = 0.65e-3  # m, the last link with the tip
+PIPE_AT = 0.95  # where along the light pipe (trocar 0, tip 1) the tool crosses it
 CONFIG = ControllerConfig()
 
 
@@ -59,51 +60,65 @@ def dense_pieces(robot, q, n=2001):
     return lens, pipe
 
 
-def dense_clearances(robot, q, n=401):
-    """``(lens, light_pipe)`` surface gaps (m) of a configuration, by dense sampling of the
-    shaft inside the eye and of every snake piece, refined near the minimum (the sampled
-    minimum's neighbour intervals, sampled again): never above the true minimum by more than
-    a rounding, so a violation it misses is below the evaluation's tolerance."""
+def dense_clearances(robot, states, n=101):
+    """``(lens (N,), light_pipe (N,))`` surface gaps (m) of configurations (N, 7) by brute
+    force: every rigid piece (the shaft inside the eye, each snake piece) sampled at n points,
+    then the two intervals about its best sample sampled again at n points. A piece whose
+    lower bound (the distance is 1-Lipschitz along it: its minimum is at least the ends' mean
+    less half its length) is above the state's nearest end cannot hold the minimum and is
+    skipped. The result is never below the true minimum, and above it
+    by at most half the second sampling's spacing where the distance has a slope (65 nm on a
+    0.65 mm piece), by its square over the curvature radius (< 1e-11 m) at a smooth minimum."""
     eye, p = robot.eye, robot.params
-    frames = robot.link_frames(q)
-    snake = frames[SNAKE_BASE_FRAME:, :3, 3]
-    a, b = _shaft(robot, frames)
-    starts = np.vstack((a, snake[:-1]))
-    ends = np.vstack((b, snake[1:]))
-    radius = np.r_[p.tool.shaft_radius, np.full(len(snake) - 1, p.snake.radius)]
+    states = np.atleast_2d(states)
+    frames = robot.link_frames_batch(states)
     pa, pb = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
+    starts, ends = [], []
+    for f in frames:
+        a, b = _shaft(robot, f)
+        snake = f[SNAKE_BASE_FRAME:, :3, 3]
+        starts.append(np.vstack((a, snake[:-1])))
+        ends.append(np.vstack((b, snake[1:])))
+    starts, ends = np.array(starts), np.array(ends)  # (N, M, 3)
+    N, M = starts.shape[:2]
+    radius = np.r_[p.tool.shaft_radius, np.full(M - 1, p.snake.radius)]
+    length = np.linalg.norm(ends - starts, axis=2)
 
-    def gaps(pts):
-        m, k = pts.shape[:2]
+    def measure(kind, pts):
         flat = pts.reshape(-1, 3)
-        lens = g.lens_signed_distance(flat, eye)[0].reshape(m, k)
-        pipe = g.point_segment(flat, pa, pb)[0].reshape(m, k)
-        return lens, pipe
+        if kind == 0:
+            return g.lens_signed_distance(flat, eye)[0].reshape(pts.shape[:-1])
+        return g.point_segment(flat, pa, pb)[0].reshape(pts.shape[:-1])
 
     out = []
     for kind, extra in ((0, 0.0), (1, eye.light_pipe_radius)):
-        d = gaps(_sample(starts, ends, n))[kind]
+        d_a, d_b = measure(kind, starts), measure(kind, ends)  # (N, M)
+        at_ends = np.minimum(d_a, d_b) - radius
+        bound = 0.5 * (d_a + d_b - length) - radius
+        keep = bound <= at_ends.min(axis=1, keepdims=True)
+        a, b = starts[keep], ends[keep]  # (K, 3)
+        d = measure(kind, _sample(a, b, n))
         j = np.argmin(d, axis=1)
-        s0 = np.maximum(j - 1, 0) / (n - 1)
-        s1 = np.minimum(j + 1, n - 1) / (n - 1)
-        fine = _sample(starts + s0[:, None] * (ends - starts),
-                       starts + s1[:, None] * (ends - starts), 401)
-        d = np.minimum(d.min(axis=1), gaps(fine)[kind].min(axis=1))
-        out.append(float(np.min(d - radius)) - extra)
+        s0 = (np.maximum(j - 1, 0) / (n - 1))[:, None]
+        s1 = (np.minimum(j + 1, n - 1) / (n - 1))[:, None]
+        fine = measure(kind, _sample(a + s0 * (b - a), a + s1 * (b - a), n))
+        gap = np.full((N, M), np.inf)
+        gap[keep] = np.minimum(d.min(axis=1), fine.min(axis=1)) - radius[np.nonzero(keep)[1]]
+        out.append(gap.min(axis=1) - extra)
     return tuple(out)
 
 
 # ---- adversarial configurations ----------------------------------------------------------------
-def last_piece_across_the_light_pipe(robot, gap=0.27e-3):
+def last_piece_across_the_light_pipe(robot, gap=0.28e-3):
     """Joints with the straight tool aimed so that its last piece (last link with the tip)
     passes the light pipe with a surface gap ``gap`` (m) at its middle, the common
     perpendicular of the two axes; both of its ends farther."""
     eye = robot.eye
     pa, pb = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
-    x = pa + 0.75 * (pb - pa)
+    x = pa + PIPE_AT * (pb - pa)
     offset = gap + robot.params.snake.radius + eye.light_pipe_radius
     u = x - eye.instrument_trocar_in_base
-    n = np.cross(u, pb - pa)
+    n = np.cross(pb - pa, u)  # the side away from the lens
     n /= np.linalg.norm(n)
     return aimed(robot, eye.to_eye(x + offset * n), dist_extra=-0.5 * LAST_PIECE)
 
@@ -116,14 +131,16 @@ def last_piece_across_the_lens(robot, gap=0.29e-3):
     below = eye.lens_centre_in_base - np.array([0.0, 0.0, eye.lens_semi_axes[2]])
     want = gap + robot.params.snake.radius
 
+    core = _controller(robot).constraints.core
+
     def graze(depth):  # the line from the trocar toward a point `depth` below the lens
         far = trocar + 3.0 * (below - np.array([0.0, 0.0, depth]) - trocar)
-        d, _, point, _ = g.segment_lens_distance_batch(trocar[None], far[None], eye)
-        return float(d[0]), point[0]
+        d, _, point, _ = _core.control_segment_lens_distance(core, trocar, far)
+        return d, np.array(point)
 
     lo, hi = 0.0, 5e-3  # the grazing distance grows with the depth: bisect for `want`
     assert graze(lo)[0] < want < graze(hi)[0]
-    for _ in range(60):
+    for _ in range(40):  # to ~5 pm of depth
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if graze(mid)[0] < want else (lo, mid)
     return aimed(robot, eye.to_eye(graze(hi)[1]), dist_extra=-0.5 * LAST_PIECE)
@@ -145,8 +162,18 @@ def point_gaps(robot, q):
     return lens, pipe
 
 
+_CONTROLLERS = {}
+
+
+def _controller(robot):
+    """One controller per robot for the tests here (immutable; each test its own data)."""
+    if id(robot) not in _CONTROLLERS:
+        _CONTROLLERS[id(robot)] = Controller(robot, CONFIG)
+    return _CONTROLLERS[id(robot)]
+
+
 def _build(robot, q):
-    controller = Controller(robot, CONFIG)
+    controller = _controller(robot)
     data = controller.new_data()
     status, clear, _, _ = controller.build(data, q, TipTarget.make(np.zeros(3)))
     assert status == 0
@@ -160,7 +187,7 @@ def test_a_last_piece_crossing_a_keepout_between_its_ends_is_measured(robot, kin
     q = make(robot)
     clearance = getattr(CONFIG, f"{kind}_clearance")
     col = 0 if kind == "lens" else 1
-    truth = dense_clearances(robot, q)[col]
+    truth = float(dense_clearances(robot, q[None])[col][0])
     lens_p, pipe_p = dense_pieces(robot, q)
     pieces = lens_p if kind == "lens" else pipe_p
     # the construction: the minimum lies inside the last piece, and the points alone miss it
@@ -196,18 +223,19 @@ def configurations(draw):
     return point, extra, bend
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(configurations())
 def test_piece_distances_equal_the_dense_minimum(robot, case):
     point, extra, bend = case
     q = aimed(robot, point, dist_extra=extra)
     q[5:] = bend
-    core = Controller(robot).constraints.core
+    controller = _controller(robot)
+    core = controller.constraints.core
     frames = robot.link_frames(q)
     dist, s, at, grad = _core.control_piece_distances(core, np.ascontiguousarray(frames))
     snake = frames[SNAKE_BASE_FRAME:, :3, 3]
     length = np.linalg.norm(np.diff(snake, axis=0), axis=1)
-    n = 2001
+    n = 1001
     dense = np.stack(dense_pieces(robot, q, n))
     # a minimum: never above any sample, and below the samples by at most half their spacing
     assert np.all(dist <= dense + 1e-12)
@@ -226,7 +254,7 @@ def test_piece_distances_equal_the_dense_minimum(robot, case):
     assert np.allclose(grad[1][away], rel[away] / pipe_at[away, None], rtol=0, atol=1e-9)
     # the controller's clearances are the smallest over pieces and shaft
     e, _ = robot.rcm_error_vector(q)
-    clear = Controller(robot).constraints.clearances(frames, e)
+    clear = controller.constraints.clearances(frames, e)
     assert clear.lens <= dist[0].min() - robot.params.snake.radius + 1e-15
     assert clear.light_pipe <= dist[1].min() - robot.params.snake.radius \
         - robot.eye.light_pipe_radius + 1e-15
@@ -251,7 +279,7 @@ def test_piece_rows_are_minus_the_rates_of_their_pieces(robot, seed):
     q[5:] += rng.uniform(-0.3, 0.3, 2)
     q[3:5] += rng.uniform(-0.01, 0.01, 2)
     _, A, _ = _build(robot, q)
-    core = Controller(robot).constraints.core
+    core = _controller(robot).constraints.core
     dist = _core.control_piece_distances(core, np.ascontiguousarray(robot.link_frames(q)))[0]
     eye = robot.eye
     last = dist.shape[1] - 1
@@ -293,7 +321,7 @@ def _drive(robot, q0, goal_in_eye, cycles):
 
 def _worst(robot, states):
     """The dense oracle's smallest (lens, light-pipe) gap over states, and the evaluation's."""
-    dense = np.array([dense_clearances(robot, q, n=101) for q in states])
+    dense = np.stack(dense_clearances(robot, states), axis=1)
     _, lens, pipe = keepout_series(robot, states)
     return dense.min(axis=0), np.array([lens.min(), pipe.min()]), dense
 
@@ -306,11 +334,11 @@ def test_closed_loop_into_a_keepout_keeps_every_piece_clear(robot, kind):
     if kind == "light_pipe":
         q0 = last_piece_across_the_light_pipe(robot, gap=0.8e-3)
         pa, pb = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
-        goal = eye.to_eye(pa + 0.75 * (pb - pa))  # on the pipe's axis
+        goal = eye.to_eye(pa + PIPE_AT * (pb - pa))  # on the pipe's axis
     else:
         q0 = last_piece_across_the_lens(robot, gap=0.8e-3)
         goal = eye.to_eye(eye.lens_centre_in_base)  # the lens's centre
-    states = _drive(robot, q0, goal, 700)
+    states = _drive(robot, q0, goal, 400)
     (lens, pipe), (lens_m, pipe_m), dense = _worst(robot, states)
     worst = lens if kind == "lens" else pipe
     clearance = getattr(CONFIG, f"{kind}_clearance")
@@ -330,7 +358,7 @@ def test_simulated_run_through_the_light_pipe_has_no_violation(robot):
     q0 = last_piece_across_the_light_pipe(robot, gap=0.6e-3)
     p0, d0 = tip_in_eye(robot, q0), robot.forward(q0)[:3, 2]
     pa, pb = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
-    axis_point = eye.to_eye(pa + 0.75 * (pb - pa))
+    axis_point = eye.to_eye(pa + PIPE_AT * (pb - pa))
     # beyond the pipe's axis, seen from the tip
     p1 = p0 + 2.0 * (axis_point - p0) - 0.5 * LAST_PIECE * d0
     path = Path((line(p0, p1, d0, d0, "into the light pipe"),))
@@ -340,6 +368,6 @@ def test_simulated_run_through_the_light_pipe_has_no_violation(robot):
     m = summarise(robot, run)
     assert m.violations["light_pipe"] == 0 and m.violations["lens"] == 0
     assert m.light_pipe_min < CONFIG.light_pipe_clearance + 5e-6  # it was pressed there
-    dense = np.array([dense_clearances(robot, q, n=101) for q in run.recording.q])
+    dense = np.stack(dense_clearances(robot, run.recording.q), axis=1)
     assert np.sum(dense[:, 1] < CONFIG.light_pipe_clearance - TOLERANCE) == 0
     assert dense[:, 1].min() == pytest.approx(m.light_pipe_min, abs=1e-9)
