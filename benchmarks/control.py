@@ -1,21 +1,35 @@
-"""Constrained control: controller cycle time, and tracking on the standard trajectories.
+"""Constrained control: the controller cycle's time and worst case, per QP solver, and tracking
+on the standard trajectories.
 
 1. Controller cycle, from Python, with all constraints (RCM, retina, lens, light pipe, joint
-   box): the time of ``Controller.step`` along a realistic sequence of states (a kinematic
-   plant following a circle 1 mm off the retina), median and p99. Side by side, interleaved in
-   the same process, two baselines on the same states:
-   * ``qpsolvers``: the same cycle with the same QP handed to ``qpsolvers.solve_qp`` (ProxQP
-     through its generic interface: set up from scratch every call, no warm start);
-   * ``pinv``: an unconstrained resolved-rate step (damped pseudo-inverse of the tip and RCM
-     Jacobians), the cost of tracking without any constraint.
-   And the part of our cycle before the solver: ``build``, the core's one call that assembles
-   the QP (constraint rows, objective, joint box) into the workspace.
+   box): the time of ``Controller.step`` on the SAME sequences of states and targets for each
+   solver, interleaved cycle by cycle in one process (so the machine's load hits all alike),
+   in this thread's CPU time (``time.thread_time_ns``) and in wall time: median, p99, p99.9,
+   max. Solvers:
+   * ``daqp``: DAQP, warm started from the previous active set (the default);
+   * ``proxqp``: ProxQP dense, warm started, outer and inner iterations capped;
+   * ``proxqp_today``: ProxQP as before this change (inner iterations not capped);
+   * ``quadprog``: Goldfarb-Idnani, cold every cycle;
+   * ``qpsolvers``: the baseline, the same QP handed to ``qpsolvers.solve_qp`` (ProxQP
+     through its generic interface: set up from scratch every call, no warm start).
+   Cases:
+   * ``standard``: the cycles of the five standard trajectories (states of the controller
+     following each on a kinematic plant, every ``--stride``-th cycle, in order);
+   * ``shuffled``: the same states visited out of order (every cycle a jump);
+   * ``random_jumps``: random states (shaft through the trocar, bent snakes, some beyond the
+     joint limits) with random targets;
+   * ``infeasible``: targets far outside the eye, through the lens and into the light pipe,
+     from a plant pressed against the boundary (slacks and rows active);
+   * ``switching``: a target swept back and forth across the lens's and the light pipe's
+     clearance and RCM errors injected, so rows enter and leave the active set.
+   And a profile of the default cycle's parts from Python: the core's QP build, the solve, the
+   command check, and the rest (the output, the clocks).
 2. Simulation on the standard trajectories (``sheris.evaluation``): tip RMS error, max RCM
    error, constraint violations, against the goals (<= 20 um, <= 50 um, 0).
 
-The machine is shared by several jobs: the numbers carry the load of the moment.
+The machine is shared by several jobs: the load average is printed with the numbers.
 
-    .venv/bin/python benchmarks/control.py [--cycles 4000] [--repeats 5] [--no-sim] [--json]
+    .venv/bin/python benchmarks/control.py [--stride 4] [--random 2000] [--no-sim] [--json]
 """
 
 from __future__ import annotations
@@ -23,90 +37,208 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import os
 import time
 
 import numpy as np
 import qpsolvers
 
 from sheris import Robot
-from sheris.control import Controller, TipTarget
+from sheris.control import Controller, ControllerConfig, TipTarget
 
-GOALS = {"median_us": 100.0, "p99_us": 300.0, "tip_rms_um": 20.0, "rcm_max_um": 50.0,
-         "violations": 0}
+GOALS = {"median_us": 30.0, "p99_us": 80.0, "cpu_max_us": 1000.0, "cpu_p999_us": 250.0,
+         "tip_rms_um": 20.0, "rcm_max_um": 50.0, "violations": 0}
+SOLVERS = ("daqp", "proxqp", "proxqp_today", "quadprog", "qpsolvers")
+CASES = ("standard", "shuffled", "random_jumps", "infeasible", "switching")
 
 
-def _states(robot, controller, n):
-    """Joint states along a circle followed by the controller on a kinematic plant."""
+# ---- the states ------------------------------------------------------------------------------
+def _aimed(robot, point_in_eye):
     trocar = robot.eye.instrument_trocar_in_base
-    p = robot.eye.to_base(np.array([0.0, 0.0, -0.0105]))
-    u = (p - trocar) / np.linalg.norm(p - trocar)
-    q = robot.from_eye(np.array([np.linalg.norm(p - trocar) - robot.params.snake.length,
-                                 np.arctan2(-u[0], -u[2]), np.arcsin(u[1]), 0.0, 0.0]))
+    v = robot.eye.to_base(np.asarray(point_in_eye, dtype=float)) - trocar
+    u = v / np.linalg.norm(v)
+    return robot.from_eye(np.array([np.linalg.norm(v) - robot.params.snake.length,
+                                    np.arctan2(-u[0], -u[2]), np.arcsin(u[1]), 0.0, 0.0]))
+
+
+def _follow(controller, q0, targets):
+    """(q, target) of each cycle of the controller following targets on a kinematic plant."""
     data = controller.new_data()
-    centre = robot.forward(q)[:3, 3] - robot.eye.centre_in_base
-    states, targets = [], []
-    for k in range(n):
-        a = 2 * np.pi * k / 4000.0
-        t = TipTarget.make(centre + 1.5e-3 * np.array([np.cos(a) - 1, np.sin(a), 0.0]),
-                           np.array([0.2 * np.sin(a), 0.2 * np.cos(a), -1.0]))
-        states.append(q.copy())
-        targets.append(t)
-        q = q + controller.step(data, q, t).qd * 1e-3
-    return states, targets
+    q, out = np.array(q0, dtype=float), []
+    for t in targets:
+        out.append((q.copy(), t))
+        q = q + controller.step(data, q, t).qd * controller.config.timestep
+    return out
 
 
+def standard_states(robot, controller, stride):
+    from sheris.trajectories import STANDARD, build
+
+    cycles = []
+    for name in STANDARD:
+        traj = build(robot, name)
+        n = int(round(traj.duration / controller.config.timestep))
+        targets = [traj.target(k * controller.config.timestep) for k in range(n)]
+        cycles += _follow(controller, traj.q_start, targets)[::stride]
+    return cycles
+
+
+def random_states(robot, n, seed=11):
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        q = _aimed(robot, rng.uniform(-0.008, 0.008, 3))
+        q += rng.normal(size=7) * np.array([2e-5, 2e-5, 2e-5, 0.05, 0.05, 0.3, 0.3])
+        q = np.clip(q, robot.lower - 0.01, robot.upper + 0.01)
+        out.append((q, TipTarget.make(rng.uniform(-0.02, 0.02, 3), rng.normal(size=3))))
+    return out
+
+
+def infeasible_states(robot, controller, n):
+    eye = robot.eye
+    q0 = _aimed(robot, np.array([0.0015, 0.001, -0.007]))
+    goals = [TipTarget.make(np.array([0.0, 0.0, -2.0 * eye.radius]), np.array([0.0, 0.0, -1.0])),
+             TipTarget.make(eye.lens_centre_in_base - eye.centre_in_base),
+             TipTarget.make(eye.light_pipe_tip_in_base - eye.centre_in_base),
+             TipTarget.make(np.array([0.03, -0.03, 0.02]), np.array([1.0, 1.0, 0.0]))]
+    per = n // len(goals)
+    return sum((_follow(controller, q0, [g] * per) for g in goals), [])
+
+
+def switching_states(robot, controller, n, seed=5):
+    """A target swept across the lens's and the light pipe's boundaries, with RCM errors."""
+    eye = robot.eye
+    rng = np.random.default_rng(seed)
+    q0 = _aimed(robot, np.array([0.0015, 0.001, -0.007]))
+    centre = robot.forward(q0)[:3, 3] - eye.centre_in_base
+    out = []
+    for goal in (eye.lens_centre_in_base - eye.centre_in_base,
+                 eye.light_pipe_tip_in_base - eye.centre_in_base):
+        targets = [TipTarget.make(centre + (0.5 - 0.5 * np.cos(2 * np.pi * k / 1500.0))
+                                  * (goal - centre)) for k in range(n // 2)]
+        cycles = _follow(controller, q0, targets)
+        for k in range(0, len(cycles), 97):  # RCM errors: the shaft pushed off the trocar
+            cycles[k] = (cycles[k][0] + np.r_[rng.normal(0, 3e-5, 3), np.zeros(4)], cycles[k][1])
+        out += cycles
+    return out
+
+
+# ---- the solvers -----------------------------------------------------------------------------
 def _qpsolvers_solve(H, g, C, u, lower, upper):
     x = qpsolvers.solve_qp(H, g, G=C, h=u, lb=lower, ub=upper, solver="proxqp",
                            eps_abs=1e-9, eps_rel=0.0)
     return (x, True, 0) if x is not None else (np.zeros(len(g)), False, 0)
 
 
-def _pinv_step(robot, q, target, gain=40.0, rcm_gain=50.0, damping=1e-6):
-    J = robot.jacobian(q)
-    e, J_e = robot.rcm_error_vector(q)
-    T = robot.forward(q)
-    v = target.velocity_in_eye + gain * (target.position_in_eye + robot.eye.centre_in_base
-                                         - T[:3, 3])
-    w = gain * np.cross(T[:3, 2], target.direction_in_eye)
-    A = np.vstack((J[:3], J[3:], J_e))
-    b = np.concatenate((v, w, -rcm_gain * e))
-    return A.T @ np.linalg.solve(A @ A.T + damping * np.eye(9), b)
+def controllers(robot):
+    """name -> (controller, data) for each solver."""
+    out = {}
+    for name in SOLVERS:
+        solver = {"proxqp_today": "proxqp", "qpsolvers": "proxqp"}.get(name, name)
+        c = Controller(robot, ControllerConfig(solver=solver))
+        data = c.new_data()
+        if name == "proxqp_today":
+            data.qp._solver.settings.max_iter_in = 1500  # proxsuite's default: not capped by us
+        if name == "qpsolvers":
+            data.qp.solve = _qpsolvers_solve
+        out[name] = (c, data)
+    return out
 
 
-def controller_cycle(cycles: int, repeats: int) -> dict:
-    robot = Robot.reference()
-    controller = Controller(robot)
-    states, targets = _states(robot, controller, cycles)
-    ours, base_qp = controller.new_data(), controller.new_data()
-    base_qp.qp.solve = _qpsolvers_solve
-    build = controller.new_data()
-    names = ("ours", "qpsolvers", "pinv", "build")
-    times = {k: [] for k in names}
+def _stats(ns) -> dict:
+    a = np.asarray(ns, dtype=float) * 1e-3  # us
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)),
+            "p999": float(np.percentile(a, 99.9)), "max": float(np.max(a))}
+
+
+def time_case(robot, cycles, names=SOLVERS, repeats=1) -> dict:
+    """Per solver: wall and thread-CPU statistics (us), statuses, iterations, and the largest
+    difference of its commands from DAQP's where both solved (m/s, rad/s)."""
+    ctl = controllers(robot)
+    wall = {k: [] for k in names}
     cpu = {k: [] for k in names}
-    clock, thread = time.perf_counter, time.thread_time
+    status = {k: {} for k in names}
+    iters = {k: [] for k in names}
+    diff = {k: 0.0 for k in names}
+    clock, thread = time.perf_counter_ns, time.thread_time_ns
     gc.disable()
     try:
-        for _ in range(repeats):  # interleaved, so the machine's load hits all alike
-            for q, t in zip(states, targets):
-                for name, call in (("ours", lambda: controller.step(ours, q, t)),
-                                   ("qpsolvers", lambda: controller.step(base_qp, q, t)),
-                                   ("pinv", lambda: _pinv_step(robot, q, t)),
-                                ("build", lambda: controller.build(build, q, t))):
-                    c0, t0 = thread(), clock()
-                    call()
-                    t1, c1 = clock(), thread()
-                    times[name].append(t1 - t0)
+        for _ in range(repeats):
+            for q, t in cycles:
+                ref = None
+                for name in names:
+                    c, data = ctl[name]
+                    c0, w0 = thread(), clock()
+                    out = c.step(data, q, t)
+                    w1, c1 = clock(), thread()
+                    wall[name].append(w1 - w0)
                     cpu[name].append(c1 - c0)
+                    status[name][out.status] = status[name].get(out.status, 0) + 1
+                    iters[name].append(out.iterations)
+                    if out.status in ("ok", "relaxed"):
+                        if ref is None:
+                            ref = out.qd
+                        else:
+                            diff[name] = max(diff[name], float(np.max(np.abs(out.qd - ref))))
     finally:
         gc.enable()
-    # wall clock, and this thread's CPU time (the same minus the time the scheduler gave the
-    # core to other jobs: on a shared machine the wall p99 is mostly preemption)
-    out = {k: {"median_us": float(np.median(v)) * 1e6, "p99_us": float(np.percentile(v, 99)) * 1e6,
-               "cpu_median_us": float(np.median(cpu[k])) * 1e6,
-               "cpu_p99_us": float(np.percentile(cpu[k], 99)) * 1e6}
-           for k, v in times.items()}
-    out["ratio_qpsolvers_over_ours"] = out["qpsolvers"]["median_us"] / out["ours"]["median_us"]
-    out["ratio_ours_over_pinv"] = out["ours"]["median_us"] / out["pinv"]["median_us"]
+    return {k: {"wall_us": _stats(wall[k]), "cpu_us": _stats(cpu[k]), "statuses": status[k],
+                "iterations_max": int(np.max(iters[k])), "qd_diff_max": diff[k]}
+            for k in names}
+
+
+def profile(robot, cycles) -> dict:
+    """The default (DAQP) cycle's parts from Python, thread CPU time (us, medians)."""
+    from sheris import _core
+
+    c = Controller(robot)
+    data, full = c.new_data(), c.new_data()
+    thread = time.thread_time_ns
+    parts = {"step": [], "build": [], "solve": [], "command": []}
+    gc.disable()
+    try:
+        for q, t in cycles:
+            t0 = thread()
+            c.step(full, q, t)
+            t1 = thread()
+            c.build(data, q, t)
+            t2 = thread()
+            x, _, _ = data.qp.solve(*data.problem)
+            t3 = thread()
+            _core.control_command(c._model, q, x)
+            t4 = thread()
+            for k, v in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+                parts[k].append(v)
+    finally:
+        gc.enable()
+    out = {k: float(np.median(v)) * 1e-3 for k, v in parts.items()}
+    out["rest"] = out["step"] - out["build"] - out["solve"] - out["command"]
+    return out
+
+
+def controller_cycle(stride: int, n_random: int) -> dict:
+    robot = Robot.reference()
+    controller = Controller(robot)
+    standard = standard_states(robot, controller, stride)
+    rng = np.random.default_rng(3)
+    shuffled = [standard[i] for i in rng.permutation(len(standard))[:n_random]]
+    cases = {"standard": standard, "shuffled": shuffled,
+             "random_jumps": random_states(robot, n_random),
+             "infeasible": infeasible_states(robot, controller, n_random),
+             "switching": switching_states(robot, controller, n_random)}
+    load_before = os.getloadavg()
+    out = {"cases": {k: {"cycles": len(v), "solvers": time_case(robot, v)}
+                     for k, v in cases.items()},
+           "profile_us": profile(robot, standard[: 4000])}
+    out["load_average"] = {"before": load_before, "after": os.getloadavg()}
+    every = {k: [] for k in SOLVERS}
+    for case in out["cases"].values():
+        for k in SOLVERS:
+            every[k].append(case["solvers"][k]["cpu_us"]["max"])
+    out["cpu_max_us_over_cases"] = {k: max(v) for k, v in every.items()}
+    s = out["cases"]["standard"]["solvers"]
+    out["ratio_qpsolvers_over_daqp"] = s["qpsolvers"]["wall_us"]["median"] / s["daqp"]["wall_us"]["median"]
+    out["ratio_proxqp_over_daqp"] = s["proxqp"]["wall_us"]["median"] / s["daqp"]["wall_us"]["median"]
     return out
 
 
@@ -129,26 +261,46 @@ def simulation() -> list[dict]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cycles", type=int, default=4000)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--stride", type=int, default=4,
+                    help="benchmark every STRIDE-th cycle of the standard trajectories")
+    ap.add_argument("--random", type=int, default=2000,
+                    help="cycles of each adversarial case")
     ap.add_argument("--no-sim", action="store_true")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    result = {"cycle": controller_cycle(args.cycles, args.repeats), "goals": GOALS}
+    result = {"cycle": controller_cycle(args.stride, args.random), "goals": GOALS}
     if not args.no_sim:
         result["simulation"] = simulation()
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
     c = result["cycle"]
-    print("controller cycle (all constraints), from Python:")
-    for k in ("ours", "qpsolvers", "pinv", "build"):
-        print(f"  {k:10s} wall median {c[k]['median_us']:7.1f} us  p99 {c[k]['p99_us']:7.1f} us"
-              f"   | thread CPU median {c[k]['cpu_median_us']:7.1f} us  p99 "
-              f"{c[k]['cpu_p99_us']:7.1f} us")
-    print(f"  goal: median <= {GOALS['median_us']:.0f} us, p99 <= {GOALS['p99_us']:.0f} us; "
-          f"qpsolvers / ours = {c['ratio_qpsolvers_over_ours']:.2f}, "
-          f"ours / unconstrained pinv = {c['ratio_ours_over_pinv']:.2f}")
+    la = c["load_average"]
+    print(f"controller cycle (all constraints), from Python; load average "
+          f"{la['before'][0]:.2f} before, {la['after'][0]:.2f} after (1 min)")
+    for case, r in c["cases"].items():
+        print(f"  {case} ({r['cycles']} cycles)           thread CPU us: median   p99  p99.9"
+              f"    max | wall us: median   p99  p99.9    max | iter max  statuses")
+        for k in SOLVERS:
+            s = r["solvers"][k]
+            cu, wu = s["cpu_us"], s["wall_us"]
+            st = ", ".join(f"{a} {b}" for a, b in sorted(s["statuses"].items()))
+            print(f"    {k:13s}                    {cu['median']:6.1f} {cu['p99']:6.1f} "
+                  f"{cu['p999']:6.1f} {cu['max']:6.0f} |       {wu['median']:6.1f} "
+                  f"{wu['p99']:6.1f} {wu['p999']:6.1f} {wu['max']:6.0f} | {s['iterations_max']:8d}"
+                  f"  {st}; max |qd - daqp| {s['qd_diff_max']:.2g}")
+    p = c["profile_us"]
+    print(f"  profile of the default cycle (thread CPU medians): step {p['step']:.1f} us = "
+          f"build {p['build']:.1f} + solve {p['solve']:.1f} + command {p['command']:.1f} + "
+          f"rest {p['rest']:.1f}")
+    print("  worst thread-CPU cycle over all cases: " + ", ".join(
+        f"{k} {v:.0f} us" for k, v in c["cpu_max_us_over_cases"].items()))
+    std = c["cases"]["standard"]["solvers"]["daqp"]
+    print(f"  goals: median <= {GOALS['median_us']:.0f} us (daqp, standard, wall: "
+          f"{std['wall_us']['median']:.1f}), p99 <= {GOALS['p99_us']:.0f} us "
+          f"({std['wall_us']['p99']:.1f}); every cycle <= {GOALS['cpu_max_us']:.0f} us thread CPU"
+          f" ({c['cpu_max_us_over_cases']['daqp']:.0f}); qpsolvers / daqp = "
+          f"{c['ratio_qpsolvers_over_daqp']:.1f}, proxqp / daqp = {c['ratio_proxqp_over_daqp']:.2f}")
     for row in result.get("simulation", []):
         ok = (row["tip_rms_um"] <= GOALS["tip_rms_um"] and row["rcm_max_um"] <= GOALS["rcm_max_um"]
               and row["violations"] == 0)

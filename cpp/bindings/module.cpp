@@ -530,20 +530,33 @@ void bind_control(nb::module_& m) {
   m.def("control_command",
         [](const ControlModel& model, QIn q, QIn x) {
           if (q.shape(0) != kJoints) throw std::invalid_argument("q");
-          const Command c = control_command(model, Eigen::Map<const Vector7d>(q.data()), x.data(),
-                                            static_cast<int>(x.shape(0)));
+          const Eigen::Map<const Vector7d> qv(q.data());
+          const Command c = control_command(model, qv, x.data(), static_cast<int>(x.shape(0)));
+          // bit j: joint j's command at its box (within 1e-6 of its speed): what the box allows,
+          // not what the tracking asked for
+          int saturated = 0;
+          if (c.status == CommandStatus::Ok || c.status == CommandStatus::Relaxed) {
+            Vector7d lo, hi;
+            velocity_bounds(model, qv, lo, hi);
+            for (int j = 0; j < kJoints; ++j) {
+              const double tol = 1e-6 * model.speed[j];
+              if (c.qd[j] >= hi[j] - tol || c.qd[j] <= lo[j] + tol) saturated |= 1 << j;
+            }
+          }
           double* data = new double[kJoints + kGroups];  // qd and slack, one allocation
           Eigen::Map<Vector7d>{data} = c.qd;
           Eigen::Map<Eigen::Vector4d>{data + kJoints} = c.slack;
           nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<double*>(p); });
           using Out = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
           return nb::make_tuple(static_cast<int>(c.status), Out(data, {kJoints}, owner),
-                                Out(data + kJoints, {kGroups}, owner), c.relaxed_mask, c.joint);
+                                Out(data + kJoints, {kGroups}, owner), c.relaxed_mask, c.joint,
+                                saturated);
         },
         "model"_a, "q"_a, "x"_a,
         "The command from a QP solution x: (status, qd (7,), slack (4,) m/s, relaxed_mask, "
-        "joint); status 0 ok, 1 relaxed, 2 x not finite, 3 speed fault, 4 position fault (qd "
-        "then the offending command, never to be sent).");
+        "joint, saturated_mask); status 0 ok, 1 relaxed, 2 x not finite, 3 speed fault, 4 "
+        "position fault (qd then the offending command, never to be sent); saturated_mask bit j "
+        "when joint j's command is at its box.");
 
   m.def("control_velocity_bounds",
         [](const ControlModel& model, const Vector7d& q) {

@@ -20,6 +20,12 @@ from typing import Any, Mapping
 from ..model.fields import ParameterError, Table, check_number
 
 TASKS = ("pose", "position")
+#: The QP solvers the controller can use (:mod:`.qp`).
+SOLVERS = ("daqp", "proxqp", "quadprog")
+#: The clocks a cycle's budget can be measured on.
+CLOCKS = ("thread", "wall")
+#: The string fields and their choices.
+_CHOICES = {"task": TASKS, "solver": SOLVERS, "cycle_clock": CLOCKS}
 
 
 @dataclass(frozen=True)
@@ -48,10 +54,32 @@ class ControllerConfig:
     Infeasibility and the solver:
         slack_weight: linear penalty on the slack that relaxes a constraint group when no command
             meets every constraint (the robot then recovers at the best rate it can; reported).
+        solver: the QP solver, one of :data:`SOLVERS`: ``"daqp"`` (dense dual active set, warm
+            started from the previous cycle's active set; the default: fastest and bounded),
+            ``"proxqp"`` (proxsuite's dense ProxQP, warm started from the previous solution),
+            ``"quadprog"`` (Goldfarb-Idnani, cold every cycle); see docs/control.md.
         solver_tolerance: the QP solver's absolute tolerance, in the QP's normalised units.
-        solver_max_iterations: QP iterations before the cycle falls back to a safe stop.
+        solver_max_iterations: the cap on the solver's work in one cycle: active-set changes
+            (DAQP), outer and inner iterations each (ProxQP); a cycle that reaches it does not
+            use the unfinished solution.
         timestep: the control period (s); each eta times it must stay below 1 so the discrete loop
             cannot step over a boundary.
+    The cycle's deadline:
+        cycle_budget: the time (s) one :meth:`Controller.step` may take on ``cycle_clock``; when
+            it is spent before a solution is found, the cycle returns at once with status
+            ``deadline`` and the last safe command scaled by ``deadline_scale`` (and into the
+            current constraints and box; zero after a stop).
+        cycle_clock: ``"thread"`` (this thread's CPU time: the controller's own work, the same
+            on a loaded machine and in a simulation, which does not run in real time) or
+            ``"wall"`` (the real deadline, for a robot whose loop runs with real-time priority).
+        deadline_scale: factor in [0, 1) applied to the last safe command per deadline cycle.
+    Saturation and tracking (reported, not errors):
+        tracking_window: cycles in a row of a saturated command (a joint at its box) and a
+            growing tip position error after which the output reports ``tracking_lag``.
+        reference_fraction: the fraction of ``max_tip_speed``, ``max_tip_angular_speed`` and the
+            box's joint speeds that a reference known in advance (a
+            :class:`~sheris.trajectories.Trajectory`) may use; the rest is the feedback's. A
+            trajectory beyond it is refused when it is built.
     """
 
     task: str = "pose"
@@ -77,8 +105,14 @@ class ControllerConfig:
     joint_eta: float = 10.0
     speed_fraction: float = 0.95
     slack_weight: float = 1e4
+    solver: str = "daqp"
     solver_tolerance: float = 1e-9
     solver_max_iterations: int = 200
+    cycle_budget: float = 0.5e-3
+    cycle_clock: str = "thread"
+    deadline_scale: float = 0.5
+    tracking_window: int = 20
+    reference_fraction: float = 0.8
 
     def __post_init__(self):
         _validate(dataclasses.asdict(self))
@@ -96,8 +130,8 @@ class ControllerConfig:
         for f in dataclasses.fields(cls):
             if not table.has(f.name):
                 continue
-            if f.name == "task":
-                values[f.name] = table.string(f.name, choices=TASKS)
+            if f.name in _CHOICES:
+                values[f.name] = table.string(f.name, choices=_CHOICES[f.name])
             elif f.type == "int":
                 values[f.name] = table.integer(f.name, minimum=1)
             else:
@@ -133,16 +167,17 @@ class ControllerConfig:
 _POSITIVE = ("timestep", "position_gain", "direction_gain", "max_tip_speed",
              "max_tip_angular_speed", "direction_length", "damping", "rcm_weight", "rcm_gain",
              "rcm_tolerance", "rcm_eta", "retina_eta", "lens_eta", "light_pipe_eta", "joint_eta",
-             "slack_weight", "solver_tolerance")
+             "slack_weight", "solver_tolerance", "cycle_budget", "reference_fraction")
 _NONNEGATIVE = ("posture_weight", "posture_gain", "lens_clearance", "light_pipe_clearance",
-                "joint_margin")
+                "joint_margin", "deadline_scale")
 _ETAS = ("rcm_eta", "retina_eta", "lens_eta", "light_pipe_eta", "joint_eta", "rcm_gain",
          "position_gain", "direction_gain")
 
 
 def _validate(c: Mapping[str, Any], prefix: str = "") -> None:
-    if c["task"] not in TASKS:
-        raise ParameterError(prefix + "task", f"must be one of {list(TASKS)}", c["task"])
+    for name, choices in _CHOICES.items():
+        if c[name] not in choices:
+            raise ParameterError(prefix + name, f"must be one of {list(choices)}", c[name])
     for name in _POSITIVE:
         check_number(prefix + name, c[name], positive=True)
     for name in _NONNEGATIVE:
@@ -161,9 +196,17 @@ def _validate(c: Mapping[str, Any], prefix: str = "") -> None:
     if c["solver_tolerance"] > 1e-4:
         raise ParameterError(prefix + "solver_tolerance", "must be <= 1e-4",
                              c["solver_tolerance"])
-    n = c["solver_max_iterations"]
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ParameterError(prefix + "solver_max_iterations", "expected an integer >= 1", n)
+    for name in ("solver_max_iterations", "tracking_window"):
+        n = c[name]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ParameterError(prefix + name, "expected an integer >= 1", n)
+    if c["deadline_scale"] >= 1.0:
+        raise ParameterError(prefix + "deadline_scale", "must lie in [0, 1)", c["deadline_scale"])
+    if c["reference_fraction"] > 1.0:
+        raise ParameterError(prefix + "reference_fraction", "must lie in (0, 1]",
+                             c["reference_fraction"])
+    if c["cycle_budget"] > 1.0:  # a budget of seconds is a mistyped unit, not a deadline
+        raise ParameterError(prefix + "cycle_budget", "must be <= 1 s", c["cycle_budget"])
 
 
 _DEFAULT = ControllerConfig()

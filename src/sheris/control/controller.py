@@ -16,8 +16,8 @@ reference speed, so the QP is well scaled without the solver's equilibration.
 
 The QP is built in the C++ core, one call per cycle (``_core.control_qp``: the kinematic chain,
 the constraint rows of :mod:`.constraints`, the objective and the box, into a preallocated
-workspace); ProxQP solves it (:mod:`.qp`); the core checks the command
-(``_core.control_command``).
+workspace); DAQP (or ProxQP, quadprog: ``ControllerConfig.solver``) solves it with its work
+capped (:mod:`.qp`); the core checks the command (``_core.control_command``).
 
 The joint box (speeds and position limits) is never relaxed; the slacks make the QP always
 feasible. A slack above the solver's noise means no command met every constraint: the cycle
@@ -25,10 +25,22 @@ is ``relaxed`` (the robot recovers as fast as the box allows), and the output na
 If the solver fails the command is a safe stop (zero velocity). Whatever the solver returns is
 checked against the robot's real limits before it leaves: a violation is an internal error that
 latches a ``fault`` (zero velocity until :meth:`ControllerData.reset`), never a silent clamp.
+
+The cycle is bounded: the solver's iterations are capped (``solver_max_iterations``), a warm
+start that fails is retried once from a cold start, and the cycle has a budget
+(``cycle_budget`` s on ``cycle_clock``). When the budget is spent before a solution is found,
+the cycle returns at once with status ``deadline``: the last safe command scaled by
+``deadline_scale`` and, if need be, further until it lies within the current box (widened to
+include zero) and moves no constraint row further past its bound; zero after a stop.
+
+A command with a joint at its box is reported (``saturated``, the joints' names): it is what
+the box allows, not what the tracking asked for. When that lasts ``tracking_window`` cycles
+while the tip position error grows, ``tracking_lag`` is set and the message says by how much.
 """
 
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -36,13 +48,18 @@ import numpy as np
 from .. import _core
 from .config import ControllerConfig
 from .constraints import GROUPS, ROWS, Clearances, ConstraintModel
-from .qp import DenseQP
+from .qp import make_solver
 from .target import TipTarget
 
 #: The relaxed groups for each bit mask of the core's command check (bit k: GROUPS[k]).
 _RELAXED = tuple(tuple(name for k, name in enumerate(GROUPS) if mask >> k & 1)
                  for mask in range(1 << len(GROUPS)))
 _RELAXED_MESSAGE = tuple("relaxed: " + ", ".join(names) for names in _RELAXED)
+#: Statuses of a cycle.
+STATUSES = ("ok", "relaxed", "safe_stop", "fault", "deadline")
+_CLOCKS = {"thread": time.thread_time_ns, "wall": time.perf_counter_ns}
+_NO_SLACK = np.zeros(len(GROUPS))
+_NO_SLACK.setflags(write=False)
 
 
 class ControlOutput(NamedTuple):
@@ -51,14 +68,20 @@ class ControlOutput(NamedTuple):
     Attributes:
         qd: the joint velocity command (7,) in m/s and rad/s; always finite and within limits.
         status: ``ok``; ``relaxed`` (a constraint group could not be met, see ``relaxed``);
-            ``safe_stop`` (the solver failed; qd is zero); ``fault`` (internal error; zero).
+            ``safe_stop`` (the solver failed; qd is zero); ``fault`` (internal error; zero);
+            ``deadline`` (the cycle's budget was spent before a solution: qd is the last safe
+            command scaled down, or zero; see the message).
         relaxed: names of the relaxed constraint groups.
         slack: the slack of each group of :data:`~sheris.control.constraints.GROUPS` (m/s).
         clearances: the state's distances to every boundary (m).
         position_error: |p* - p| (m).
         direction_error: angle between the tip direction and the target's (rad; 0 without one).
-        iterations: QP iterations.
-        message: why a cycle was not ``ok``.
+        iterations: QP iterations (active-set changes for DAQP), over both attempts.
+        message: why a cycle was not ``ok``, or what limits an ``ok`` one (saturation).
+        saturated: names of the joints whose command is at their box (speed limit, or the
+            approach bound of a position limit): the command is what the box allows.
+        tracking_lag: a joint has been saturated for ``tracking_window`` cycles in a row while
+            the tip position error grew each cycle: the reference is out of the joints' reach.
     """
 
     qd: np.ndarray
@@ -70,11 +93,14 @@ class ControlOutput(NamedTuple):
     direction_error: float
     iterations: int
     message: str = ""
+    saturated: tuple[str, ...] = ()
+    tracking_lag: bool = False
 
 
 class ControllerData:
-    """The mutable part of a controller (Model/Data split): the core's QP workspace, the ProxQP
-    workspace with its warm start and the latched fault."""
+    """The mutable part of a controller (Model/Data split): the core's QP workspace, the
+    solver's workspace with its warm start, the last safe command, the tracking monitor and the
+    latched fault."""
 
     def __init__(self, controller: Controller):
         c = controller.config
@@ -82,13 +108,25 @@ class ControllerData:
         ws = self.workspace
         #: Read-only views of the workspace's H, g, C, u, lower, upper, rewritten every cycle.
         self.problem = (ws.H, ws.g, ws.C, ws.u, ws.lower, ws.upper)
-        self.qp = DenseQP(7 + len(GROUPS), ROWS, c.solver_tolerance, c.solver_max_iterations)
+        # On the wall clock DAQP also stops itself at the budget; on the thread clock its
+        # iteration cap bounds its work.
+        self.qp = make_solver(c.solver, 7 + len(GROUPS), ROWS, c.solver_tolerance,
+                              c.solver_max_iterations,
+                              c.cycle_budget if c.cycle_clock == "wall" else 0.0)
         self.fault: str = ""
+        #: The last command sent that came from a solution (zero after a stop), m/s and rad/s.
+        self.last_qd = np.zeros(7)
+        #: Cycles in a row with a saturated command and a growing position error.
+        self.lag_cycles = 0
+        self.last_position_error = float("inf")
 
     def reset(self) -> None:
-        """Clear a latched fault and the warm start."""
+        """Clear a latched fault, the warm start, the last command and the tracking monitor."""
         self.fault = ""
         self.qp.reset()
+        self.last_qd = np.zeros(7)
+        self.lag_cycles = 0
+        self.last_position_error = float("inf")
 
 
 class Controller:
@@ -104,6 +142,12 @@ class Controller:
         self._model = self.constraints.core
         self.speed = np.array(self._model.speed)  # the box's speeds
         self.speed.setflags(write=False)
+        self._clock = _CLOCKS[config.cycle_clock]
+        self._budget_ns = int(round(config.cycle_budget * 1e9))
+        names = tuple(robot.joint_names)
+        #: The saturated joints for each bit mask of the core's command check (bit j: joint j).
+        self._saturated = tuple(tuple(n for j, n in enumerate(names) if mask >> j & 1)
+                                for mask in range(1 << len(names)))
 
     def new_data(self) -> ControllerData:
         """A fresh workspace for this controller."""
@@ -143,34 +187,107 @@ class Controller:
 
     def step(self, data: ControllerData, q, target: TipTarget) -> ControlOutput:
         """One control cycle: the joint velocity command (7,) for joints q (7,) toward
-        ``target``. ``ValueError`` if q is not 7 finite numbers or target not a TipTarget."""
+        ``target``, within ``cycle_budget`` (see the module doc). ``ValueError`` if q is not 7
+        finite numbers or target not a TipTarget."""
+        start = self._clock()
         q = np.asarray(q, dtype=float)
         status, clear, err_p, err_d = self._build(data, q, target)
         if data.fault:
-            return _stop(clear, err_p, err_d, "fault", data.fault, 0)
+            return _stop(data, clear, err_p, err_d, "fault", data.fault, 0)
         if status:
             data.qp.reset()
-            return _stop(clear, err_p, err_d, "safe_stop", "QP data not finite", 0)
-        x, solved, iterations = data.qp.solve(*data.problem)
+            return _stop(data, clear, err_p, err_d, "safe_stop", "QP data not finite", 0)
+        qp = data.qp
+        if self._clock() - start > self._budget_ns:
+            return self._deadline(data, q, clear, err_p, err_d, 0, "before the solve")
+        warm = qp.warm
+        x, solved, iterations = qp.solve(*data.problem)
+        if not solved and warm:
+            # The previous cycle's solution misled the solver (the state jumped): once more
+            # from a cold start, if the budget allows.
+            qp.reset()
+            if self._clock() - start > self._budget_ns:
+                return self._deadline(data, q, clear, err_p, err_d, iterations,
+                                      f"after {iterations} warm-started iterations")
+            x, solved, cold = qp.solve(*data.problem)
+            iterations += cold
         if solved:
-            code, qd, slack, mask, joint = _core.control_command(self._model, q, x)
-            if code == 0:
-                return ControlOutput(qd, "ok", (), slack, clear, err_p, err_d, iterations, "")
-            if code == 1:
-                return ControlOutput(qd, "relaxed", _RELAXED[mask], slack, clear, err_p, err_d,
-                                     iterations, _RELAXED_MESSAGE[mask])
+            code, qd, slack, mask, joint, saturated = _core.control_command(self._model, q, x)
+            if code <= 1:
+                return self._command(data, qd, code, slack, mask, saturated, clear, err_p, err_d,
+                                     iterations)
             if code >= 3:  # beyond the robot's real limits: the box lies strictly inside them
                 name = self.robot.joint_names[joint]
                 data.fault = (f"internal error: {name} speed {float(qd[joint])!r} over its limit"
                               if code == 3 else f"internal error: {name} command "
                               f"{float(qd[joint])!r} leaves its position limits")
-                return _stop(clear, err_p, err_d, "fault", data.fault, iterations)
-        data.qp.reset()  # not solved, or a solution that is not finite
-        return _stop(clear, err_p, err_d, "safe_stop",
+                return _stop(data, clear, err_p, err_d, "fault", data.fault, iterations)
+        qp.reset()  # not solved, or a solution that is not finite
+        return _stop(data, clear, err_p, err_d, "safe_stop",
                      f"QP not solved in {iterations} iterations", iterations)
 
+    def _command(self, data, qd, code, slack, mask, saturated, clear, err_p, err_d, iterations):
+        """The output of a checked solution, with its saturation and the tracking monitor."""
+        data.last_qd = qd
+        status = "relaxed" if code else "ok"
+        message = _RELAXED_MESSAGE[mask] if code else ""
+        if not saturated:
+            data.lag_cycles = 0
+            data.last_position_error = err_p
+            return ControlOutput(qd, status, _RELAXED[mask], slack, clear, err_p, err_d,
+                                 iterations, message)
+        names = self._saturated[saturated]
+        data.lag_cycles = data.lag_cycles + 1 if err_p > data.last_position_error else 0
+        data.last_position_error = err_p
+        lag = data.lag_cycles >= self.config.tracking_window
+        note = f"saturated: {', '.join(names)}"
+        if lag:
+            note = (f"tracking error growing ({err_p:.3g} m, {data.lag_cycles} cycles) with "
+                    + note)
+        return ControlOutput(qd, status, _RELAXED[mask], slack, clear, err_p, err_d, iterations,
+                             f"{message}; {note}" if message else note, names, lag)
 
-def _stop(clear, err_p, err_d, status, message, iterations) -> ControlOutput:
-    return ControlOutput(np.zeros(7), status, (), np.zeros(len(GROUPS)), clear, err_p, err_d, iterations,
-                         message)
+    def _deadline(self, data, q, clear, err_p, err_d, iterations, when) -> ControlOutput:
+        """The budget is spent: the last safe command scaled down, kept within the box (widened
+        to include zero) and moving no constraint row further past its bound; zero if that
+        command fails the core's check."""
+        qd = self.safe_fallback(data, q)
+        data.last_qd = qd
+        data.lag_cycles = 0
+        return ControlOutput(qd, "deadline", (), _NO_SLACK, clear, err_p, err_d, iterations,
+                             f"deadline: cycle budget of {self.config.cycle_budget:.3g} s "
+                             f"({self.config.cycle_clock} clock) spent {when}; last command "
+                             f"scaled to {_fraction(qd, self.speed):.3g} of the box speeds")
 
+    def safe_fallback(self, data: ControllerData, q) -> np.ndarray:
+        """The deadline's command at q (7,) from ``data``'s last safe command and the rows and
+        box of the QP last built in ``data.workspace`` (at q): ``alpha * deadline_scale *
+        last_qd`` with the largest alpha in [0, 1] that keeps it within ``[min(lo, 0), max(hi,
+        0)]`` per joint and ``A qd <= max(b, 0)`` per row (a row already past its bound is made
+        no worse); zero when the core's command check refuses it."""
+        d = data.last_qd * self.config.deadline_scale
+        if not d.any():
+            return np.zeros(7)
+        ws = data.workspace
+        speed = self.speed
+        lo = np.minimum(ws.lower[:7] * speed, 0.0)
+        hi = np.maximum(ws.upper[:7] * speed, 0.0)
+        rates = np.concatenate((ws.A @ d, d, -d))
+        room = np.concatenate((np.maximum(ws.b, 0.0), hi, -lo))
+        moving = rates > 0.0
+        alpha = min(1.0, float(np.min(room[moving] / rates[moving]))) if moving.any() else 1.0
+        qd = max(alpha, 0.0) * d
+        x = np.concatenate((qd / speed, _NO_SLACK))
+        code, checked, _, _, _, _ = _core.control_command(self._model, q, x)
+        return checked if code == 0 else np.zeros(7)
+
+
+def _fraction(qd, speed) -> float:
+    return float(np.max(np.abs(qd) / speed))
+
+
+def _stop(data, clear, err_p, err_d, status, message, iterations) -> ControlOutput:
+    data.last_qd = np.zeros(7)
+    data.lag_cycles = 0
+    return ControlOutput(np.zeros(7), status, (), np.zeros(len(GROUPS)), clear, err_p, err_d,
+                         iterations, message)

@@ -1,74 +1,196 @@
-"""A small dense QP, solved each cycle by ProxQP (proxsuite) with a warm start.
+"""The controller's small dense QP, solved each cycle with a bounded amount of work.
 
     minimise 1/2 x'Hx + g'x   subject to   C x <= u,   lower <= x <= upper
 
-The problem's size is fixed, so one ProxQP workspace is set up once and updated every cycle,
-starting from the previous cycle's solution (consecutive control cycles are nearly the same
-problem, so this usually needs one or two iterations). When the state has jumped, that warm
-start can mislead the solver; a cycle that does not converge is solved again from a cold
-start (measured on random states: warm-only failed 117 of 150, cold 0 of 150).
+Three solvers, one interface (``solve(H, g, C, u, lower, upper) -> (x, solved, iterations)``,
+``reset()``, ``warm``), chosen by ``ControllerConfig.solver``:
 
-The controller's QP is feasible by construction (its slacks), so ProxQP's infeasibility
-detection is switched off: on badly scaled iterates it reported false infeasibility.
+- :class:`DaqpQP` (the default): DAQP, a dual active-set method in C (Arnström, Bemporad and
+  Axehill 2022), warm started from the previous cycle's active set. For this problem (11
+  variables, 18 rows and 11 bounds) a cycle along a trajectory needs 0-2 active-set changes and
+  a cold start from the unconstrained minimum a few more; each is a rank-one update of an
+  11x11 factor, so the work per iteration is fixed and the iteration cap bounds the cycle.
+- :class:`ProxQP`: proxsuite's dense ProxQP (augmented Lagrangian, interior proximal steps),
+  warm started from the previous solution. Its outer and inner iterations (``max_iter``,
+  ``max_iter_in``) are both capped; a misleading warm start after a jump of the state can need
+  hundreds to thousands of iterations, which the cap turns into an unsolved cycle.
+- :class:`QuadprogQP`: quadprog's Goldfarb-Idnani dual active set, cold every cycle (it has
+  neither a warm start nor an iteration cap; its iterations are bounded by the number of
+  constraints that enter the active set).
+
+``warm`` tells whether the next solve starts from the previous one: after a failure the
+controller calls ``reset()`` and, if its budget allows, solves once more from a cold start.
+The controller's QP is feasible by construction (its slacks); a solver's infeasibility report
+is a failure, never a result.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import proxsuite
 
-_PROXQP = proxsuite.proxqp
-_INF = 1e20  # ProxQP's "no bound"
-_SOLVED = _PROXQP.QPSolverOutput.PROXQP_SOLVED
+_INF = 1e20  # "no bound" for ProxQP and DAQP
 
 
-class DenseQP:
+class DaqpQP:
+    """A DAQP workspace (``daqp.Model``: allocated once, updated every cycle) for problems of
+    ``n`` variables and ``m`` inequality rows (mutable: the active set of the previous solve is
+    the next one's warm start). ``time_limit`` (s of wall time, 0 for none) stops a solve that
+    runs past it."""
+
+    name = "daqp"
+
+    def __init__(self, n: int, m: int, tolerance: float, max_iterations: int,
+                 time_limit: float = 0.0):
+        import daqp  # a runtime dependency; imported here so the others work without it
+
+        self._model = daqp.Model()
+        self.n, self.m = n, m
+        # DAQP's interface takes writable buffers only: the core's views are copied in
+        self._H = np.eye(n)
+        self._g = np.zeros(n)
+        self._C = np.zeros((m, n))
+        # bounds first (DAQP's simple bounds on x[:n]), then the rows
+        self._upper = np.ones(n + m)
+        self._lower = np.full(n + m, -_INF)
+        self._lower[:n] = -1.0
+        self._cold = np.zeros(n + m, dtype=np.intc)
+        self._model.setup(self._H, self._g, self._C, self._upper, self._lower, self._cold)
+        self._model.settings = {"primal_tol": float(tolerance), "iter_limit": int(max_iterations),
+                                "time_limit": float(time_limit)}
+        self.warm = False
+
+    def solve(self, H, g, C, u, lower, upper) -> tuple[np.ndarray, bool, int]:
+        """``(x, solved, iterations)``; ``solved`` is False when DAQP stopped short of an optimum
+        (its iteration cap or time limit, cycling, a singular warm start): the caller must then
+        not use x."""
+        n = self.n
+        self._H[...] = H
+        self._g[...] = g
+        self._C[...] = C
+        self._upper[:n] = upper
+        self._upper[n:] = u
+        self._lower[:n] = lower
+        model = self._model
+        if self.warm:  # the previous solve's active set is kept
+            model.update(H=self._H, f=self._g, A=self._C, bupper=self._upper, blower=self._lower)
+        else:
+            model.update(H=self._H, f=self._g, A=self._C, bupper=self._upper, blower=self._lower,
+                         sense=self._cold)
+        x, _, exitflag, info = model.solve()
+        self.warm = solved = exitflag == 1
+        return x, solved, int(info["iterations"])
+
+    def reset(self) -> None:
+        """Forget the warm start (the next solve starts from the unconstrained minimum)."""
+        self.warm = False
+
+
+class ProxQP:
     """A ProxQP dense workspace for problems of ``n`` variables and ``m`` inequality rows
     (mutable: it keeps the previous solution for the warm start)."""
 
+    name = "proxqp"
+
     def __init__(self, n: int, m: int, tolerance: float, max_iterations: int):
+        import proxsuite
+
+        self._proxqp = proxqp = proxsuite.proxqp
+        self._solved_status = proxqp.QPSolverOutput.PROXQP_SOLVED
         self.n, self.m = n, m
-        self._solver = _PROXQP.dense.QP(n, 0, m, True, _PROXQP.dense.HessianType.Dense,
-                                        _PROXQP.dense.DenseBackend.PrimalDualLDLT)
+        self._solver = proxqp.dense.QP(n, 0, m, True, proxqp.dense.HessianType.Dense,
+                                       proxqp.dense.DenseBackend.PrimalDualLDLT)
         s = self._solver.settings
         s.eps_abs = tolerance
         s.eps_rel = 0.0
         s.max_iter = max_iterations
+        s.max_iter_in = max_iterations  # the inner loop is not bounded by max_iter
         s.verbose = False
         s.compute_timings = False
-        s.initial_guess = _PROXQP.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        # feasible by construction: on badly scaled iterates it reported false infeasibility
         s.eps_primal_inf = 1e-14
         s.eps_dual_inf = 1e-14
         self._lower_rows = np.full(m, -_INF)
-        self._initialised = False
+        self.warm = False
 
     def solve(self, H, g, C, u, lower, upper) -> tuple[np.ndarray, bool, int]:
         """``(x, solved, iterations)``; ``solved`` is False when ProxQP did not reach its
-        tolerance (the caller must then not use x)."""
+        tolerance within its caps (the caller must then not use x)."""
         qp = self._solver
-        if self._initialised:
+        if self.warm:
             qp.update(H, g, None, None, C, self._lower_rows, u, lower, upper,
                       update_preconditioner=False)
         else:
             # The controller's problem is scaled by construction (normalised joint speeds),
             # so ProxQP's equilibration is skipped: it costs more than the solve.
+            qp.settings.initial_guess = self._proxqp.InitialGuess.NO_INITIAL_GUESS
             qp.init(H, g, None, None, C, self._lower_rows, u, lower, upper,
                     compute_preconditioner=False)
-            self._initialised = True
         qp.solve()
+        qp.settings.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         r = qp.results
-        iterations = int(r.info.iter)
-        if r.info.status != _SOLVED:
-            s = qp.settings
-            s.initial_guess = _PROXQP.InitialGuess.NO_INITIAL_GUESS
-            qp.init(H, g, None, None, C, self._lower_rows, u, lower, upper,
-                    compute_preconditioner=False)
-            qp.solve()
-            s.initial_guess = _PROXQP.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            r = qp.results
-            iterations += int(r.info.iter)
-        return r.x, r.info.status == _SOLVED, iterations
+        solved = r.info.status == self._solved_status
+        self.warm = solved
+        return r.x, solved, int(r.info.iter)
 
     def reset(self) -> None:
         """Forget the warm start (after a jump of the state, for instance)."""
-        self._initialised = False
+        self.warm = False
+
+
+class QuadprogQP:
+    """quadprog (Goldfarb-Idnani), cold every cycle: ``minimise 1/2 x'Gx - a'x`` subject to
+    ``C'x >= b``, the rows and both bounds stacked."""
+
+    name = "quadprog"
+    warm = False
+
+    def __init__(self, n: int, m: int, tolerance: float, max_iterations: int):
+        import quadprog
+
+        self._solve_qp = quadprog.solve_qp
+        self.n, self.m = n, m
+        self._G = np.zeros((n, n))
+        self._a = np.zeros(n)
+        self._Ct = np.zeros((n, m + 2 * n))
+        self._Ct[:, m:m + n] = np.eye(n)
+        self._Ct[:, m + n:] = -np.eye(n)
+        self._b = np.zeros(m + 2 * n)
+
+    def solve(self, H, g, C, u, lower, upper) -> tuple[np.ndarray, bool, int]:
+        m, n = self.m, self.n
+        self._G[...] = H
+        np.negative(g, out=self._a)
+        np.negative(np.asarray(C).T, out=self._Ct[:, :m])
+        np.negative(u, out=self._b[:m])
+        self._b[m:m + n] = lower
+        np.negative(upper, out=self._b[m + n:])
+        try:
+            x, _, _, iterations, _, _ = self._solve_qp(self._G, self._a, self._Ct, self._b, 0)
+        except ValueError:  # "constraints are inconsistent" or a matrix not positive definite
+            return np.full(n, np.nan), False, 0
+        return x, True, int(iterations[0])
+
+    def reset(self) -> None:
+        """Nothing to forget: every solve is cold."""
+
+
+SOLVERS = {"daqp": DaqpQP, "proxqp": ProxQP, "quadprog": QuadprogQP}
+
+
+def make_solver(name: str, n: int, m: int, tolerance: float, max_iterations: int,
+                time_limit: float = 0.0):
+    """The solver named ``name`` (one of :data:`SOLVERS`) for n variables and m rows;
+    ``time_limit`` (s of wall time, 0 for none) is passed to DAQP, the only one that has one."""
+    if name not in SOLVERS:
+        raise ValueError(f"solver: expected one of {list(SOLVERS)} (got {name!r})")
+    try:
+        if name == "daqp":
+            return DaqpQP(n, m, tolerance, max_iterations, time_limit)
+        return SOLVERS[name](n, m, tolerance, max_iterations)
+    except ImportError as exc:
+        raise ValueError(f"solver: {name!r} is not installed ({exc}); pip install {name}") from None
+
+
+#: The former name of the ProxQP workspace.
+DenseQP = ProxQP

@@ -169,7 +169,9 @@ def build(robot, name: str, limits: TimingLimits | None = None, dt: float = 1e-3
 
 def build_path(robot, name, description, path: Path, limits: TimingLimits | None = None,
                dt: float = 1e-3, config: ControllerConfig | None = None) -> Trajectory:
-    """Time ``path`` and check it with the inverse kinematics (see the module doc)."""
+    """Time ``path`` and check it with the inverse kinematics (see the module doc), and that
+    the controller under ``config`` can follow it (:meth:`Trajectory.check_followable`):
+    ``ValueError`` naming the field and the value otherwise, before anything runs."""
     limits = TimingLimits() if limits is None else limits
     config = ControllerConfig() if config is None else config
     for _ in range(4):
@@ -187,8 +189,10 @@ def build_path(robot, name, description, path: Path, limits: TimingLimits | None
         raise ValueError(f"{name}: joint speeds stay above {SPEED_BUDGET:.0%} of their limits")
     _check_clearances(robot, config, name, q_ref, samples.t[idx])
     labels = tuple(s.label for s in path.segments)
-    return Trajectory(name, description, samples, q_ref[0].copy(), q_ref, samples.t[idx],
-                      labels, dt)
+    trajectory = Trajectory(name, description, samples, q_ref[0].copy(), q_ref, samples.t[idx],
+                            labels, dt)
+    trajectory.check_followable(robot, config, qd)  # the tip's speeds against the controller's
+    return trajectory
 
 
 def _ik_along(robot, name, positions, directions, times) -> np.ndarray:

@@ -36,11 +36,14 @@ class Trajectory:
     dt: float
 
     @classmethod
-    def from_joints(cls, robot, name: str, t, q, qd, description: str = "") -> Trajectory:
+    def from_joints(cls, robot, name: str, t, q, qd, description: str = "",
+                    config=None) -> Trajectory:
         """The tip reference of a timed joint trajectory (for instance a planned one,
         ``sheris.planning.TimedTrajectory``): times t (M,) s, uniform; joints q (M, 7) and their
         speeds qd (M, 7) in m, rad, m/s, rad/s. Positions and directions follow by forward
-        kinematics, the feed-forward twist by the Jacobian, ``[v; w] = J(q) qd``."""
+        kinematics, the feed-forward twist by the Jacobian, ``[v; w] = J(q) qd``. With a
+        ``config`` (a :class:`~sheris.control.ControllerConfig`) the result is checked with
+        :meth:`check_followable` (``ValueError`` if the controller cannot follow it)."""
         t = np.asarray(t, dtype=float)
         q = _checks.batch("q", q, 7)
         qd = _checks.batch("qd", qd, 7)
@@ -56,8 +59,49 @@ class Trajectory:
         samples = TimedSamples(t=t - t[0], position=robot.eye.to_eye(poses[:, :3, 3]),
                                direction=poses[:, :3, 2].copy(), velocity=twist[:, :3],
                                angular_velocity=twist[:, 3:], segment=np.zeros(len(t), int))
-        return cls(name, description, samples, q[0].copy(), q.copy(), samples.t.copy(),
-                   (name,), float(dt[0]))
+        trajectory = cls(name, description, samples, q[0].copy(), q.copy(), samples.t.copy(),
+                         (name,), float(dt[0]))
+        if config is not None:
+            trajectory.check_followable(robot, config, qd)
+        return trajectory
+
+    def check_followable(self, robot, config, qd_reference=None) -> None:
+        """``ValueError`` naming the field, the value, when and the limit if this reference
+        asks more than the controller under ``config`` (a
+        :class:`~sheris.control.ControllerConfig`) can give while keeping room for its
+        feedback: a tip speed (m/s) above ``reference_fraction * max_tip_speed``, an angular
+        speed of the direction (rad/s) above ``reference_fraction * max_tip_angular_speed``,
+        or a joint speed along :attr:`q_reference` above ``reference_fraction`` of the box's
+        (``speed_fraction`` of the joint's limit). ``qd_reference`` (M, 7), if given, are
+        the joint speeds at ``q_reference_t``; otherwise they are differentiated from
+        :attr:`q_reference`. A reference at the controller's own limits saturates the joints
+        and leaves a growing tracking error: refused here, before it runs."""
+        f = config.reference_fraction
+        s = self.samples
+        for field, values, limit, unit in (
+                ("velocity", s.velocity, config.max_tip_speed, "m/s"),
+                ("angular_velocity", s.angular_velocity, config.max_tip_angular_speed, "rad/s")):
+            speed = np.linalg.norm(values, axis=1)
+            k = int(np.argmax(speed))
+            if speed[k] > f * limit:
+                raise ValueError(
+                    f"{self.name}: {field}: the reference's tip speed {float(speed[k]):.6g} "
+                    f"{unit} at t = {float(s.t[k]):.3f} s exceeds reference_fraction ({f!r}) of "
+                    f"the controller's {'max_tip_speed' if field == 'velocity' else 'max_tip_angular_speed'} "
+                    f"({limit!r} {unit})")
+        if len(self.q_reference) < 2:
+            return
+        qd = (np.gradient(self.q_reference, self.q_reference_t, axis=0)
+              if qd_reference is None else np.asarray(qd_reference, dtype=float))
+        box = config.speed_fraction * np.asarray(robot.velocity_limit, dtype=float)
+        ratio = np.abs(qd) / box
+        i, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if ratio[i, j] > f:
+            raise ValueError(
+                f"{self.name}: q_reference: joint {robot.joint_names[j]} speed "
+                f"{float(qd[i, j]):.6g} at t = {float(self.q_reference_t[i]):.3f} s exceeds "
+                f"reference_fraction ({f!r}) of the controller's box ({float(box[j]):.6g}, "
+                f"speed_fraction times its limit)")
 
     @property
     def duration(self) -> float:
