@@ -78,6 +78,18 @@ class Trajectory:
         and leaves a growing tracking error: refused here, before it runs."""
         f = config.reference_fraction
         s = self.samples
+        if len(self.q_reference) >= 2:
+            qd = (np.gradient(self.q_reference, self.q_reference_t, axis=0)
+                  if qd_reference is None else np.asarray(qd_reference, dtype=float))
+            box = config.speed_fraction * np.asarray(robot.velocity_limit, dtype=float)
+            ratio = np.abs(qd) / box
+            i, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+            if ratio[i, j] > f:
+                raise ValueError(
+                    f"{self.name}: q_reference: joint {robot.joint_names[j]} speed "
+                    f"{float(qd[i, j]):.6g} at t = {float(self.q_reference_t[i]):.3f} s exceeds "
+                    f"reference_fraction ({f!r}) of the controller's box ({float(box[j]):.6g}, "
+                    f"speed_fraction times its limit)")
         for field, values, limit, unit in (
                 ("velocity", s.velocity, config.max_tip_speed, "m/s"),
                 ("angular_velocity", s.angular_velocity, config.max_tip_angular_speed, "rad/s")):
@@ -89,19 +101,6 @@ class Trajectory:
                     f"{unit} at t = {float(s.t[k]):.3f} s exceeds reference_fraction ({f!r}) of "
                     f"the controller's {'max_tip_speed' if field == 'velocity' else 'max_tip_angular_speed'} "
                     f"({limit!r} {unit})")
-        if len(self.q_reference) < 2:
-            return
-        qd = (np.gradient(self.q_reference, self.q_reference_t, axis=0)
-              if qd_reference is None else np.asarray(qd_reference, dtype=float))
-        box = config.speed_fraction * np.asarray(robot.velocity_limit, dtype=float)
-        ratio = np.abs(qd) / box
-        i, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-        if ratio[i, j] > f:
-            raise ValueError(
-                f"{self.name}: q_reference: joint {robot.joint_names[j]} speed "
-                f"{float(qd[i, j]):.6g} at t = {float(self.q_reference_t[i]):.3f} s exceeds "
-                f"reference_fraction ({f!r}) of the controller's box ({float(box[j]):.6g}, "
-                f"speed_fraction times its limit)")
 
     @property
     def duration(self) -> float:
