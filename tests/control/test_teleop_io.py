@@ -1,13 +1,16 @@
-"""Device streams (file format, scripts, player), keyboard key handling, and a teleoperation
-session in simulation whose input stops: the watchdog holds the robot, nothing is violated."""
+"""Device streams (file format, scripts, player, damaged timestamps), keyboard key handling,
+the terminal's legend against its display, and a teleoperation session in simulation whose
+input stops: the watchdog holds the robot, nothing is violated."""
+
+import math
 
 import numpy as np
 import pytest
 
 from sheris.control import ControllerConfig
 from sheris.control.constraints import ConstraintModel
-from sheris.teleop import (DeviceSample, KeyboardDevice, StreamPlayer, TeleopSession,
-                           read_stream, scripted_stream, write_stream)
+from sheris.teleop import (DeviceSample, KeyboardDevice, StreamPlayer, TeleopConfig,
+                           TeleopSession, read_stream, scripted_stream, write_stream)
 from sheris.teleop.terminal import run_frame, status_lines
 
 from .plant import aimed
@@ -126,3 +129,89 @@ def test_terminal_frame_logic_without_a_terminal(robot, session_q0):
     run_frame(session, device, ["h"])
     assert session.holding and "HOLD" in status_lines(session, device)[0]
     assert any("force feedback" in line for line in status_lines(session, device))
+
+
+def test_a_bad_timestamp_never_stalls_the_player():
+    """One NaN time used to stop due() for good; now bad and out-of-order times are skipped,
+    counted, and every other sample is delivered in time."""
+    good = scripted_stream("still", duration=0.1, rate=1000.0)
+    damaged = list(good)
+    damaged.insert(20, DeviceSample.at(float("nan"), [0, 0, 0]))
+    damaged.insert(40, DeviceSample.at(float("inf"), [0, 0, 0]))
+    damaged.insert(60, DeviceSample.at(1e6, [0, 0, 0]))  # a jump ahead, then back
+    damaged.insert(80, DeviceSample.at(0.01, [0, 0, 0]))  # back in time
+    player = StreamPlayer(damaged)
+    got = []
+    for k in range(101):
+        due = list(player.due(k * 1e-3))
+        assert all(s.t <= k * 1e-3 + 1e-12 for s in due)
+        got += due
+    assert [s.t for s in got] == [s.t for s in good] and player.exhausted
+    assert player.counters() == {"delivered": 101, "rejected_non_finite": 2,
+                                 "rejected_out_of_order": 2}
+    assert player.rejected == 4 and player.end_time == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="time_offset"):
+        StreamPlayer(good, time_offset=float("nan"))
+
+
+def test_the_session_shows_the_players_rejections(robot, session_q0):
+    stream = scripted_stream("still", duration=0.05, rate=1000.0)
+    stream.insert(10, DeviceSample.at(float("nan"), [0, 0, 0]))
+    session = TeleopSession(robot, q0=session_q0)
+    player = StreamPlayer(stream)
+    for _ in range(60):
+        session.play(player)
+    s = session.status()
+    assert s["stream"]["rejected_non_finite"] == 1 and s["stream"]["delivered"] == 51
+    assert s["accepted"] == 51 and s["exceptions"] == 0 and s["message"] == ""
+
+
+def test_the_key_legend_names_the_axes_the_screen_shows(robot, session_q0):
+    """Each move key in the legend moves the displayed tip coordinate it names, that way; each
+    turn key turns the displayed direction (after a tilt, for the turn about the view axis)."""
+    from sheris.teleop.terminal import direction_angles, key_effects, legend
+
+    config = TeleopConfig()
+    effects = key_effects(config)
+    assert effects == {"a": "-x", "d": "+x", "w": "+y", "s": "-y", "r": "+z", "f": "-z",
+                       "j": "about +z", "l": "about -z", "i": "about +x", "k": "about -x"}
+    text = " ".join(legend(config))
+    assert "a/d -x/+x" in text and "w/s +y/-y" in text and "r/f +z/-z" in text
+    assert "j/l about +z/-z" in text and "i/k about +x/-x" in text
+
+    def shown(session, device):
+        lines = status_lines(session, device)
+        p = [float(v) for v in lines[1].split(":")[1].split("RCM")[0].split()[1::2]]
+        d = [float(v) for v in lines[2].split(":")[1].split("tilt")[0].split()[1::2]]
+        return np.array(p), np.array(d)
+
+    session = TeleopSession(robot, q0=session_q0)
+    device = KeyboardDevice(step=2e-3)
+    run_frame(session, device, [])
+    for key in "adwsrf":
+        p0, _ = shown(session, device)
+        for _ in range(3):
+            run_frame(session, device, [key])
+        for _ in range(8):
+            run_frame(session, device, [])
+        moved = shown(session, device)[0] - p0
+        axis, sign = "xyz".index(effects[key][1]), 1.0 if effects[key][0] == "+" else -1.0
+        assert sign * moved[axis] > 0.1 and abs(moved[axis]) > 3 * np.delete(
+            np.abs(moved), axis).max(), (key, moved)
+    _, d0 = shown(session, device)
+    for _ in range(5):
+        run_frame(session, device, ["i"])  # 10 deg of stylus tilt about +x_E
+    for _ in range(20):
+        run_frame(session, device, [])
+    _, d1 = shown(session, device)
+    # a turn about +x takes a direction along -z toward +y
+    assert d1[1] - d0[1] > 0.05
+    tilt1, azimuth1 = direction_angles(d1)
+    for _ in range(10):
+        run_frame(session, device, ["j"])  # 20 deg about +z_E: the azimuth turns
+    for _ in range(25):
+        run_frame(session, device, [])
+    _, d2 = shown(session, device)
+    tilt2, azimuth2 = direction_angles(d2)
+    assert math.degrees(azimuth2 - azimuth1) > 5.0 and abs(tilt2 - tilt1) < 0.05
+    assert "tip direction in eye" in status_lines(session, device)[2]

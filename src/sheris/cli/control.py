@@ -292,7 +292,7 @@ def teleop(args) -> int:
         if args.record:
             session.sim.start_recording()
         for _ in range(steps):
-            session.advance(player.due(session.sim.time))
+            session.play(player)
         if args.record:
             session.sim.stop_recording().save(args.record)
     _print_teleop_summary(Console(highlight=False), session)
@@ -309,6 +309,10 @@ def _print_teleop_summary(console, session) -> None:
     rows = [("simulated time [s]", f"{s['t']:.2f}"),
             ("final tip in eye [mm]", " ".join(f"{v:+.3f}" for v in p)),
             ("device samples accepted / rejected", f"{s['accepted']} / {s['rejected']}"),
+            *([("stream samples skipped (bad or out-of-order time)",
+                str(s["stream"]["rejected_non_finite"] + s["stream"]["rejected_out_of_order"]))]
+              if s["stream"] else []),
+            ("cycle exceptions (safe stops)", str(s["exceptions"])),
             ("watchdog trips", str(s["watchdog_trips"])),
             ("cycles holding / total", f"{session.hold_cycles} / {session.cycles}"),
             ("controller cycles by status", ", ".join(f"{k}: {v}" for k, v in

@@ -22,6 +22,7 @@ Lines starting with ``#`` are comments. ``nan`` values are read as NaN (a record
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
 from dataclasses import dataclass
@@ -130,20 +131,52 @@ def scripted_stream(kind: str = "circle", duration: float = 6.0, rate: float = 1
 
 class StreamPlayer:
     """Replays samples by time: :meth:`due` returns the samples with ``t <= now`` not yet
-    returned (in order). Mutable."""
+    returned (in order). Mutable.
+
+    A stream from a driver or a file may be damaged; one bad timestamp must not stall the rest.
+    The player keeps the longest run of the samples, in their order, whose times are finite
+    and never go back, and skips the others, counted: :attr:`rejected_non_finite` (NaN or
+    infinite times) and :attr:`rejected_out_of_order` (a time that goes back, or a jump ahead
+    that later times go back from). The kept samples are delivered whatever else the stream
+    holds; their contents are not checked here (the mapping does)."""
 
     def __init__(self, samples: Iterable[DeviceSample], time_offset: float = 0.0):
-        self._samples = list(samples)
+        if not isinstance(time_offset, (int, float)) or not math.isfinite(time_offset):
+            raise ValueError(f"time_offset: expected a finite number of s (got {time_offset!r})")
+        samples = list(samples)
+        times = [_time(s) for s in samples]
+        finite = [i for i, t in enumerate(times) if math.isfinite(t)]
+        kept = _longest_ordered(finite, times)
+        self._samples = [samples[i] for i in kept]
+        self._times = [times[i] + float(time_offset) for i in kept]
         self._offset = float(time_offset)
         self._next = 0
+        self.rejected_non_finite = len(samples) - len(finite)
+        self.rejected_out_of_order = len(finite) - len(kept)
 
     def due(self, now: float) -> Iterator[DeviceSample]:
-        s = self._samples
-        while self._next < len(s) and s[self._next].t + self._offset <= now + 1e-12:
+        s, times = self._samples, self._times
+        while self._next < len(s) and times[self._next] <= now + 1e-12:
             sample = s[self._next]
+            t = times[self._next]
             self._next += 1
-            yield DeviceSample(sample.t + self._offset, sample.position_in_device,
-                               sample.quaternion_in_device, sample.clutch)
+            yield DeviceSample(t, sample.position_in_device, sample.quaternion_in_device,
+                               sample.clutch)
+
+    @property
+    def delivered(self) -> int:
+        """Samples returned so far."""
+        return self._next
+
+    @property
+    def rejected(self) -> int:
+        """Samples the player skips (non-finite or out-of-order times)."""
+        return self.rejected_non_finite + self.rejected_out_of_order
+
+    def counters(self) -> dict[str, int]:
+        """``delivered``, ``rejected_non_finite``, ``rejected_out_of_order`` (for a status)."""
+        return {"delivered": self.delivered, "rejected_non_finite": self.rejected_non_finite,
+                "rejected_out_of_order": self.rejected_out_of_order}
 
     @property
     def exhausted(self) -> bool:
@@ -151,4 +184,35 @@ class StreamPlayer:
 
     @property
     def end_time(self) -> float:
-        return (self._samples[-1].t + self._offset) if self._samples else self._offset
+        return self._times[-1] if self._times else self._offset
+
+
+def _time(sample) -> float:
+    """A sample's time as a float (NaN when it is not a number)."""
+    try:
+        t = sample.t
+        return float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) else math.nan
+    except (AttributeError, TypeError, ValueError, OverflowError):
+        return math.nan
+
+
+def _longest_ordered(indices: list[int], times: list[float]) -> list[int]:
+    """The longest subsequence of indices whose times never decrease (patience sorting,
+    O(n log n))."""
+    tails: list[float] = []  # tails[k]: the smallest last time of a run of length k + 1
+    tail_at: list[int] = []  # its position in indices
+    parent = [-1] * len(indices)
+    for j, i in enumerate(indices):
+        k = bisect.bisect_right(tails, times[i])
+        if k == len(tails):
+            tails.append(times[i])
+            tail_at.append(j)
+        else:
+            tails[k] = times[i]
+            tail_at[k] = j
+        parent[j] = tail_at[k - 1] if k else -1
+    out, j = [], tail_at[-1] if tail_at else -1
+    while j >= 0:
+        out.append(indices[j])
+        j = parent[j]
+    return out[::-1]

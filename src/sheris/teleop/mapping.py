@@ -2,7 +2,8 @@
 
 Each accepted device sample is tremor-filtered (1€ filter, position and orientation), then
 mapped relative to an anchor taken when the stylus engages (first sample, clutch release,
-recovery from the watchdog), so nothing jumps:
+recovery from the watchdog, which also restarts the filters: the stylus may have moved or
+turned while nobody listened), so nothing jumps:
 
     p_tip = p_anchor + scale * R_ED (p_stylus - p_stylus_anchor)
     d_tip = R_ED (R_stylus R_stylus_anchor^T) R_ED^T d_anchor
@@ -11,13 +12,18 @@ R_ED turns device-frame vectors into the eye frame (``device_rpy``). The target 
 toward that mapped pose at most at ``max_target_speed`` / ``max_target_angular_speed`` (a jump
 of the input is slewed, never passed on), with that motion as its feed-forward velocity.
 
-Safety: a sample that is not finite, has a non-unit quaternion or goes back in time is
-rejected (counted); if no sample has been accepted for ``watchdog_timeout`` (50 ms) the mapping
-has no target and the mode holds the robot. While the clutch is held the target stays put.
+Safety: a sample that is not finite, has a non-unit quaternion, lies outside any device's
+reach (:data:`DEVICE_REACH`), goes back in time or comes from the future of the control clock
+is rejected (counted by reason in :attr:`TeleopMapping.rejections`); if no sample has been
+accepted for ``watchdog_timeout`` (50 ms) the mapping has no target and the mode holds the
+robot. While the clutch is held the target stays put. The mapping owns every array it keeps
+(it copies what it is given: a simulation's poses are read-only views).
 
-Force feedback: the estimated tip force, turned into the device frame, scaled by
-``force_scale``, with a dead band against sensor noise and saturated at ``force_limit`` (the
-Omni renders about 0.88 N continuously), as a 3-vector a device driver can send.
+Force feedback: the estimated tip force in the eye frame, scaled by ``force_scale``, with a
+dead band against sensor noise, turned into the device frame and saturated at ``force_limit``
+(the Omni renders about 0.88 N continuously), as a 3-vector a device driver can send
+(:func:`force_feedback`); :class:`~sheris.teleop.haptics.HapticFeedback` filters the estimates,
+sets the dead band from their propagated std and limits the rate.
 """
 
 from __future__ import annotations
@@ -36,6 +42,10 @@ from ..model.fields import ParameterError, Table, check_number, check_vector
 from .device import DeviceSample
 from .filters import OneEuroFilter
 
+#: A stylus position farther than this from the device's origin (m) is a glitch, not a pose:
+#: haptic devices reach a few decimetres (a Phantom Omni about 0.16 m by 0.12 m by 0.07 m).
+DEVICE_REACH = 1.0
+
 
 @dataclass(frozen=True)
 class TeleopConfig:
@@ -52,7 +62,11 @@ class TeleopConfig:
         watchdog_timeout: no accepted sample for this long (s) -> hold.
         max_target_speed, max_target_angular_speed: slew limits of the target (m/s, rad/s).
         force_scale: device force per tip force (N/N).
-        force_deadband: tip forces below this (N) are not rendered.
+        force_deadband: tip forces below this (N) are never rendered (the dead band's floor).
+        force_deadband_sigmas: the dead band in standard deviations of the filtered estimate
+            (its std propagated from the estimator's); the larger of the two applies.
+        force_filter_cutoff: cut-off of the low-pass on the estimated tip force (Hz).
+        force_rate_limit: the device force changes at most this fast (N/s).
         force_limit: the device force's saturation (N).
     """
 
@@ -67,14 +81,17 @@ class TeleopConfig:
     max_target_angular_speed: float = 0.5
     force_scale: float = 50.0
     force_deadband: float = 0.5e-3
+    force_deadband_sigmas: float = 6.0
+    force_filter_cutoff: float = 5.0
+    force_rate_limit: float = 5.0
     force_limit: float = 0.8
 
     def __post_init__(self):
         for name in ("scale", "filter_min_cutoff", "filter_d_cutoff", "watchdog_timeout",
                      "max_target_speed", "max_target_angular_speed", "force_scale",
-                     "force_limit"):
+                     "force_filter_cutoff", "force_rate_limit", "force_limit"):
             check_number(name, getattr(self, name), positive=True)
-        for name in ("filter_beta", "force_deadband"):
+        for name in ("filter_beta", "force_deadband", "force_deadband_sigmas"):
             check_number(name, getattr(self, name), nonnegative=True)
         check_vector("device_rpy", list(self.device_rpy), 3)
         if not isinstance(self.orientation, bool):
@@ -112,26 +129,32 @@ class TeleopConfig:
 @dataclass(frozen=True)
 class ForceFeedback:
     """Force for the device to render: ``force_in_device`` (3,) N in the device frame;
-    ``saturated`` if it was limited; ``valid`` False when the estimate was not finite (then
-    the force is zero)."""
+    ``saturated`` if it was limited; ``valid`` False when the estimate could not be rendered
+    (not finite, or flagged: then the force is zero, or decays to zero at the rate limit);
+    ``reason`` says why the force is zero or held back (empty when it is rendered as is)."""
 
     force_in_device: np.ndarray
     saturated: bool
     valid: bool
+    reason: str = ""
 
 
-def force_feedback(tip_force_in_eye, config: TeleopConfig) -> ForceFeedback:
-    """The device force for an estimated force on the tool tip (N, eye or base frame: they
-    share their orientation): the user feels the tissue's push, scaled, dead-banded and
-    saturated."""
+def force_feedback(tip_force_in_eye, config: TeleopConfig,
+                   deadband: float | None = None) -> ForceFeedback:
+    """The device force for an estimated force on the tool tip in the eye frame E (N; see
+    :func:`~sheris.teleop.haptics.tip_force_in_eye` for an estimate in the tip frame): the user
+    feels the tissue's push, dead-banded (``deadband`` N, default ``config.force_deadband``),
+    scaled and saturated. Memoryless: :class:`~sheris.teleop.haptics.HapticFeedback` adds the
+    filter, the dead band from the estimate's std and the rate limit."""
     f = np.asarray(tip_force_in_eye, dtype=float)
     if f.shape != (3,) or not np.all(np.isfinite(f)):
-        return ForceFeedback(np.zeros(3), False, False)
+        return ForceFeedback(np.zeros(3), False, False, "estimate not finite")
+    band = config.force_deadband if deadband is None else float(deadband)
     n = float(np.linalg.norm(f))
-    if n <= config.force_deadband:
-        return ForceFeedback(np.zeros(3), False, True)
+    if n <= band:
+        return ForceFeedback(np.zeros(3), False, True, "within the dead band")
     # remove the dead band smoothly (no step at its edge)
-    f = f * ((n - config.force_deadband) / n) * config.force_scale
+    f = f * ((n - band) / n) * config.force_scale
     out = config.R_eye_device.T @ f
     m = float(np.linalg.norm(out))
     if m > config.force_limit:
@@ -156,8 +179,12 @@ class TeleopMapping:
                                          c.filter_d_cutoff)
         self.accepted = 0
         self.rejected = 0
+        #: Rejected samples by reason: malformed, not_finite, out_of_reach, bad_quaternion,
+        #: backwards, future.
+        self.rejections: dict[str, int] = {}
         self.watchdog_trips = 0
         self._last_t: float | None = None
+        self._clock: float | None = None  # the latest control time seen by target()
         self._engaged = False
         self._tripped = True
         self._anchor_dev = None  # (position, rotation) of the stylus at engagement
@@ -168,19 +195,21 @@ class TeleopMapping:
 
     # ---- input ---------------------------------------------------------------------------------
     def update(self, sample: DeviceSample) -> bool:
-        """Take one device sample; False (and counted in :attr:`rejected`) if it is not usable."""
-        p = np.asarray(sample.position_in_device, dtype=float)
-        quat = np.asarray(sample.quaternion_in_device, dtype=float)
-        t = sample.t
-        ok = (isinstance(t, (int, float)) and math.isfinite(t) and p.shape == (3,)
-              and quat.shape == (4,) and np.all(np.isfinite(p)) and np.all(np.isfinite(quat))
-              and abs(float(np.linalg.norm(quat)) - 1.0) < 0.05
-              and (self._last_t is None or t >= self._last_t))
-        if not ok:
+        """Take one device sample; False (and counted in :attr:`rejected` and, by reason, in
+        :attr:`rejections`) if it is not usable. Never raises on a bad sample."""
+        reason = self._check(sample)
+        if reason:
             self.rejected += 1
+            self.rejections[reason] = self.rejections.get(reason, 0) + 1
             return False
+        t = float(sample.t)
+        p = np.array(sample.position_in_device, dtype=float)
+        quat = np.array(sample.quaternion_in_device, dtype=float)
         self.accepted += 1
-        self._last_t = float(t)
+        self._last_t = t
+        if self._tripped:  # back after the watchdog: what the filters remember is stale (the
+            self._pos_filter.reset()  # stylus may have moved or turned meanwhile), and the
+            self._rot_filter.reset()  # new anchor takes the stylus as it is now
         quat = quat / np.linalg.norm(quat)
         prev = self._rot_filter.value
         if prev is not None and float(prev @ quat) < 0.0:
@@ -200,21 +229,48 @@ class TeleopMapping:
         self._desired = (p_f, R_f)
         return True
 
+    def _check(self, sample) -> str:
+        """Why a sample is not usable (a key of :attr:`rejections`), or "" if it is."""
+        try:
+            t = sample.t
+            p = np.asarray(sample.position_in_device, dtype=float)
+            quat = np.asarray(sample.quaternion_in_device, dtype=float)
+        except (AttributeError, TypeError, ValueError):
+            return "malformed"
+        if (not isinstance(t, (int, float)) or isinstance(t, bool) or p.shape != (3,)
+                or quat.shape != (4,)):
+            return "malformed"
+        if not (math.isfinite(t) and np.all(np.isfinite(p)) and np.all(np.isfinite(quat))):
+            return "not_finite"
+        if float(np.linalg.norm(p)) > DEVICE_REACH:
+            return "out_of_reach"
+        if not abs(float(np.linalg.norm(quat)) - 1.0) < 0.05:
+            return "bad_quaternion"
+        if self._last_t is not None and t < self._last_t:
+            return "backwards"
+        if self._clock is not None and t > self._clock + self.config.watchdog_timeout:
+            # a sample from the future would keep the watchdog fed while every real sample
+            # after it is rejected as going back in time
+            return "future"
+        return ""
+
     # ---- output --------------------------------------------------------------------------------
     def target(self, t: float, tip_pose_in_base) -> TipTarget | None:
         """The tip target at time t (s), or None when the robot must hold (no input within
         the watchdog timeout, or none yet)."""
         c = self.config
+        self._clock = t if self._clock is None else max(self._clock, t)
+        if self._last_t is not None and self._last_t > t + c.watchdog_timeout:
+            self._last_t = None  # taken before the clock was known, from the future: no input
         if self._last_t is None or t - self._last_t > c.watchdog_timeout:
             if not self._tripped:
                 self.watchdog_trips += 1
             self._tripped = True
-            self._engaged = False
-            self._out = None
+            self.disengage()
             return None
         pose = np.asarray(tip_pose_in_base, dtype=float)
-        if self._out is None:
-            self._out = (t, pose[:3, 3] - self._centre, pose[:3, 2])
+        if self._out is None:  # copies: the pose may be a read-only view that changes
+            self._out = (t, pose[:3, 3] - self._centre, _unit(pose[:3, 2]))
         t_prev, p_out, d_out = self._out
         if self._engaged and self._anchor_tip is None:
             self._anchor_tip = (p_out, d_out)
@@ -232,10 +288,22 @@ class TeleopMapping:
         self._out = (t, p_new, d_new)
         return TipTarget.make(p_new, d_new if c.orientation else None, velocity)
 
+    def disengage(self) -> None:
+        """Forget the slewed target and the anchors: the next target starts again at the
+        tip's pose, re-anchored (after the watchdog, or after a cycle that failed)."""
+        self._engaged = False
+        self._out = None
+        self._anchor_tip = None
+
     @property
     def holding(self) -> bool:
         """True while the watchdog holds the robot (no recent input)."""
         return self._tripped
+
+    @property
+    def last_sample_time(self) -> float | None:
+        """Time (s) of the latest accepted sample (the watchdog's reference), or None."""
+        return self._last_t
 
     @property
     def clutch(self) -> bool:
@@ -249,13 +317,26 @@ def _slew(current: np.ndarray, goal: np.ndarray, step: float) -> np.ndarray:
     return goal if n <= step else current + delta * (step / n)
 
 
+def _unit(v) -> np.ndarray:
+    """A new unit vector along v (ValueError if v is zero or not finite)."""
+    v = np.array(v, dtype=float)
+    n = float(np.linalg.norm(v))
+    if not (math.isfinite(n) and n > 1e-12):
+        raise ValueError(f"direction: expected a finite non-zero vector (got {v.tolist()!r})")
+    return v / n
+
+
 def _slew_direction(current: np.ndarray, goal: np.ndarray, step: float) -> np.ndarray:
     """Turn the unit vector current toward goal by at most ``step`` rad (about their common
-    normal)."""
-    goal = goal / np.linalg.norm(goal)
+    normal); returns a new array."""
+    goal = _unit(goal)
     axis = np.cross(current, goal)
     s = float(np.linalg.norm(axis))
     angle = math.atan2(s, float(current @ goal))
-    if angle <= step or s < 1e-12:
-        return goal if angle <= step else current
-    return Rotation.from_rotvec(axis / s * step).apply(current)
+    if angle <= step:
+        return goal
+    if s < 1e-12:  # opposite: no common normal, stay (the goal is 180 deg away)
+        return np.array(current, dtype=float)
+    # rotation about the unit normal k = axis / s, which is perpendicular to current:
+    # R current = cos(step) current + sin(step) (k x current)
+    return math.cos(step) * current + math.sin(step) * np.cross(axis / s, current)

@@ -1,18 +1,26 @@
 """A teleoperation session: device input -> mapping -> constrained controller -> simulation ->
 FBG force estimate -> force feedback, one control cycle at a time.
 
-The same session serves a recorded or scripted stream (:class:`~sheris.teleop.device.StreamPlayer`)
-and the keyboard (:class:`~sheris.teleop.keyboard.KeyboardDevice`); the terminal UI only reads
-keys, calls :meth:`TeleopSession.advance` and draws :meth:`TeleopSession.status`.
+The same session serves a recorded or scripted stream (:class:`~sheris.teleop.device.StreamPlayer`,
+:meth:`TeleopSession.play`) and the keyboard (:class:`~sheris.teleop.keyboard.KeyboardDevice`);
+the terminal UI only reads keys, calls :meth:`TeleopSession.advance` and draws
+:meth:`TeleopSession.status`.
+
+No input stream stops a session: bad samples are rejected (counted), a cycle that raises is a
+safe stop with its message in the status (:class:`~sheris.control.modes.ControlLoop`), and a
+force estimate that cannot be made or is flagged silences the feedback with the reason.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from ..control import Clearances, Controller, ControllerConfig
 from ..control.modes import ControlLoop, HoldMode, TeleopMode
-from .mapping import ForceFeedback, TeleopConfig, TeleopMapping, force_feedback
+from .haptics import HapticFeedback
+from .mapping import ForceFeedback, TeleopConfig, TeleopMapping
 
 #: Control cycles between two force estimates (the device's force loop runs slower than 1 kHz
 #: here; the estimate is cheap but not free).
@@ -49,7 +57,10 @@ class TeleopSession:
         self.teleop_mode = TeleopMode(self.mapping, robot.eye)
         self.loop = ControlLoop(Controller(robot, config), self.teleop_mode, keep_log=False)
         self._estimator = ForceEstimator.from_robot(robot)
-        self.feedback = ForceFeedback(np.zeros(3), False, True)
+        self.haptics = HapticFeedback(self.teleop_config)
+        self.feedback = ForceFeedback(np.zeros(3), False, True, "no estimate yet")
+        self.force_status = "-"  # the latest estimate's status
+        self.player = None  # the StreamPlayer of play(), for its counters
         self.hold_requested = False
         self.cycles = 0
         self.hold_cycles = 0
@@ -69,10 +80,16 @@ class TeleopSession:
     def holding(self) -> bool:
         return self.hold_requested or self.teleop_mode.holding
 
+    def play(self, player) -> None:
+        """One control cycle with the samples a StreamPlayer has due now (its counters then
+        show in :meth:`status`)."""
+        self.player = player
+        self.advance(player.due(self.sim.time))
+
     def advance(self, samples=()) -> None:
         """Feed device samples (already due), then run one control cycle."""
         for s in samples:
-            self.mapping.update(s)
+            self.mapping.update(s)  # never raises: a bad sample is rejected and counted
         sim = self.sim
         state = sim.state()
         qd = self.loop(state)
@@ -84,16 +101,23 @@ class TeleopSession:
         self.statuses[out.status] = self.statuses.get(out.status, 0) + 1
         c, m = out.clearances, self.min_clearances
         self.max_rcm_error = max(self.max_rcm_error, state.rcm_error)
-        self.min_clearances = c if m is None else Clearances(
-            max(m.rcm_error, c.rcm_error), min(m.retina, c.retina), min(m.lens, c.lens),
-            min(m.light_pipe, c.light_pipe))
+        if all(map(math.isfinite, c)):  # a failed cycle may not know them
+            self.min_clearances = c if m is None else Clearances(
+                max(m.rcm_error, c.rcm_error), min(m.retina, c.retina), min(m.lens, c.lens),
+                min(m.light_pipe, c.light_pipe))
         if self.cycles % FORCE_EVERY == 0:
-            self.feedback = self._force_feedback(state)
+            self._estimate_force(state)
+        self.feedback = self.haptics.step(state.t)
 
-    def _force_feedback(self, state) -> ForceFeedback:
-        est = self._estimator.estimate(state.fbg_shifts, state.q)
-        f_tip = state.tip_pose[:3, :3] @ est.tip_force_in_tip[0]
-        return force_feedback(f_tip, self.teleop_config)
+    def _estimate_force(self, state) -> None:
+        try:
+            est = self._estimator.estimate(state.fbg_shifts, state.q)
+        except ValueError as exc:  # joints not finite: no estimate, no feedback
+            self.force_status = f"no estimate: {exc}"
+            self.haptics.reject(self.force_status)
+            return
+        self.force_status = est.status_text(0)
+        self.haptics.estimate(state.t, est, state.tip_pose)
 
     def status(self) -> dict:
         """Values for display (SI units)."""
@@ -101,9 +125,13 @@ class TeleopSession:
         out = self.loop.last
         return {"t": s.t, "tip_in_eye": s.tip_pose[:3, 3] - self.robot.eye.centre_in_base,
                 "direction": s.tip_pose[:3, 2], "rcm_error": s.rcm_error,
-                "status": out.status if out else "-", "holding": self.holding,
+                "status": out.status if out else "-", "message": out.message if out else "",
+                "exceptions": self.loop.exceptions, "holding": self.holding,
                 "clutch": self.mapping.clutch, "clearances": out.clearances if out else None,
                 "force_feedback": self.feedback.force_in_device,
                 "feedback_saturated": self.feedback.saturated,
+                "feedback_reason": self.feedback.reason, "force_status": self.force_status,
                 "accepted": self.mapping.accepted, "rejected": self.mapping.rejected,
+                "rejections": dict(self.mapping.rejections),
+                "stream": self.player.counters() if self.player is not None else None,
                 "watchdog_trips": self.mapping.watchdog_trips}
