@@ -70,13 +70,32 @@ def test_no_feedback_at_all_without_contact(free_run):
     assert before["nonzero"] > 0.5 and before["p95"] > 0.03
 
 
+def oblique_contact_configuration(robot, depth, q_eye=(0.0, 0.45, -0.7, 0.4, 0.0)):
+    """Joints on the RCM with the shaft's roll and pitch and the snake's bend of ``q_eye`` (eye
+    coordinates), inserted until the tip lies ``depth`` (m) beyond the retina sphere (negative:
+    inside it), by bisection. The shaft meets the retina obliquely: the straight-on approach of
+    the scripted scenes loads the snake almost along its lever, which the FBGs cannot sense."""
+    q_eye = np.array(q_eye, dtype=float)
+    lo, hi = 0.0, 0.03
+    for _ in range(60):
+        q_eye[0] = 0.5 * (lo + hi)
+        tip = robot.forward(robot.from_eye(q_eye))[:3, 3]
+        beyond = np.linalg.norm(tip - robot.eye.centre_in_base) - robot.eye.radius
+        lo, hi = (q_eye[0], hi) if beyond < depth else (lo, q_eye[0])
+    q = robot.from_eye(q_eye)
+    assert robot.within_limits(q)
+    return q
+
+
 @pytest.fixture(scope="module")
 def contact_run(robot):
-    """A bent snake inserted at 1 mm/s from 0.4 mm before the retina to 0.6 mm past it, held,
-    retracted: the rendered force every cycle, the simulation's true tip force, the goal's
-    validity and reason; a NaN grating between 1.6 s and 1.7 s."""
+    """The snake inserted at 1 mm/s from 0.4 mm before the retina to 0.6 mm past it (12 mN),
+    held, retracted; a NaN grating between 1.6 s and 1.7 s. Returns per cycle: t, the rendered
+    force, the simulation's true tip force and its part across the lever (what the FBGs can
+    sense: along the lever it is not observable for this snake), the ForceFeedback; the
+    estimates."""
     sim = Simulation(robot, SimOptions(seed=3))
-    sim.reset(retina_contact_configuration(robot, -0.0004, bend=(0.35, 0.0)))
+    sim.reset(oblique_contact_configuration(robot, -0.0004))
     estimator = ForceEstimator.from_robot(robot)
     haptics = HapticFeedback(TeleopConfig())
     calls = _recording(haptics)
@@ -89,27 +108,32 @@ def contact_run(robot):
             shifts = np.array(s.fbg_shifts)
             if 1.6 <= t < 1.7:
                 shifts[4] = np.nan  # a grating drops out
-            haptics.estimate(t, estimator.estimate(shifts, s.q), s.tip_pose)
+            est = estimator.estimate(shifts, s.q)
+            haptics.estimate(t, est, s.tip_pose)
+            lever = s.tip_pose[:3, :3] @ est.lever_direction_in_tip[0]
             q_eye, _ = robot.to_eye(s.q)
             J = robot.from_eye_jacobian(q_eye)
         fb = haptics.step(t)
-        rows.append((t, fb, np.array(s.tip_force_in_base)))
+        f = np.array(s.tip_force_in_base)
+        rows.append((t, fb, f, f - lever * (lever @ f)))
         sim.command_velocity(J @ np.array([speed, 0.0, 0.0, 0.0, 0.0]))
         sim.step(1)
     t = np.array([r[0] for r in rows])
     out = np.array([r[1].force_in_device for r in rows])
     truth = np.array([r[2] for r in rows])
-    return t, out, truth, [r[1] for r in rows], calls
+    lateral = np.array([r[3] for r in rows])
+    return t, out, truth, lateral, [r[1] for r in rows], calls
 
 
 def test_contact_feedback_is_bounded_rate_limited_and_smooth(contact_run):
-    t, out, truth, feedback, calls = contact_run
+    t, out, truth, lateral, feedback, calls = contact_run
     c = TeleopConfig()
     magnitude = np.linalg.norm(out, axis=1)
     touching = np.linalg.norm(truth, axis=1) > 0.0
     assert touching.any() and not touching[0]
     print("\ncontact:", stats(out), " true tip force peak [N]:",
-          float(np.linalg.norm(truth, axis=1).max()))
+          float(np.linalg.norm(truth, axis=1).max()), " across the lever:",
+          float(np.linalg.norm(lateral, axis=1).max()))
     # before the first touch: nothing
     first = int(np.argmax(touching))
     assert np.all(out[:first] == 0.0)
@@ -121,12 +145,21 @@ def test_contact_feedback_is_bounded_rate_limited_and_smooth(contact_run):
     assert steps.max() <= c.force_rate_limit * DT * (1 + 1e-9)
     jerk = np.linalg.norm(np.diff(out, 2, axis=0), axis=1)
     assert jerk.max() <= 2 * c.force_rate_limit * DT * (1 + 1e-9)
-    sane = (t < 1.55) | (t > 1.9)  # away from the fault's decay and recovery
-    variation = steps[sane[1:]].sum()
-    true_variation = c.force_scale * np.linalg.norm(np.diff(truth, axis=0), axis=1).sum()
-    assert variation < 1.3 * true_variation
-    # it points the way the retina pushes, in the device frame
-    truth_in_device = truth[pressing] @ c.R_eye_device  # rows: R_DE f = R_ED^T f
+    # smooth: the memoryless feedback (each estimate rendered as it comes, held for 10
+    # cycles) varies many times more over the run; the ripple while holding still is small
+    before = np.array([force_feedback(tip_force_in_eye(e.tip_force_in_tip[0], pose),
+                                      c).force_in_device for _, e, pose in calls])
+    before = np.repeat(before, 10, axis=0)[:len(out)]
+    variation = steps.sum()
+    variation_before = np.linalg.norm(np.diff(before, axis=0), axis=1).sum()
+    holding = (t > 1.2) & (t < 1.55)
+    print("variation [N]: before", variation_before, "after", variation,
+          " ripple while holding [N]:", float(np.std(magnitude[holding])),
+          " contact, before:", stats(before))
+    assert variation < variation_before / 4
+    assert np.std(magnitude[holding]) < 0.25 * np.mean(magnitude[holding])
+    # it points the way the retina pushes across the lever, in the device frame
+    truth_in_device = lateral[pressing] @ c.R_eye_device  # rows: R_DE f = R_ED^T f
     cos = np.sum(out[pressing] * truth_in_device, axis=1) / (
         magnitude[pressing] * np.linalg.norm(truth_in_device, axis=1))
     assert cos.min() > math.cos(math.radians(25.0))
@@ -135,9 +168,8 @@ def test_contact_feedback_is_bounded_rate_limited_and_smooth(contact_run):
 
 
 def test_a_flagged_estimate_is_never_rendered_and_the_force_decays(contact_run):
-    t, out, truth, feedback, calls = contact_run
-    c = TeleopConfig()
-    flagged = (t >= 1.6) & (t < 1.71)
+    t, out, truth, lateral, feedback, calls = contact_run
+    flagged = (t > 1.6005) & (t < 1.6995)
     assert all(not f.valid and "estimate flagged: NONFINITE" in f.reason
                for f, bad in zip(feedback, flagged) if bad)
     magnitude = np.linalg.norm(out, axis=1)

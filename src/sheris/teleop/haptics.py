@@ -126,12 +126,8 @@ class HapticFeedback:
         delta = goal.force_in_device - self._out
         n = float(np.linalg.norm(delta))
         step = self.config.force_rate_limit * dt
-        limited = n > step
-        self._out = self._out + delta * (step / n) if limited else goal.force_in_device.copy()
-        reason = goal.reason
-        if limited:
-            reason = (reason + "; " if reason else "") + "rate limited"
-        return ForceFeedback(self._out.copy(), goal.saturated, goal.valid, reason)
+        self._out = self._out + delta * (step / n) if n > step else goal.force_in_device.copy()
+        return ForceFeedback(self._out.copy(), goal.saturated, goal.valid, goal.reason)
 
     def reset(self) -> None:
         """Zero force at once and no history (a new session)."""

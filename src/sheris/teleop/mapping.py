@@ -81,8 +81,8 @@ class TeleopConfig:
     max_target_angular_speed: float = 0.5
     force_scale: float = 50.0
     force_deadband: float = 0.5e-3
-    force_deadband_sigmas: float = 6.0
-    force_filter_cutoff: float = 5.0
+    force_deadband_sigmas: float = 5.0
+    force_filter_cutoff: float = 3.0
     force_rate_limit: float = 5.0
     force_limit: float = 0.8
 
