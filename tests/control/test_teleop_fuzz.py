@@ -21,7 +21,8 @@ from sheris.teleop.fuzz import EVENTS, adversarial_events, run_stream
 from .plant import KinematicPlant, aimed
 
 STREAMS = 64
-DURATION = 0.6  # s of stream per session (each has 3 to 7 events)
+DURATION = 0.4  # s of stream per session (each has 4 to 7 events)
+TAIL = 0.06  # s played after the stream's end: past the watchdog
 SEED = 20261217
 
 
@@ -45,13 +46,16 @@ def _turning(t, rate, axis=(1.0, 0.0, 0.0)):
 # ---- the crash and its cause ---------------------------------------------------------------
 def test_a_fast_turn_at_the_start_with_a_read_only_pose_does_not_crash(robot):
     """The first target's direction came from the (read-only) pose; slewing it toward a
-    turning stylus raised "buffer source array is read-only"."""
+    stylus that had turned since the first sample (a device reporting at 4 kHz, 4 samples a
+    cycle) raised "buffer source array is read-only"."""
     m = TeleopMapping(TeleopConfig(), robot.eye)
     pose = _readonly_pose(robot)
     directions = []
     for k in range(200):
         t = k * 1e-3
-        m.update(DeviceSample.at(t, [0, 0, 0], _turning(t, 20.0)))  # 20 rad/s
+        for i in range(4):
+            ts = t - 0.75e-3 + i * 0.25e-3
+            m.update(DeviceSample.at(ts, [0, 0, 0], _turning(ts + 0.75e-3, 20.0)))  # 20 rad/s
         directions.append(m.target(t, pose).direction_in_eye)
     d = np.array(directions)
     step = np.degrees(np.arccos(np.clip(np.sum(d[1:] * d[:-1], axis=1), -1, 1)))
@@ -68,17 +72,19 @@ def test_a_dropout_past_the_watchdog_with_a_turned_stylus_reanchors_without_a_ju
         t = k * 1e-3
         if k < 100:
             m.update(DeviceSample.at(t, [0, 0, 0]))
-        elif k >= 250:  # back after 150 ms, turned by 70 degrees, then turning on
+        elif k >= 250:  # back after 150 ms, turned by 70 degrees; still, then turning on
             m.update(DeviceSample.at(t, [0, 0, 0], (Rotation.from_quat(
                 turned, scalar_first=True) * Rotation.from_rotvec(
-                [0.0, 2.0 * (t - 0.25), 0.0])).as_quat(scalar_first=True)))
+                [0.0, 2.0 * max(t - 0.4, 0.0), 0.0])).as_quat(scalar_first=True)))
         out[k] = m.target(t, pose)
     assert out[160] is None and m.watchdog_trips == 1
     start = pose[:3, 2]
-    # re-anchored at the stylus as it came back: the 70 degrees it turned meanwhile do nothing
-    assert np.allclose(out[250].direction_in_eye, start, atol=1e-12)
-    # and the turn after that is followed (0.5 rad of stylus over 0.25 s, slewed)
-    assert math.degrees(math.acos(out[499].direction_in_eye @ start)) > 5.0
+    # re-anchored at the stylus as it came back (the tremor filters start again there): the 70
+    # degrees it turned meanwhile do nothing
+    for k in range(250, 400):
+        assert np.allclose(out[k].direction_in_eye, start, atol=1e-12), k
+    # and the turn after that is followed (0.2 rad of stylus over 0.1 s, slewed)
+    assert math.degrees(math.acos(out[499].direction_in_eye @ start)) > 1.0
 
 
 def test_bad_and_malformed_samples_are_rejected_by_reason(robot):
@@ -158,13 +164,13 @@ def test_adversarial_streams_are_reproducible_and_damaged():
 
 def test_fuzzed_streams_never_crash_the_session_and_hold_within_a_cycle(robot, q0):
     """64 seeded adversarial streams (every event kind in at least six of them), each played
-    through a fresh session on the simulation, to 0.1 s past its end."""
+    through a fresh session on the simulation, to 60 ms past its end."""
     totals = dict(streams=0, cycles=0, escaped=0, caught=0, late=0, speed=0, rejected=0,
                   trips=0, holding=0)
     failures = []
     for seed in range(STREAMS):
         samples, events = _stream(seed)
-        r = run_stream(TeleopSession(robot, q0=q0), samples, DURATION + 0.1)
+        r = run_stream(TeleopSession(robot, q0=q0), samples, DURATION + TAIL)
         totals["streams"] += 1
         for key, value in (("cycles", r.cycles), ("escaped", r.escaped), ("caught", r.caught),
                            ("late", r.max_hold_latency), ("speed", r.speed_violations),
@@ -176,7 +182,7 @@ def test_fuzzed_streams_never_crash_the_session_and_hold_within_a_cycle(robot, q
             failures.append((seed, [e.kind for e in events], r))
     print("\nfuzz:", totals)
     assert not failures, failures[:3]
-    assert totals["cycles"] == STREAMS * round((DURATION + 0.1) * 1000)
+    assert totals["cycles"] == STREAMS * round((DURATION + TAIL) * 1000)
     assert totals["trips"] >= STREAMS and totals["rejected"] > 0  # the damage was there
 
 

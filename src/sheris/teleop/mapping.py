@@ -34,7 +34,6 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..control.target import TipTarget
 from ..geometry import rotation_rpy
@@ -216,7 +215,7 @@ class TeleopMapping:
             quat = -quat  # keep the quaternion on one hemisphere for the filter
         p_f = self._pos_filter(t, p)
         q_f = self._rot_filter(t, quat)
-        R_f = Rotation.from_quat(q_f, scalar_first=True).as_matrix()
+        R_f = _quaternion_matrix(q_f)
         self._clutch = bool(sample.clutch)
         self._tripped = False  # fresh input: the watchdog (in target) restarts from here
         if self._clutch:
@@ -242,9 +241,9 @@ class TeleopMapping:
             return "malformed"
         if not (math.isfinite(t) and np.all(np.isfinite(p)) and np.all(np.isfinite(quat))):
             return "not_finite"
-        if float(np.linalg.norm(p)) > DEVICE_REACH:
-            return "out_of_reach"
-        if not abs(float(np.linalg.norm(quat)) - 1.0) < 0.05:
+        if float(np.max(np.abs(p))) > DEVICE_REACH or float(np.linalg.norm(p)) > DEVICE_REACH:
+            return "out_of_reach"  # (the max first: the norm of a huge vector overflows)
+        if float(np.max(np.abs(quat))) > 2.0 or not abs(float(np.linalg.norm(quat)) - 1.0) < 0.05:
             return "bad_quaternion"
         if self._last_t is not None and t < self._last_t:
             return "backwards"
@@ -330,8 +329,8 @@ def _slew_direction(current: np.ndarray, goal: np.ndarray, step: float) -> np.nd
     """Turn the unit vector current toward goal by at most ``step`` rad (about their common
     normal); returns a new array."""
     goal = _unit(goal)
-    axis = np.cross(current, goal)
-    s = float(np.linalg.norm(axis))
+    axis = _cross(current, goal)
+    s = math.sqrt(float(axis @ axis))
     angle = math.atan2(s, float(current @ goal))
     if angle <= step:
         return goal
@@ -339,4 +338,22 @@ def _slew_direction(current: np.ndarray, goal: np.ndarray, step: float) -> np.nd
         return np.array(current, dtype=float)
     # rotation about the unit normal k = axis / s, which is perpendicular to current:
     # R current = cos(step) current + sin(step) (k x current)
-    return math.cos(step) * current + math.sin(step) * np.cross(axis / s, current)
+    return math.cos(step) * current + math.sin(step) * _cross(axis / s, current)
+
+
+def _cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors (numpy's cross costs ~20x more for one pair)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
+def _quaternion_matrix(quat) -> np.ndarray:
+    """The rotation matrix of a quaternion (w, x, y, z), normalised first."""
+    w, x, y, z = (float(v) for v in quat)
+    n = w * w + x * x + y * y + z * z
+    s = 2.0 / n
+    return np.array([
+        [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
+        [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
+        [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)]])
