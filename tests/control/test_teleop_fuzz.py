@@ -270,3 +270,20 @@ def test_a_state_that_is_not_finite_is_a_safe_stop_too(robot, q0):
     assert np.array_equal(qd, np.zeros(7)) and loop.last.status == "safe_stop"
     assert "controller: ValueError: q: expected 7 finite numbers" in loop.last.message
     assert loop(plant.state()).shape == (7,) and loop.last.status == "ok"
+
+
+def test_sheris_teleop_plays_a_damaged_stream_file_to_its_end(tmp_path, capsys):
+    """The command crashed on such a file (a dropout with a turned stylus, a fast turn at the
+    start); the file format keeps its times in order, so only the contents are damaged."""
+    from sheris.cli.main import main
+    from sheris.teleop import write_stream
+
+    rng = np.random.default_rng([SEED, 99])
+    events = adversarial_events(rng, 0.5, kinds=("fast_turn_start", "dropout_turn", "nan",
+                                                  "spike", "bad_quaternion", "clutch_storm"))
+    samples = [s for s in adversarial_stream(rng, 0.5, 1000.0, events) if math.isfinite(s.t)]
+    path = write_stream(tmp_path / "damaged.csv", samples)
+    assert main(["teleop", "--stream", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "cycle exceptions (safe stops)" in out and "fault" not in out
+    assert [line.split()[-2] for line in out.splitlines() if "cycle exceptions" in line] == ["0"]
