@@ -28,7 +28,15 @@ call it (sheris.force uses no BLAS), and after their LAPACK calls its idle threa
 2 cores, which measured the single-sample loops up to 2x slower; the batched baseline is no
 slower single-threaded (its matrices are 5x5).
 
-    .venv/bin/python benchmarks/force.py [--samples 4000] [--speed 100000] [--repeats 7] [--json]
+ForceMonitor: ``ForceMonitor.step`` per sample (a stream at one configuration, as a 1 kHz
+loop calls it) beside the one-sample ``estimate`` of the same samples, interleaved; and with
+``--faults R`` the fault campaign of docs/force.md: R runs of 300 samples for each grating and
+fault kind (dead, stuck, jump, drift; onset uniform in samples 30-150, random configuration,
+loads, temperature ramp), plus healthy runs for the false-alarm rate: latency to the flag
+(median, p95, max), misses, and the worst unflagged error in std after the 100-sample latency.
+
+    .venv/bin/python benchmarks/force.py [--samples 4000] [--speed 100000] [--repeats 7]
+        [--faults 0] [--healthy 20000] [--json]
 """
 
 from __future__ import annotations
@@ -46,8 +54,9 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sheris import Robot  # noqa: E402
-from sheris.force import FbgSensor, ForceEstimator  # noqa: E402
-from sheris.force.campaign import random_configurations, random_loads  # noqa: E402
+from sheris.force import FbgSensor, ForceEstimator, ForceMonitor  # noqa: E402
+from sheris.force.campaign import (FAULT_KINDS, fault_run, random_configurations,  # noqa: E402
+                                   random_loads, run_monitor)
 
 AVERAGED = 200
 TARGETS = {"tip_mN": 0.3, "sclera_mN": 2.0, "depth_mm": 0.5, "time_us": 2.0, "one_call_us": 30.0}
@@ -124,7 +133,9 @@ def best_axial_std(robot, estimator) -> float:
                      for p in np.linspace(-0.785, 0.785, 9) for y in np.linspace(-0.785, 0.785, 9)])
     q = robot.from_eye_batch(grid)
     inside = robot.eye.depth_inside(robot.forward_batch(q)[:, :3, 3]) > robot.eye.retina_margin
-    e = estimator.estimate(np.zeros((int(inside.sum()), 9)), q[inside], n_averaged=AVERAGED)
+    # the std does not depend on the shifts; not exactly 0 (that reads as a dead grating)
+    e = estimator.estimate(np.full((int(inside.sum()), 9), 1e-15), q[inside],
+                           n_averaged=AVERAGED)
     return float(np.min(e.axial_std))
 
 
@@ -254,12 +265,89 @@ def speed(robot, sensor, estimator, n, repeats, rng) -> dict:
     return out
 
 
+def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
+    """µs per sample: ForceMonitor.step against ForceEstimator.estimate, one sample a call,
+    the same healthy stream (one configuration, moving loads), interleaved repeats."""
+    run = fault_run(sensor, rng, "none", 0, samples=n, onset=0)
+    monitor = ForceMonitor(estimator)
+
+    def steps():
+        monitor.reset()
+        for i in range(n):
+            monitor.step(run.shifts[i], run.q)
+
+    def estimates():
+        for i in range(n):
+            estimator.estimate(run.shifts[i], run.q)
+
+    per = {"monitor_step": [], "estimate_one_call": []}
+    single = []
+    for _ in range(repeats):
+        per["monitor_step"].append(timed(steps, 1) / n * 1e6)
+        per["estimate_one_call"].append(timed(estimates, 1) / n * 1e6)
+    monitor.reset()
+    for i in range(n):  # each call on its own, for the p99 a 1 kHz loop sees
+        t0 = time.perf_counter()
+        monitor.step(run.shifts[i], run.q)
+        single.append((time.perf_counter() - t0) * 1e6)
+    out = {k: statistics.median(v) for k, v in per.items()}
+    out["monitor_step_p99"] = float(np.percentile(single, 99))
+    out["monitor_step_max"] = float(np.max(single))
+    out["ratio_monitor_over_estimate"] = out["monitor_step"] / out["estimate_one_call"]
+    return out
+
+
+def fault_table(sensor, estimator, runs, healthy, seed) -> dict:
+    """The fault campaign: per kind the latency (samples from the onset to the flag) and the
+    worst unflagged error (in std) after 100 samples; healthy runs: declared faults."""
+    monitor = ForceMonitor(estimator)
+    table = {}
+    for kind in FAULT_KINDS:
+        lat, worst, misses, false_alarms, wrong = [], [], 0, 0, 0
+        for grating in range(9):
+            for r in range(runs):
+                rng = np.random.default_rng([seed, FAULT_KINDS.index(kind), grating, r])
+                run = fault_run(sensor, rng, kind, grating, onset=int(rng.integers(30, 151)))
+                o = run_monitor(monitor, run)
+                false_alarms += o.false_alarm
+                if o.latency is None:
+                    misses += 1
+                else:
+                    lat.append(o.latency)
+                wrong += bool(set(o.declared) - {grating})
+                worst.append(o.worst_after)
+        lat = np.array(lat) if lat else np.array([np.nan])
+        table[kind] = {"runs": 9 * runs, "latency_median": float(np.median(lat)),
+                       "latency_p95": float(np.percentile(lat, 95)),
+                       "latency_max": float(np.max(lat)), "missed": misses,
+                       "over_100": int(np.sum(lat > 100)), "false_alarms": false_alarms,
+                       "also_declared_other_gratings": wrong,
+                       "worst_unflagged_after_100_std": float(np.max(worst))}
+    declared, samples, worst = 0, 0, 0.0
+    per_run = 2000
+    for r in range(max(1, healthy // per_run)):
+        run = fault_run(sensor, np.random.default_rng([seed, 99, r]), "none", 0,
+                        samples=per_run, onset=0)
+        o = run_monitor(monitor, run, settle=0)
+        declared += len(o.declared)
+        samples += per_run
+        worst = max(worst, o.worst_after)
+    table["healthy"] = {"samples": samples, "declared_faults": declared,
+                        "false_alarm_rate_per_sample": declared / samples,
+                        "worst_unflagged_std": worst}
+    return table
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=4000, help="accuracy: configurations")
     ap.add_argument("--speed", type=int, default=100000, help="speed: samples per call")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--faults", type=int, default=0,
+                    help="fault campaign: runs per grating and kind (0: skip)")
+    ap.add_argument("--healthy", type=int, default=20000,
+                    help="fault campaign: healthy samples for the false-alarm rate")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     robot = Robot.reference()
@@ -269,10 +357,14 @@ def main() -> None:
     load_start = os.getloadavg()
     acc = accuracy(robot, sensor, estimator, args.samples, rng)
     spd = speed(robot, sensor, estimator, args.speed, args.repeats, rng)
+    mon = monitor_speed(sensor, estimator, args.repeats, rng)
+    faults = fault_table(sensor, estimator, args.faults, args.healthy, args.seed) \
+        if args.faults else None
     load = {"start": load_start, "end": os.getloadavg()}
     if args.json:
-        print(json.dumps({"accuracy": acc, "speed_us_per_sample": spd, "targets": TARGETS,
-                          "load_average": load}, indent=2))
+        print(json.dumps({"accuracy": acc, "speed_us_per_sample": spd, "monitor_us": mon,
+                          "faults": faults, "targets": TARGETS, "load_average": load},
+                         indent=2))
         return
     print(f"accuracy: {acc['samples']} configurations, 1.5 pm noise, {AVERAGED}-sample means")
     rows = [
@@ -320,6 +412,24 @@ def main() -> None:
               f"ratio {spd[one] / spd[batched]:5.1f}x  {ok}")
     print(f"  {'simulation FBG read':<28} {spd['sim_fbg_read_one_call']:9.2f}  (geometry of "
           f"one row + shifts_from_geometry, with noise)")
+    print(f"  {'monitor, ForceMonitor.step':<28} {mon['monitor_step']:9.2f}  estimate "
+          f"{mon['estimate_one_call']:6.2f}  ratio {mon['ratio_monitor_over_estimate']:5.2f}x  "
+          f"p99 {mon['monitor_step_p99']:.1f}, max {mon['monitor_step_max']:.0f} µs a call")
+    if faults:
+        print("fault campaign (ForceMonitor, 1 averaged sample per step, latency in samples)")
+        print(f"  {'kind':<7} {'runs':>5} {'median':>7} {'p95':>6} {'max':>6} {'>100':>5} "
+              f"{'missed':>7} {'false':>6} {'others':>7} {'worst unflagged after 100':>27}")
+        for kind in FAULT_KINDS:
+            t = faults[kind]
+            print(f"  {kind:<7} {t['runs']:5d} {t['latency_median']:7.0f} "
+                  f"{t['latency_p95']:6.0f} {t['latency_max']:6.0f} {t['over_100']:5d} "
+                  f"{t['missed']:7d} {t['false_alarms']:6d} "
+                  f"{t['also_declared_other_gratings']:7d} "
+                  f"{t['worst_unflagged_after_100_std']:25.2f} σ")
+        h = faults["healthy"]
+        print(f"  healthy: {h['declared_faults']} faults declared in {h['samples']} samples "
+              f"(rate {h['false_alarm_rate_per_sample']:.1e} per sample), worst unflagged "
+              f"{h['worst_unflagged_std']:.2f} σ")
     print("load average (1, 5, 15 min) at the start {:.2f} {:.2f} {:.2f}, at the end "
           "{:.2f} {:.2f} {:.2f}".format(*load["start"], *load["end"]))
 

@@ -26,6 +26,13 @@ def estimator(robot) -> ForceEstimator:
 
 
 @pytest.fixture(scope="session")
+def noise_free_input_estimator(robot) -> ForceEstimator:
+    """The nominal estimator (its noise model sets the std) for noise-free shifts, which can
+    read an exact 0.0 (a symmetric load) that real data only shows for a dead grating."""
+    return ForceEstimator.from_robot(robot, zero_is_dead=False)
+
+
+@pytest.fixture(scope="session")
 def exact_estimator(robot) -> ForceEstimator:
     """An estimator whose noise model is zero: every bent configuration is observable."""
     params = dataclasses.replace(from_robot_params(robot.params), noise_std=0.0)

@@ -38,7 +38,9 @@ sclera_force = st.tuples(*[st.floats(-0.08, 0.08)] * 3)  # |F| <= 0.14 N: inside
 
 @settings(max_examples=200, deadline=None)
 @given(q_eye=eye_coordinates, tip=force, sclera=sclera_force)
-def test_noise_free_round_trip(robot, sensor, estimator, exact_estimator, q_eye, tip, sclera):
+def test_noise_free_round_trip(robot, sensor, noise_free_input_estimator, exact_estimator, q_eye,
+                               tip, sclera):
+    estimator = noise_free_input_estimator  # noise-free shifts can read an exact 0.0
     q = robot.from_eye(np.array(q_eye))
     tip, sclera = np.array([tip]), np.array([sclera])
     shifts = sensor.wavelength_shifts(q, tip[0], sclera[0])[None]
@@ -202,7 +204,8 @@ def test_straight_snake_reports_the_axial_component_as_unobservable(robot, senso
         assert e.tip_force_std_in_tip[0, 2] <= 1e-12 * e.tip_force_std_in_tip[0, 0]
 
 
-def test_axial_observability_grows_with_the_bend(robot, sensor, estimator):
+def test_axial_observability_grows_with_the_bend(robot, sensor, noise_free_input_estimator):
+    estimator = noise_free_input_estimator  # an axial tip force leaves gratings at exactly 0
     bends = np.array([0.0, 0.02, 0.1, 0.3, 0.5, 0.78])
     q = robot.from_eye_batch(np.column_stack([np.full(6, 0.015), np.zeros(6), np.zeros(6),
                                               np.zeros(6), bends]))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sheris.force import Status, format_status, status_names
+from sheris.force import ForceEstimate, Status, format_status, status_names
 from sheris.force.campaign import random_configurations, random_loads
 from sheris.force.geometry import ShaftGeometry
 from sheris.force.params import SEGMENT_GRATINGS
@@ -156,9 +156,14 @@ def test_status_names():
     (lambda e, q: e.estimate(np.zeros(8), q), r"^shifts: expected shape"),
     (lambda e, q: e.estimate([["a"] * 9], q), r"^shifts: expected an \(N, 9\) array"),
     (lambda e, q: e.estimate(np.zeros((3, 9)), np.tile(q, (2, 1))),
-     r"^q: expected 1 or 3 configurations"),
+     r"^q: expected one configuration, \(7,\) or \(1, 7\), or one per sample, \(3, 7\) "
+     r"\(got 2 configurations for 3 samples\)$"),
+    (lambda e, q: e.estimate(np.zeros((1, 9)), np.tile(q, (2, 1))),
+     r"^q: expected one configuration, \(7,\) or \(1, 7\), or one per sample, \(1, 7\) "
+     r"\(got 2 configurations for 1 sample\)$"),
     (lambda e, q: e.estimate_from_geometry(np.zeros((3, 9)), e.kinematics.geometry(
-        np.tile(q, (2, 1)))), r"^geometry: expected 1 or 3 configurations"),
+        np.tile(q, (2, 1)))), r"^geometry: expected one row or one per sample \(3\) "
+     r"\(got 2 rows for 3 samples\)$"),
     (lambda e, q: e.estimate(np.zeros((0, 9)), q), r"^shifts: expected at least one sample"),
     (lambda e, q: e.estimate(np.zeros(9), q, n_averaged=0), r"^n_averaged"),
     (lambda e, q: e.estimate(np.zeros(9), q, n_averaged=2.5), r"^n_averaged"),
@@ -225,3 +230,33 @@ def test_flags_and_outputs_agree_on_random_faults(robot, sensor, estimator):
     lateral = lateral_part(sclera, g.shaft_axis_in_base)
     np.testing.assert_allclose(e.sclera_force_in_base[~sclera_unknown],
                                lateral[~sclera_unknown], atol=1e-12)
+
+
+def test_configuration_outside_the_joint_limits_is_flagged(robot, sensor, estimator):
+    """Issue 9: the snake at 80° (limit 45°) was estimated without a flag. The estimator runs
+    on measured q, so it flags OUT_OF_LIMITS and invents no number; one sample per call, a
+    batch and one configuration for many samples agree."""
+    q_ok = robot.from_eye([0.012, 0.1, -0.2, 0.2, 0.5])
+    shifts = sensor.wavelength_shifts(q_ok, TIP, SCLERA, noise=True, rng=np.random.default_rng(3))
+    q_out = q_ok.copy()
+    q_out[5] = np.deg2rad(80.0)
+    assert q_out[5] > robot.upper[5]
+    q_low = q_ok.copy()
+    q_low[0] = robot.lower[0] - 1e-3  # a stage past its travel
+    for q in (q_out, q_low):
+        pair = estimator.estimate(np.tile(shifts, (2, 1)), np.stack([q_ok, q]))
+        second = ForceEstimate(**{k: getattr(pair, k)[1:] for k in vars(pair)})
+        for e in (estimator.estimate(shifts, q), estimator.estimate(np.tile(shifts, (3, 1)), q),
+                  second):
+            assert np.all(e.status & Status.OUT_OF_LIMITS)
+            assert np.all(e.status & Status.TIP_UNKNOWN) and np.all(e.status & Status.SCLERA_UNKNOWN)
+            for name in ("tip_force_in_tip", "tip_force_std_in_tip", "sclera_force_in_base",
+                         "insertion_depth", "contact_point_in_base", "axial_std"):
+                assert np.isnan(getattr(e, name)).all(), name
+            assert not e.axial_observable.any()
+    inside = estimator.estimate(np.tile(shifts, (2, 1)), np.stack([q_ok, q_out]))
+    assert not inside.status[0] & Status.OUT_OF_LIMITS
+    assert np.isfinite(inside.tip_force_in_tip[0]).all()
+    at_limit = q_ok.copy()
+    at_limit[5] = robot.upper[5]  # the limit itself is inside
+    assert not estimator.estimate(shifts, at_limit).status[0] & Status.OUT_OF_LIMITS

@@ -45,8 +45,9 @@ def register(sub) -> None:
     cal.add_argument("rig", metavar="RIG_CSV", help="rig loads and shifts (see simulate rig)")
     cal.add_argument("-o", "--output", required=True, metavar="JSON")
     cal.add_argument("--validation", metavar="CSV", help="held-out rig loads to validate on")
-    cal.add_argument("--averaged", type=int, default=200, metavar="N",
-                     help="rows of the validation file are means of N samples")
+    cal.add_argument("--averaged", type=int, default=None, metavar="N",
+                     help="rows of the validation file are means of N samples (default: its "
+                          "n_averaged column, else 200)")
     cal.set_defaults(func=_calibrate)
 
     est = cmds.add_parser("estimate", help="forces, insertion depth and status from samples")
@@ -54,8 +55,9 @@ def register(sub) -> None:
     est.add_argument("-o", "--output", required=True, metavar="CSV")
     est.add_argument("--calibration", metavar="JSON", help="calibration file (default: the "
                      "parameter file's matrices and bias)")
-    est.add_argument("--averaged", type=int, default=1, metavar="N",
-                     help="each row is the mean of N interrogator samples (sets the std)")
+    est.add_argument("--averaged", type=int, default=None, metavar="N",
+                     help="each row is the mean of N interrogator samples (sets the std; "
+                          "default: the file's n_averaged column, else 1)")
     est.add_argument("--dead", default="", metavar="I,J",
                      help="indices of gratings known to be dead")
     est.set_defaults(func=_estimate)
@@ -99,7 +101,7 @@ def _simulate(args) -> int:
     if args.kind in ("rig", "validation"):
         data = rig_campaign(tool, rng, **common) if args.kind == "rig" \
             else rig_validation(tool, rng, count, **common)
-        csvio.write_rig(args.output, data)
+        csvio.write_rig(args.output, data, n_avg)
         print(f"wrote {len(data)} rig readings to {args.output}")
         return 0
     q = random_configurations(robot, rng, count)
@@ -111,7 +113,7 @@ def _simulate(args) -> int:
     z = geometry.shaft_axis_in_base
     lateral = sclera - np.sum(sclera * z, axis=1)[:, None] * z
     truth = np.column_stack([tip, lateral, geometry.dist])
-    csvio.write_samples(args.output, robot.joint_names, q, shifts, truth)
+    csvio.write_samples(args.output, robot.joint_names, q, shifts, n_avg, truth)
     print(f"wrote {count} samples (joints, shifts, true forces in T and B, true depth) "
           f"to {args.output}")
     return 0
@@ -124,13 +126,17 @@ def _calibrate(args) -> int:
 
     robot = load_robot(args)
     estimator = ForceEstimator.from_robot(robot)
-    data = csvio.read_rig(args.rig)
+    data, _ = csvio.read_rig(args.rig)
     cal, report = fit(estimator, data)
     validation = None
     if args.validation:
-        held_out = csvio.read_rig(args.validation)
+        held_out, averaged = csvio.read_rig(args.validation)
+        n = _averaging(args.averaged, averaged, args.validation, default=200)
+        if np.ndim(n) and len(set(n.tolist())) > 1:
+            raise ValueError(f"{args.validation}: column 'n_averaged': expected one value for "
+                             f"all rows (got {sorted(set(n.tolist()))})")
         validation = validate(ForceEstimator.from_robot(robot, calibration=cal), held_out,
-                              n_averaged=_positive("averaged", args.averaged))
+                              n_averaged=int(np.ravel(n)[0]))
     save_calibration(args.output, cal, report=report, validation=validation, source=args.rig)
     rms = ", ".join(f"{n} {r * PM:.3f} pm" for n, r in zip(("I", "II", "III"),
                                                            report.residual_rms))
@@ -159,7 +165,36 @@ def _dead(text: str):
         raise ValueError(f"--dead: expected grating indices like 3,7 (got {text!r})") from None
 
 
+def _averaging(option, from_file, path, *, default: int):
+    """The averaging of a file's rows: its ``n_averaged`` column ((N,) ints), which
+    ``--averaged`` may restate but not contradict; without the column ``--averaged`` or
+    ``default``."""
+    if option is not None:
+        _positive("averaged", option)
+    if from_file is None:
+        return default if option is None else option
+    if option is not None and np.any(from_file != option):
+        values = sorted(set(from_file.tolist()))
+        raise ValueError(f"--averaged {option}: disagrees with the n_averaged column of {path} "
+                         f"({', '.join(map(str, values))})")
+    return from_file
+
+
+def _estimate_rows(estimator, shifts, q, n_averaged, dead):
+    """``estimator.estimate`` with a number of averaged samples per row: one call per value."""
+    values = np.unique(np.atleast_1d(n_averaged))
+    e = estimator.estimate(shifts, q, n_averaged=int(values[0]), dead_gratings=dead)
+    for n in values[1:]:
+        rows = np.flatnonzero(n_averaged == n)
+        part = estimator.estimate(shifts[rows], q[rows], n_averaged=int(n), dead_gratings=dead)
+        for name, value in vars(part).items():
+            getattr(e, name)[rows] = value
+    return e
+
+
 def _estimate(args) -> int:
+    import dataclasses
+
     from sheris.cli.main import load_robot
     from sheris.force import ForceEstimator, Status, csvio
     from sheris.force.calibration import load_calibration
@@ -167,10 +202,18 @@ def _estimate(args) -> int:
     robot = load_robot(args)
     cal = load_calibration(args.calibration) if args.calibration else None
     estimator = ForceEstimator.from_robot(robot, calibration=cal)
-    q, shifts = csvio.read_samples(args.samples, robot.joint_names)
-    e = estimator.estimate(shifts, q, n_averaged=_positive("averaged", args.averaged),
-                           dead_gratings=_dead(args.dead))
-    csvio.write_estimate(args.output, e)
+    q, shifts, averaged = csvio.read_samples(args.samples, robot.joint_names)
+    n_averaged = _averaging(args.averaged, averaged, args.samples, default=1)
+    n_averaged = np.broadcast_to(np.asarray(n_averaged, dtype=int), (len(q),))
+    dead = _dead(args.dead)
+    e = _estimate_rows(estimator, shifts, q, n_averaged, dead)
+    # the part across the lever with its own std: every along-lever component unobservable
+    params = estimator.params
+    never = dataclasses.replace(params, estimator=dataclasses.replace(
+        params.estimator, axial_std_limit=5e-324))
+    lateral = _estimate_rows(ForceEstimator(robot, never, estimator.calibration), shifts, q,
+                             n_averaged, dead)
+    csvio.write_estimate(args.output, e, lateral, n_averaged)
     counts = Counter(flag.name for s in e.status for flag in Status if s & flag)
     flags = ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"
     print(f"estimated {len(e)} samples; flags: {flags}; wrote {args.output}")

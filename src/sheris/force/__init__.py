@@ -7,10 +7,12 @@ Wavelength shifts are in m (1 pm = 1e-12 m), in interrogator order (fibre by fib
 
 from .estimator import ForceEstimate, ForceEstimator
 from .geometry import ShaftGeometry, ShaftKinematics
+from .monitor import ForceMonitor, GratingFault
 from .params import Calibration, EstimatorSettings, SensorParams
 from .sensor import FbgSensor
 from .status import Status, format_status, status_names
 
-__all__ = ["FbgSensor", "ForceEstimator", "ForceEstimate", "Calibration", "SensorParams",
+__all__ = ["FbgSensor", "ForceEstimator", "ForceEstimate", "ForceMonitor", "GratingFault",
+           "Calibration", "SensorParams",
            "EstimatorSettings", "ShaftGeometry", "ShaftKinematics", "Status", "status_names",
            "format_status"]

@@ -7,12 +7,14 @@ and III), and no load (for the bias). ``RigData`` is what the rig records. Units
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .geometry import ShaftGeometry
 from .params import Calibration, SensorParams
+from .status import Status
 
 
 @dataclass(frozen=True)
@@ -163,3 +165,180 @@ def random_loads(rng, count: int, *, tip_max: float = 0.010, sclera_max: float =
         return v * (r * rng.uniform(0.0, 1.0, count) ** (1.0 / 3.0))[:, None]
 
     return ball(tip_max), ball(sclera_max)
+
+
+# ---- grating faults injected mid-run, for the monitor --------------------------------------
+
+#: The single-grating faults :func:`fault_run` injects.
+FAULT_KINDS = ("dead", "stuck", "jump", "drift")
+#: A flagged sample carries one of these: its numbers are NaN or marked suspect.
+FAULT_FLAGS = int(Status.NONFINITE | Status.SATURATED | Status.DEAD_GRATING
+                  | Status.GRATING_FAULT | Status.INCONSISTENT | Status.CONTACT_MISMATCH
+                  | Status.OUT_OF_LIMITS | Status.SEGMENT_I_OUTSIDE_EYE
+                  | Status.SEGMENT_II_INSIDE_EYE)
+
+
+@dataclass(frozen=True)
+class FaultRun:
+    """A stream of samples at one configuration with smoothly changing loads and temperature,
+    and one grating going faulty at ``onset``.
+
+    Attributes:
+        q: (7,) joints (m, rad).
+        shifts: (T, 9) m, what the interrogator reports (the fault included).
+        tip_force_in_tip: (T, 3) N, the true tip force in T.
+        sclera_force_in_base: (T, 3) N, the true lateral sclera force in B.
+        grating, kind, onset: the fault: grating 0..8, one of :data:`FAULT_KINDS` (or
+            ``"none"``), first faulty sample.
+        size: m (jump) or m per sample (drift) of the fault, in the signed direction; 0 else.
+        n_averaged: interrogator samples averaged per row.
+    """
+
+    q: np.ndarray
+    shifts: np.ndarray
+    tip_force_in_tip: np.ndarray
+    sclera_force_in_base: np.ndarray
+    grating: int
+    kind: str
+    onset: int
+    size: float
+    n_averaged: int
+
+    def __len__(self) -> int:
+        return len(self.shifts)
+
+
+def _smooth_loads(rng, samples: int, knots: int, tip_max: float, sclera_max: float):
+    """Loads moving smoothly (cosine-interpolated) through ``knots`` random ones."""
+    tip, sclera = random_loads(rng, knots, tip_max=tip_max, sclera_max=sclera_max)
+    s = np.linspace(0.0, knots - 1.0, samples)
+    i = np.minimum(s.astype(int), knots - 2)
+    w = (0.5 - 0.5 * np.cos(np.pi * (s - i)))[:, None]
+    return tip[i] * (1 - w) + tip[i + 1] * w, sclera[i] * (1 - w) + sclera[i + 1] * w
+
+
+def fault_run(sensor, rng, kind: str, grating: int, *, samples: int = 300,
+              onset: int | None = None, n_averaged: int = 1, size: float | None = None,
+              temperature_rate: float = 0.5, sample_period: float = 1e-3,
+              q=None, tip_max: float = 0.010, sclera_max: float = 0.10) -> FaultRun:
+    """A :class:`FaultRun` on ``sensor`` (its noise, ``noise_std / sqrt(n_averaged)`` = σ).
+
+    The configuration is random in the eye (:func:`random_configurations`) unless ``q`` is
+    given; the loads move through 4 random ones (tip ball ``tip_max``, sclera ball
+    ``sclera_max``, N); each segment's temperature starts at a random ±5 K and ramps at a
+    random rate up to ``temperature_rate`` (K/s, steps of ``sample_period`` s). The fault from
+    ``onset`` (default: uniform in the first half): ``dead`` reads 0; ``stuck`` holds its
+    reading at the onset or its unloaded value (bias); ``jump`` adds a step of ``size`` (m,
+    default ±σ × log-uniform in [3, 1000]); ``drift`` adds ``size`` per sample (m, default
+    ±σ × log-uniform in [0.1, 3]); ``none`` leaves the stream healthy."""
+    if kind not in FAULT_KINDS + ("none",):
+        raise ValueError(f"kind: expected one of {FAULT_KINDS + ('none',)} (got {kind!r})")
+    if not 0 <= grating < 9:
+        raise ValueError(f"grating: expected 0..8 (got {grating!r})")
+    robot = sensor.robot
+    q = random_configurations(robot, rng, 1)[0] if q is None else np.asarray(q, dtype=float)
+    tip, sclera = _smooth_loads(rng, samples, 4, tip_max, sclera_max)
+    t = np.arange(samples) * sample_period
+    dT = rng.uniform(-5.0, 5.0, 3) + rng.uniform(-1.0, 1.0, 3) * temperature_rate * t[:, None]
+    shifts = sensor.wavelength_shifts_batch(np.tile(q, (samples, 1)), tip, sclera,
+                                            temperature_change=dT, noise=True, rng=rng,
+                                            n_averaged=n_averaged)
+    z = sensor.kinematics.geometry(q).shaft_axis_in_base[0]
+    lateral = sclera - (sclera @ z)[:, None] * z
+    onset = int(rng.integers(samples // 10, samples // 2)) if onset is None else int(onset)
+    sigma = sensor.params.averaged_noise_std(n_averaged)
+    sign = rng.choice([-1.0, 1.0])
+    k, after = grating, slice(onset, None)
+    if kind == "dead":
+        size = 0.0
+        shifts[after, k] = 0.0
+    elif kind == "stuck":
+        size = 0.0
+        held = shifts[onset, k] if rng.random() < 0.5 else sensor.calibration.bias[k]
+        shifts[after, k] = held
+    elif kind == "jump":
+        size = sign * sigma * math.exp(rng.uniform(math.log(3.0), math.log(1000.0))) \
+            if size is None else float(size)
+        shifts[after, k] += size
+    elif kind == "drift":
+        size = sign * sigma * math.exp(rng.uniform(math.log(0.1), math.log(3.0))) \
+            if size is None else float(size)
+        shifts[after, k] += size * np.arange(1, samples - onset + 1)
+    else:
+        size = 0.0
+    limit = sensor.params.saturation
+    np.clip(shifts, -limit, limit, out=shifts)
+    return FaultRun(q, shifts, tip, lateral, grating, kind, onset, float(size or 0.0),
+                    n_averaged)
+
+
+@dataclass(frozen=True)
+class FaultOutcome:
+    """What a monitor made of a :class:`FaultRun`.
+
+    Attributes:
+        latency: samples from the onset to the first sample flagged with the faulty grating
+            in ``bad_gratings`` (None: never).
+        declared: the gratings the monitor declared faulty (with the samples).
+        false_alarm: a fault declared before the onset (or at all in a healthy run).
+        worst_after: the largest |error| / std of a tip or sclera component over the unflagged
+            samples from ``onset + settle`` on (0 if none), against the truth.
+        worst_before: the same over the unflagged samples from the onset up to ``settle``.
+        unflagged_after: how many samples from ``onset + settle`` on were unflagged.
+    """
+
+    latency: int | None
+    declared: dict
+    false_alarm: bool
+    worst_after: float
+    worst_before: float
+    unflagged_after: int
+
+
+def normalised_errors(e, tip_true, sclera_true) -> np.ndarray:
+    """(N,) the largest |error| / std over the finite tip (T) and sclera (B) components of
+    each sample; the tip against its part across the lever where the axial part is not
+    observable (what the estimate claims)."""
+    lever = e.lever_direction_in_tip
+    along = np.sum(tip_true * lever, axis=1)[:, None] * lever
+    want = np.where(e.axial_observable[:, None], tip_true, tip_true - along)
+    floor = 1e-12  # N: a component that is exactly 0 in both has a round-off std
+    with np.errstate(invalid="ignore"):
+        tip = np.abs(e.tip_force_in_tip - want) / (e.tip_force_std_in_tip + floor)
+        sclera = np.abs(e.sclera_force_in_base - sclera_true) / \
+            (e.sclera_force_std_in_base + floor)
+    both = np.hstack([tip, sclera])
+    return np.max(np.where(np.isfinite(both), both, 0.0), axis=1)
+
+
+def run_monitor(monitor, run: FaultRun, settle: int = 100) -> FaultOutcome:
+    """Step ``monitor`` (reset first) through ``run`` and judge it against the truth."""
+    monitor.reset()
+    rows = [monitor.step(run.shifts[i], run.q, run.n_averaged) for i in range(len(run))]
+    status = np.array([int(r.status[0]) for r in rows])
+    bad = np.array([r.bad_gratings[0] for r in rows])
+    e = _stack(rows)
+    flagged = (status & FAULT_FLAGS) != 0
+    errors = normalised_errors(e, run.tip_force_in_tip, run.sclera_force_in_base)
+    onset = run.onset
+    latency = None
+    if run.kind != "none":
+        hit = np.flatnonzero(flagged[onset:] & bad[onset:, run.grating])
+        latency = int(hit[0]) if len(hit) else None
+    declared = {k: f.sample for k, f in monitor.faults.items()}
+    false_alarm = any(s < onset for s in declared.values()) if run.kind != "none" \
+        else bool(declared)
+    ok = ~flagged
+    after = slice(onset + settle, None)
+    worst_after = float(np.max(errors[after][ok[after]], initial=0.0))
+    before = slice(onset, onset + settle)
+    worst_before = float(np.max(errors[before][ok[before]], initial=0.0))
+    return FaultOutcome(latency, declared, false_alarm, worst_after, worst_before,
+                        int(ok[after].sum()))
+
+
+def _stack(rows):
+    from .estimator import ForceEstimate
+    from .closed_form import FIELDS
+
+    return ForceEstimate(**{k: np.concatenate([getattr(r, k) for r in rows]) for k in FIELDS})

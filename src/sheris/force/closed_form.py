@@ -62,13 +62,18 @@ _DRIFT, _SEGMENT_I_OUTSIDE, _SEGMENT_II_INSIDE = (
 _AXIAL_UNOBSERVABLE, _DEPTH_UNKNOWN, _CONTACT_MISMATCH, _TIP_UNKNOWN, _SCLERA_UNKNOWN = (
     int(Status.AXIAL_UNOBSERVABLE), int(Status.DEPTH_UNKNOWN), int(Status.CONTACT_MISMATCH),
     int(Status.TIP_UNKNOWN), int(Status.SCLERA_UNKNOWN))
+_INCONSISTENT = int(Status.INCONSISTENT)
+#: Round-off allowance of the residual test, relative to the terms it subtracts (a noise-free
+#: model's std is ~0, see SIGMA_FLOOR: exact data must not look inconsistent).
+RESIDUAL_ROUNDOFF = 1e-9
 
 
 class ReadoutModel:
     """Frozen numbers the estimator uses: readout matrix and unit noise covariances (arrays,
     and as floats for the math of :func:`solve`)."""
 
-    def __init__(self, params: SensorParams, calibration: Calibration, lever_I: float):
+    def __init__(self, params: SensorParams, calibration: Calibration, lever_I: float,
+                 zero_is_dead: bool = False):
         self.params = params
         self.settings = params.estimator
         self.calibration = calibration
@@ -92,6 +97,8 @@ class ReadoutModel:
         self.bias = calibration.bias.tolist()
         self.a_floats = self.a.tolist()
         self.saturation = float(params.saturation)
+        # with a noise model a live grating never reads an exact 0.0: that is a dead one
+        self.zero_is_dead = zero_is_dead
         aI, aII, aIII = self.a_floats
         dl = aIII - aII
         abar = 0.5 * (aII + aIII)
@@ -113,7 +120,7 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     s = m.settings
     where, sqrt, maximum = ops.where, ops.sqrt, ops.maximum
     # ---- grating faults, common mode, readings -----------------------------------------------
-    bad, status = grating_faults(ops, x, m.saturation, dead)
+    bad, status = grating_faults(ops, x, m.saturation, dead, m.zero_is_dead)
     # a faulty grating reads zero (its outputs are NaN below): no NaN in the math
     x = ops.differences(x, m.bias, bad)
     # interrogator order is fibre by fibre: grating k of segment j is shift 3k + j
@@ -267,10 +274,21 @@ def solve(ops: Ops, m: ReadoutModel, x, g: Columns, sigma: float, dead):
     depth_known = (sclera_unknown ^ True) & (loc >= s.depth_force_threshold) & located
     depth_unknown = depth_known ^ True
     mismatch = depth_known & (abs(depth - d) > s.mismatch_sigma * depth_std)
+    # the one redundant equation (two for a straight snake): at the kinematic d the moments
+    # across the bend must fit h = d·Fs' (r = hq - d fq, std sqrt(vq)); in the bend plane the
+    # unobserved f absorbs it, unless the snake is straight (f makes no moment there). Judged
+    # whatever the locating force (the depth test above needs 5 mN), so a faulty grating that
+    # breaks the model is seen in one sample wherever it shows across the bend.
+    k_sigma = s.mismatch_sigma
+    r_q, r_p = hq - d * fq, hp - d * fp
+    off_q = abs(r_q) > k_sigma * sqrt(vq) + RESIDUAL_ROUNDOFF * (abs(hq) + abs(d * fq))
+    off_p = straight & (abs(r_p) > k_sigma * sqrt(vp) + RESIDUAL_ROUNDOFF * (abs(hp)
+                                                                            + abs(d * fp)))
+    inconsistent = (sclera_unknown ^ True) & (off_q | off_p)
 
     status = status | _AXIAL_UNOBSERVABLE * (observable ^ True) | _DEPTH_UNKNOWN * depth_unknown \
         | _CONTACT_MISMATCH * mismatch | _TIP_UNKNOWN * tip_unknown \
-        | _SCLERA_UNKNOWN * sclera_unknown
+        | _SCLERA_UNKNOWN * sclera_unknown | _INCONSISTENT * inconsistent
 
     shown = where(depth_known, depth, 0.0)
     o0, o1, o2 = origin

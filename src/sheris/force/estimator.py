@@ -26,6 +26,9 @@ from .status import Status, dead_mask, format_status
 SIGMA_FLOOR = 1e-18
 #: Samples per chunk: the elementwise pipeline stays in cache (several times faster).
 CHUNK = 4096
+#: Joint values this far past a limit (m or rad) still count as within it (round-off of a
+#: configuration computed at the limit).
+LIMIT_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -90,25 +93,39 @@ class ForceEstimator:
 
     Build with :meth:`from_robot`; ``calibration`` replaces the file's matrices and bias (for
     instance one loaded with :func:`sheris.force.calibration.load_calibration`).
+    ``zero_is_dead``: a shift of exactly 0.0 is a dead grating (default: when the noise model
+    is > 0, under which a live grating never reads an exact number; noise-free simulated
+    shifts can, so pass False to estimate those with the noise model's std).
     """
 
-    def __init__(self, robot, params: SensorParams, calibration: Calibration | None = None):
+    def __init__(self, robot, params: SensorParams, calibration: Calibration | None = None,
+                 *, zero_is_dead: bool | None = None):
         self.robot = robot
         self.params = params
         self.calibration = calibration or params.calibration
         self.lever_I = params.nominal_lever_I(robot.params.snake.length)
-        self.model = ReadoutModel(params, self.calibration, self.lever_I)
+        self.model = ReadoutModel(params, self.calibration, self.lever_I,
+                                  params.noise_std > 0.0 if zero_is_dead is None
+                                  else bool(zero_is_dead))
         self.kinematics = ShaftKinematics(robot)
+        # joint limits as floats (a check of one configuration costs ~1 µs)
+        self._limits = list(zip((robot.lower - LIMIT_TOLERANCE).tolist(),
+                                (robot.upper + LIMIT_TOLERANCE).tolist()))
 
     @classmethod
-    def from_robot(cls, robot, calibration: Calibration | None = None) -> ForceEstimator:
-        return cls(robot, from_robot_params(robot.params), calibration)
+    def from_robot(cls, robot, calibration: Calibration | None = None, *,
+                   zero_is_dead: bool | None = None) -> ForceEstimator:
+        """The estimator of ``robot.params.sections["force_sensor"]``."""
+        return cls(robot, from_robot_params(robot.params), calibration,
+                   zero_is_dead=zero_is_dead)
 
     def estimate(self, shifts, q, *, n_averaged: int = 1, dead_gratings=None) -> ForceEstimate:
         """Estimates for shifts (N, 9) or (9,) (m, interrogator order; NaN/inf allowed, they
         are flagged) at joints q (7,) or (1, 7) for all samples, or (N, 7) (m, rad).
         ``n_averaged``: each row is the mean of that many interrogator samples.
-        ``dead_gratings``: indices or a (9,) mask.
+        ``dead_gratings``: indices or a (9,) mask. A configuration outside the joint limits
+        (the measured q of a robot past its limits) gives ``OUT_OF_LIMITS`` and NaN forces
+        and depth: the kinematic model the estimate rests on does not hold there.
 
         One sample at one configuration runs on Python floats (~28 µs a call, against ~0.44 ms
         on one-element arrays), with the numbers that sample gets in a batch, bit for bit."""
@@ -118,23 +135,35 @@ class ForceEstimator:
         sigma = self._sigma(n_averaged)
         dead = _dead(dead_gratings)
         if q.ndim == 1 or len(q) == 1:
-            geometry = self.kinematics.columns_one(q if q.ndim == 1 else q[0])
+            q1 = q if q.ndim == 1 else q[0]
+            outside = self._outside_limits(q1.tolist())
+            geometry = self.kinematics.columns_one(q1)
             if len(x) == 1:
-                return self._one(x[0], geometry, sigma, dead)
-            geometry = geometry.arrays()
-            return self._run(x, lambda lo, hi: geometry, sigma, dead)
+                e = self._one(x[0], geometry, sigma, dead)
+            else:
+                geometry = geometry.arrays()
+                e = self._run(x, lambda lo, hi: geometry, sigma, dead)
+            return mark_out_of_limits(e, slice(None)) if outside else e
         if len(q) != len(x):
-            raise ValueError(f"q: expected 1 or {len(x)} configurations (got {len(q)})")
+            raise ValueError(f"q: expected one configuration, (7,) or (1, 7), or one per "
+                             f"sample, ({len(x)}, 7) (got {len(q)} configurations for "
+                             f"{_count(len(x), 'sample')})")
         # the kinematics chunk by chunk too: its outputs then stay in cache
-        return self._run(x, lambda lo, hi: self.kinematics.columns(q[lo:hi]), sigma, dead)
+        e = self._run(x, lambda lo, hi: self.kinematics.columns(q[lo:hi]), sigma, dead)
+        outside = np.any((q < self.robot.lower - LIMIT_TOLERANCE)
+                         | (q > self.robot.upper + LIMIT_TOLERANCE), axis=1)
+        return mark_out_of_limits(e, outside) if outside.any() else e
+
+    def _outside_limits(self, q: list) -> bool:
+        return any(not lo <= v <= hi for v, (lo, hi) in zip(q, self._limits))
 
     def estimate_from_geometry(self, shifts, geometry: ShaftGeometry, *, n_averaged: int = 1,
                                dead_gratings=None) -> ForceEstimate:
         """:meth:`estimate` for a :class:`ShaftGeometry` of N or 1 rows."""
         x = _shifts(shifts)
         if len(geometry) not in (1, len(x)):
-            raise ValueError(f"geometry: expected 1 or {len(x)} configurations "
-                             f"(got {len(geometry)})")
+            raise ValueError(f"geometry: expected one row or one per sample ({len(x)}) "
+                             f"(got {len(geometry)} rows for {_count(len(x), 'sample')})")
         sigma = self._sigma(n_averaged)
         dead = _dead(dead_gratings)
         if len(geometry) == 1:
@@ -232,6 +261,24 @@ def pack_one(solved) -> ForceEstimate:
     return e
 
 
+#: What a sample outside the joint limits gets: the flags, and its estimated fields as NaN
+_OUT_FLAGS = int(Status.OUT_OF_LIMITS | Status.TIP_UNKNOWN | Status.SCLERA_UNKNOWN
+                 | Status.DEPTH_UNKNOWN | Status.AXIAL_UNOBSERVABLE)
+_ESTIMATED = ("tip_force_in_tip", "tip_force_std_in_tip", "axial_std", "sclera_force_in_base",
+              "sclera_force_std_in_base", "insertion_depth", "insertion_depth_std",
+              "locating_force", "contact_point_in_base")
+
+
+def mark_out_of_limits(e: ForceEstimate, rows) -> ForceEstimate:
+    """``e`` with ``rows`` (a mask or a slice) flagged ``OUT_OF_LIMITS`` and their estimated
+    fields NaN, in place (the arrays are the estimate's own)."""
+    for name in _ESTIMATED:
+        getattr(e, name)[rows] = np.nan
+    e.axial_observable[rows] = False
+    e.status[rows] |= _OUT_FLAGS
+    return e
+
+
 def _dead(dead_gratings):
     """The 9 known-dead flags as Python bools."""
     return _ALIVE if dead_gratings is None else dead_mask(dead_gratings).tolist()
@@ -243,6 +290,10 @@ _NAN3 = (_NAN,) * 3
 _VIEWS = (*((None, slice(3 * k, 3 * k + 3)) for k in range(6)),
           *(slice(k, k + 1) for k in range(18, 23)))
 _OBSERVABLE, _BAD = slice(0, 1), (None, slice(1, None))  # in the flags buffer
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _shifts(shifts) -> np.ndarray:

@@ -10,11 +10,11 @@ from __future__ import annotations
 from enum import IntFlag
 from functools import reduce
 from itertools import repeat
-from operator import and_, ge, or_, xor
+from operator import and_, eq, ge, or_, xor
 
 import numpy as np
 
-from .params import GRATINGS
+from .params import GRATINGS, SEGMENT_GRATINGS
 
 
 class Status(IntFlag):
@@ -31,6 +31,16 @@ class Status(IntFlag):
     CONTACT_MISMATCH = 256   #: sensed insertion depth disagrees with the kinematic one
     TIP_UNKNOWN = 512        #: the tip force could not be estimated (NaN)
     SCLERA_UNKNOWN = 1024    #: the sclera force could not be estimated (NaN)
+    #: the segments' readings disagree with the one-contact model at the kinematic trocar
+    #: (the cross-segment residual beyond ``mismatch_sigma`` std): a faulty grating, a second
+    #: contact or a misplaced trocar; forces kept, suspect
+    INCONSISTENT = 2048
+    #: :class:`~sheris.force.monitor.ForceMonitor` found a grating faulty over time (dead,
+    #: stuck, a jump or a drift): which in ``bad_gratings``; its outputs NaN as for a dead one
+    GRATING_FAULT = 4096
+    #: the joint configuration is outside the robot's joint limits: the kinematic model the
+    #: estimate rests on does not hold there, so every force and the depth are NaN
+    OUT_OF_LIMITS = 8192
 
 
 _NONFINITE, _SATURATED, _DEAD = (int(Status.NONFINITE), int(Status.SATURATED),
@@ -66,17 +76,29 @@ def dead_mask(dead_gratings) -> np.ndarray:
     return mask
 
 
-def grating_faults(ops, shifts, saturation: float, dead):
+def grating_faults(ops, shifts, saturation: float, dead, zero_is_dead: bool = False):
     """Faults of the 9 shift components (numbers of :mod:`sheris.force.ops`: floats of one
     sample or arrays) given the 9 known-dead flags: ``(bad (9 flags), status)``. Element by
-    element through ``map`` and the operator module (no Python loop for one sample)."""
-    if ops.in_band(shifts, saturation):  # one sample with every grating good: no search
-        return list(dead), _DEAD if True in dead else 0
+    element through ``map`` and the operator module (no Python loop for one sample).
+
+    ``zero_is_dead``: a shift of exactly 0.0 is a dead grating (an interrogator reports 0 when
+    it finds no peak; with a noise model > 0 a live grating never reads an exact number),
+    unless its whole segment reads 0.0: that is noise-free data of an unloaded segment (a
+    simulation without noise), not three dead gratings."""
+    if ops.in_band(shifts, saturation) and not (zero_is_dead and 0.0 in shifts):
+        return list(dead), _DEAD if True in dead else 0  # one sample, every grating good
     finite = list(map(ops.isfinite, shifts))
     saturated = list(map(and_, finite, map(ge, map(abs, shifts), repeat(saturation))))
     bad = list(map(or_, map(or_, map(xor, finite, repeat(True)), saturated), dead))
     status = _NONFINITE * (reduce(and_, finite) ^ True) | _SATURATED * reduce(or_, saturated) \
         | (_DEAD if any(dead) else 0)
+    if zero_is_dead:
+        zero = list(map(eq, shifts, repeat(0.0)))
+        for a, b, c in SEGMENT_GRATINGS:
+            live = (zero[a] & zero[b] & zero[c]) ^ True
+            zero[a], zero[b], zero[c] = zero[a] & live, zero[b] & live, zero[c] & live
+        bad = list(map(or_, bad, zero))
+        status = status | _DEAD * reduce(or_, zero)
     return bad, status
 
 

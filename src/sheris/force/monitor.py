@@ -1,0 +1,316 @@
+"""A streaming estimator that finds a faulty grating from the redundancy across segments and
+over time: :class:`ForceMonitor`.
+
+One sample: the 9 shifts measure 8 unknowns at a known configuration (the tip force, 3; the
+lateral sclera force, 2; a common mode per segment, 3: temperature and axial strain), so one
+combination of the shifts is redundant (two for a straight snake, whose axial tip force makes
+no moment). That *parity* is noise only when the model holds; a faulty grating shows in it in
+proportion to how much of its error lies outside what forces and temperatures could make.
+Over time: the three common modes are temperatures, which change slowly (at most
+``temperature_rate``), so a step or a fast ramp of one segment's common mode is a fault of one
+of its gratings; a live grating always shows the interrogator's noise, so one that repeats
+its value (stuck) or reads exactly 0 (dead) has none.
+
+Per sample the monitor forms a vector of normalised evidence, z ~ N(0, I) without a fault:
+the parity (1 or 2 numbers) and the three common modes' innovations against a baseline that
+follows the temperature (a level and a trend limited to ``temperature_rate``). A bias ``b``
+(in noise std) on grating k adds ``b s_k`` with a known signature ``s_k`` (its column of the
+parity and of the common-mode estimate). For every grating a generalised likelihood ratio with
+exponential forgetting, ``G_k = (Σ λ^i s_kᵀ z)² / Σ λ^{2i} |s_k|²`` (χ²(1) without a fault),
+tests a constant bias on it over the last ~``window`` samples; when one passes ``threshold``
+the gratings whose ``sqrt(G)`` is within ``isolation`` of the largest are declared faulty (a
+leave-one-out isolation: how well each grating's signature alone explains the evidence). A faulty
+grating is latched (until :meth:`ForceMonitor.reset`) and from then on treated as dead: the
+outputs that depend on its segment are NaN and the status carries ``GRATING_FAULT``.
+
+See docs/force.md for what one sample can and cannot reveal and the measured fault table.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics import checks
+from .estimator import SIGMA_FLOOR, ForceEstimate, ForceEstimator, _shifts, mark_out_of_limits
+from .params import GRATINGS, SEGMENT_GRATINGS
+from .status import Status, dead_mask
+
+_GRATING_FAULT = int(Status.GRATING_FAULT)
+#: segment of each grating, and its row in the segment's matrix
+_SEGMENT = [next(j for j, g in enumerate(SEGMENT_GRATINGS) if k in g) for k in range(GRATINGS)]
+_ROW = [SEGMENT_GRATINGS[_SEGMENT[k]].index(k) for k in range(GRATINGS)]
+
+
+@dataclass(frozen=True)
+class GratingFault:
+    """A grating the monitor declared faulty.
+
+    Attributes:
+        grating: index 0..8 (interrogator order).
+        kind: ``"dead"`` (read exactly 0), ``"stuck"`` (no noise: repeated its value) or
+            ``"inconsistent"`` (a bias the model and the temperature cannot explain: a jump or
+            a drift).
+        sample: the step (0-based, counted since construction or :meth:`ForceMonitor.reset`)
+            at which it was declared.
+        statistic: the likelihood ratio that declared it (0 for dead and stuck).
+    """
+
+    grating: int
+    kind: str
+    sample: int
+    statistic: float
+
+
+class ForceMonitor:
+    """Stateful estimator of one sample at a time: :meth:`step` returns the estimator's
+    :class:`~sheris.force.estimator.ForceEstimate` (N = 1) with the gratings the monitor found
+    faulty treated as dead and ``GRATING_FAULT`` set.
+
+    Args:
+        estimator: the :class:`~sheris.force.estimator.ForceEstimator` (its calibration and
+            noise model, ``noise_std`` > 0, are the monitor's).
+        window: samples of memory of the likelihood ratios (forgetting ``1 - 1/window``).
+        threshold: a likelihood ratio above this declares a fault (χ²(1): 36 is 6 std).
+        isolation: gratings whose evidence (the square root of the ratio, in noise std) is
+            within this of the largest are declared with it (gratings of one segment that the
+            parity does not tell apart; the segment's outputs are lost either way).
+        baseline: samples over which the common-mode baseline follows its measurements.
+        temperature_rate: K/s, the fastest temperature change a segment is expected to see;
+            a common mode changing faster is a fault.
+        sample_period: s between steps (1 ms: a 1 kHz interrogator; 0.2 s for means of 200).
+        stuck_samples: a grating repeating its exact value this many steps in a row is stuck.
+        warmup: steps before the common-mode baseline is trusted.
+        dead_gratings: gratings known dead from the start (indices or a (9,) mask).
+    """
+
+    def __init__(self, estimator: ForceEstimator, *, window: float = 30.0,
+                 threshold: float = 36.0, isolation: float = 4.0, baseline: float = 50.0,
+                 temperature_rate: float = 1.0, sample_period: float = 1e-3,
+                 stuck_samples: int = 5, warmup: int = 30, dead_gratings=None):
+        if not isinstance(estimator, ForceEstimator):
+            raise ValueError(f"estimator: expected a ForceEstimator (got {type(estimator)!r})")
+        if not estimator.params.noise_std > 0.0:
+            raise ValueError(f"estimator.params.noise_std: the monitor tests readings against "
+                             f"the noise model, which must be > 0 (got "
+                             f"{estimator.params.noise_std!r})")
+        for name, value, low in (("window", window, 1.0), ("threshold", threshold, 0.0),
+                                 ("isolation", isolation, 0.0), ("baseline", baseline, 1.0),
+                                 ("temperature_rate", temperature_rate, 0.0),
+                                 ("sample_period", sample_period, 0.0)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < low \
+                    or (value == low and name in ("sample_period", "threshold")):
+                raise ValueError(f"{name}: expected a finite number "
+                                 f"{'>' if name in ('sample_period', 'threshold') else '>='} "
+                                 f"{low} (got {value!r})")
+        for name, value in (("stuck_samples", stuck_samples), ("warmup", warmup)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
+                raise ValueError(f"{name}: expected an integer >= 2 (got {value!r})")
+        self.estimator = estimator
+        self.forgetting = 1.0 - 1.0 / window
+        self.threshold = float(threshold)
+        self.isolation = float(isolation)
+        self.discount = 1.0 - 1.0 / baseline
+        self.baseline = float(baseline)
+        self.max_trend = estimator.params.temperature_coefficient * temperature_rate \
+            * sample_period  # m per step
+        self.stuck_samples = int(stuck_samples)
+        self.warmup = int(warmup)
+        self.declared_dead = dead_mask(dead_gratings)
+        m = estimator.model
+        self._K = [np.asarray(K, dtype=float) for K in estimator.calibration.matrices]
+        self._a = m.a.tolist()
+        self._lever_I = m.lever_I
+        self._bias = np.asarray(estimator.calibration.bias, dtype=float)
+        self._limits = estimator._limits
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything learnt: faults, baselines, statistics."""
+        self.samples = 0
+        self.faults: dict[int, GratingFault] = {}
+        self._faulty = self.declared_dead.copy()
+        self._previous = None
+        self._repeats = np.zeros(GRATINGS, dtype=int)
+        self._level = np.zeros(3)    # common-mode baseline (m) per segment
+        self._trend = np.zeros(3)    # m per step
+        self._seen = np.zeros(3, dtype=int)  # steps the baseline has followed
+        self._sums = np.zeros((3, 5))  # warm-up line: count, Σt, Σt², Σc, Σtc
+        self._reset_statistics()
+
+    def _reset_statistics(self) -> None:
+        self._A = np.zeros(GRATINGS)
+        self._C = np.zeros(GRATINGS)
+
+    @property
+    def faulty_gratings(self) -> np.ndarray:
+        """(9,) bool: declared dead at construction or found faulty."""
+        return self._faulty.copy()
+
+    @property
+    def statistics(self) -> np.ndarray:
+        """(9,) the current likelihood ratio of a bias on each grating (0 where faulty)."""
+        return self._ratio()
+
+    def _ratio(self) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            g = np.where(self._C > 0.0, self._A * self._A / self._C, 0.0)
+        g[self._faulty] = 0.0
+        return g
+
+    # ---- one step --------------------------------------------------------------------------
+    def step(self, shifts, q, n_averaged: int = 1) -> ForceEstimate:
+        """The estimate of one sample: shifts (9,) m (interrogator order; NaN/inf flagged),
+        joints q (7,) m, rad; ``n_averaged`` interrogator samples averaged in this one."""
+        x = _shifts(shifts)
+        if len(x) != 1:
+            raise ValueError(f"shifts: expected one sample, (9,) (got {len(x)} rows)")
+        x = x[0]
+        q = checks.vector("q", np.asarray(q, dtype=float), 7)
+        est = self.estimator
+        sigma = max(est.params.averaged_noise_std(n_averaged), SIGMA_FLOOR)
+        columns = est.kinematics.columns_one(q)
+        self._time_checks(x.tolist())
+        known = len(self.faults)
+        e = est._one(x, columns, sigma, self._faulty.tolist())
+        if any(not lo <= v <= hi for v, (lo, hi) in zip(q.tolist(), self._limits)):
+            mark_out_of_limits(e, slice(None))  # the model does not hold: no evidence either
+        else:
+            bad = e.bad_gratings[0] | self._faulty
+            if not bad.all():
+                self._evidence(x, columns, sigma, bad)
+            if len(self.faults) > known:  # found in this sample: its outputs go too
+                e = est._one(x, columns, sigma, self._faulty.tolist())
+        self.samples += 1
+        self._mark(e)
+        return e
+
+    def _time_checks(self, values: list) -> None:
+        """Dead (exactly 0.0) and stuck (the same value ``stuck_samples`` steps running)."""
+        previous, band = self._previous, self.estimator.params.saturation
+        for k, v in enumerate(values):
+            if self._faulty[k] or not abs(v) < band:  # NaN and saturation: flagged per sample
+                self._repeats[k] = 0
+                continue
+            if v == 0.0:
+                self._declare([k], "dead", 0.0)
+                continue
+            if previous is not None and v == previous[k]:
+                self._repeats[k] += 1
+                if self._repeats[k] + 1 >= self.stuck_samples:
+                    self._declare([k], "stuck", 0.0)
+            else:
+                self._repeats[k] = 0
+        self._previous = values
+
+    def _model(self, columns) -> np.ndarray:
+        """H (9, 8): the shifts (m, bias removed) from θ = (tip force in S (3), lateral sclera
+        force in S (2) N, common mode of segments I, II, III (m)) at this configuration."""
+        (p0, p1, p2), d = columns.p, columns.dist
+        H = np.zeros((GRATINGS, 8))
+        for j, a in enumerate(self._a):
+            P2 = p2 + a
+            # dM/dθ (rows M_x, M_y): the tip force's moment, the sclera's where it loads
+            Mx = [0.0, -P2, p1, 0.0, 0.0]
+            My = [P2, 0.0, -p0, 0.0, 0.0]
+            if a > d:
+                Mx[4] = -(a - d)
+                My[3] = a - d
+            load = ([v / self._lever_I for v in My], [-v / self._lever_I for v in Mx]) \
+                if j == 0 else (Mx, My)
+            rows = list(SEGMENT_GRATINGS[j])
+            H[rows, :5] = self._K[j] @ np.array(load)
+            H[rows, 5 + j] = 1.0
+        return H
+
+    def _evidence(self, x, columns, sigma: float, bad: np.ndarray) -> None:
+        """Update the likelihood ratios with this sample and declare a fault if one passes."""
+        good = ~bad
+        H = self._model(columns)
+        H[:, :5] /= sigma             # whitened: readings in noise std, common modes too
+        Hg = H[good]
+        xg = (x - self._bias)[good] / sigma
+        U, S, Vt = np.linalg.svd(Hg, full_matrices=True)
+        rank = int(np.sum(S > S[0] * 1e-9))
+        # parity: the left null space of H (noise only if the model holds)
+        N = U[:, rank:]
+        z_parts = [N.T @ xg]
+        sig_parts = [N]               # (good, m): row i = grating i's signature
+        # common modes: the estimate c = (H⁺ x)[5:], its covariance, against the baseline
+        V, Sr = Vt[:rank].T, S[:rank]
+        pinv = (V / Sr) @ U[:, :rank].T           # (8, good)
+        G = pinv[5:]                              # (3, good): c (σ units) per grating
+        cov = (V[5:] / Sr) @ (V[5:] / Sr).T
+        c = G @ xg * sigma                        # m
+        seg_bad = [bool(bad[list(g)].any()) for g in SEGMENT_GRATINGS]
+        usable = [j for j in range(3) if not seg_bad[j] and cov[j, j] > 0.0]
+        ready = [j for j in usable if self._seen[j] >= self.warmup]
+        if ready:
+            pred = self._level[ready] + self._trend[ready]
+            # the baseline's own uncertainty: a line through min(seen, baseline) samples
+            # predicts the next one with about 4/n of a sample's variance
+            n_eff = np.minimum(self._seen[ready], self.baseline)
+            C = cov[np.ix_(ready, ready)] * (1.0 + np.diag(4.0 / n_eff))
+            L = np.linalg.cholesky(C)
+            z_parts.append(np.linalg.solve(L, (c[ready] - pred) / sigma))
+            sig_parts.append(np.linalg.solve(L, G[ready]).T)
+        z = np.concatenate(z_parts)
+        signatures = np.hstack(sig_parts)        # (good, dims)
+        lam = self.forgetting
+        idx = np.flatnonzero(good)
+        self._A[idx] = lam * self._A[idx] + signatures @ z
+        self._C[idx] = lam * lam * self._C[idx] + np.einsum("ij,ij->i", signatures, signatures)
+        self._follow(c, usable)
+        ratio = self._ratio()
+        top = float(ratio.max())
+        if top > self.threshold:
+            # sqrt(G_k) is the evidence's projection on grating k's signature in noise std:
+            # the gratings within ``isolation`` std of the best could all explain it
+            candidates = np.flatnonzero(np.sqrt(ratio) >= math.sqrt(top) - self.isolation)
+            self._declare(candidates.tolist(), "inconsistent", top)
+
+    def _follow(self, c: np.ndarray, usable: list) -> None:
+        """The common-mode baseline per segment: over the first ``warmup`` samples a
+        least-squares line; then double exponential smoothing (Brown's, discount ω: level gain
+        1 - ω², trend gain (1 - ω)², over ~``baseline`` samples), its trend limited to
+        ``temperature_rate``: ramps up to that rate are followed without lag, a step or a
+        faster ramp leaves an innovation."""
+        w = self.discount
+        for j in usable:
+            n = self._seen[j]
+            if n < self.warmup:  # the line through the samples so far, at the next sample
+                s = self._sums[j]
+                s += (1.0, n, n * n, c[j], n * c[j])
+                m, t1, t2, y, ty = s
+                den = m * t2 - t1 * t1
+                slope = (m * ty - t1 * y) / den if den > 0.0 else 0.0
+                slope = min(max(slope, -self.max_trend), self.max_trend)
+                self._level[j] = (y - slope * t1) / m + slope * n
+                self._trend[j] = slope
+            else:
+                pred = self._level[j] + self._trend[j]
+                v = c[j] - pred
+                self._level[j] = pred + (1.0 - w * w) * v
+                t = self._trend[j] + (1.0 - w) ** 2 * v
+                self._trend[j] = min(max(t, -self.max_trend), self.max_trend)
+            self._seen[j] = n + 1
+
+    def _declare(self, gratings: list, kind: str, statistic: float) -> None:
+        for k in gratings:
+            if not self._faulty[k]:
+                self._faulty[k] = True
+                self.faults[k] = GratingFault(k, kind, self.samples, statistic)
+                j = _SEGMENT[k]
+                self._seen[j] = 0  # its segment's common mode is unknown now
+                self._sums[j] = 0.0
+        self._reset_statistics()  # the evidence so far was the fault's
+
+    def _mark(self, e: ForceEstimate) -> None:
+        """GRATING_FAULT on the estimate when a fault found by the monitor is in it."""
+        found = self._faulty & ~self.declared_dead
+        if found.any():
+            e.status[0] |= _GRATING_FAULT
+            e.bad_gratings[0] |= found
