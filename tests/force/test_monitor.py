@@ -37,6 +37,9 @@ def test_every_grating_fault_is_flagged_within_100_samples(sensor, monitor, kind
             assert o.latency is not None and o.latency <= LATENCY, case
             assert grating in o.declared, case
             assert o.worst_after <= 5.0, case
+            # what the fault leaves is right (6: these are flagged samples, many of them, and
+            # noise alone passes 5 std once in ~2e6 components)
+            assert o.worst_kept <= 6.0, case
             seen.append(o.latency)
     assert len(seen) == 9 * RUNS
 

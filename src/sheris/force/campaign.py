@@ -285,6 +285,8 @@ class FaultOutcome:
             samples from ``onset + settle`` on (0 if none), against the truth.
         worst_before: the same over the unflagged samples from the onset up to ``settle``.
         unflagged_after: how many samples from ``onset + settle`` on were unflagged.
+        worst_kept: the largest |error| / std of the outputs still given (finite) in the
+            samples that treat the faulty grating as bad: what survives the fault is right.
     """
 
     latency: int | None
@@ -293,6 +295,7 @@ class FaultOutcome:
     worst_after: float
     worst_before: float
     unflagged_after: int
+    worst_kept: float = 0.0
 
 
 def normalised_errors(e, tip_true, sclera_true) -> np.ndarray:
@@ -333,8 +336,11 @@ def run_monitor(monitor, run: FaultRun, settle: int = 100) -> FaultOutcome:
     worst_after = float(np.max(errors[after][ok[after]], initial=0.0))
     before = slice(onset, onset + settle)
     worst_before = float(np.max(errors[before][ok[before]], initial=0.0))
+    isolated = bad[:, run.grating] & (np.arange(len(run)) >= onset) if run.kind != "none" \
+        else np.zeros(len(run), dtype=bool)
+    worst_kept = float(np.max(errors[isolated], initial=0.0))
     return FaultOutcome(latency, declared, false_alarm, worst_after, worst_before,
-                        int(ok[after].sum()))
+                        int(ok[after].sum()), worst_kept)
 
 
 def _stack(rows):
