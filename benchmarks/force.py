@@ -280,11 +280,17 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
         for i in range(n):
             estimator.estimate(run.shifts[i], run.q)
 
-    per = {"monitor_step": [], "estimate_one_call": []}
+    per = {"monitor_step": [], "estimate_one_call": [], "monitor_step_cpu": [],
+           "estimate_one_call_cpu": []}
     single = []
     for _ in range(repeats):
         per["monitor_step"].append(timed(steps, 1) / n * 1e6)
         per["estimate_one_call"].append(timed(estimates, 1) / n * 1e6)
+        # thread CPU time too: on the shared machine it moves less with the load
+        for key, f in (("monitor_step_cpu", steps), ("estimate_one_call_cpu", estimates)):
+            t0 = time.thread_time()
+            f()
+            per[key].append((time.thread_time() - t0) / n * 1e6)
     monitor.reset()
     for i in range(n):  # each call on its own, for the p99 a 1 kHz loop sees
         t0 = time.perf_counter()
@@ -294,6 +300,8 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
     out["monitor_step_p99"] = float(np.percentile(single, 99))
     out["monitor_step_max"] = float(np.max(single))
     out["ratio_monitor_over_estimate"] = out["monitor_step"] / out["estimate_one_call"]
+    out["ratio_monitor_over_estimate_cpu"] = out["monitor_step_cpu"] / out[
+        "estimate_one_call_cpu"]
     return out
 
 
@@ -415,6 +423,9 @@ def main() -> None:
     print(f"  {'monitor, ForceMonitor.step':<28} {mon['monitor_step']:9.2f}  estimate "
           f"{mon['estimate_one_call']:6.2f}  ratio {mon['ratio_monitor_over_estimate']:5.2f}x  "
           f"p99 {mon['monitor_step_p99']:.1f}, max {mon['monitor_step_max']:.0f} µs a call")
+    print(f"  {'  thread CPU time':<28} {mon['monitor_step_cpu']:9.2f}  estimate "
+          f"{mon['estimate_one_call_cpu']:6.2f}  ratio "
+          f"{mon['ratio_monitor_over_estimate_cpu']:5.2f}x")
     if faults:
         print("fault campaign (ForceMonitor, 1 averaged sample per step, latency in samples)")
         print(f"  {'kind':<7} {'runs':>5} {'median':>7} {'p95':>6} {'max':>6} {'>100':>5} "

@@ -13,7 +13,9 @@ its value (stuck) or reads exactly 0 (dead) has none.
 
 Per sample the monitor forms a vector of normalised evidence, z ~ N(0, I) without a fault:
 the parity (1 or 2 numbers) and the three common modes' innovations against a baseline that
-follows the temperature (a level and a trend limited to ``temperature_rate``). A bias ``b``
+follows the temperature (a level and a trend limited to ``temperature_rate``; a segment
+whose gratings look suspect, a ratio above half the threshold, holds it, so that a fault is
+not learnt before it is declared). A bias ``b``
 (in noise std) on grating k adds ``b s_k`` with a known signature ``s_k`` (its column of the
 parity and of the common-mode estimate). For every grating a generalised likelihood ratio with
 exponential forgetting, ``G_k = (Σ λ^i s_kᵀ z)² / Σ λ^{2i} |s_k|²`` (χ²(1) without a fault),
@@ -263,8 +265,12 @@ class ForceMonitor:
         idx = np.flatnonzero(good)
         self._A[idx] = lam * self._A[idx] + signatures @ z
         self._C[idx] = lam * lam * self._C[idx] + np.einsum("ij,ij->i", signatures, signatures)
-        self._follow(c, usable)
         ratio = self._ratio()
+        # a segment whose gratings look suspect holds its baseline (level and trend go on
+        # as predicted): learning from a fault would absorb it before it is declared
+        suspect = [bool(ratio[list(SEGMENT_GRATINGS[j])].max() > self.threshold / 2.0)
+                   for j in range(3)]
+        self._follow(c, usable, suspect)
         top = float(ratio.max())
         if top > self.threshold:
             # sqrt(G_k) is the evidence's projection on grating k's signature in noise std:
@@ -272,7 +278,7 @@ class ForceMonitor:
             candidates = np.flatnonzero(np.sqrt(ratio) >= math.sqrt(top) - self.isolation)
             self._declare(candidates.tolist(), "inconsistent", top)
 
-    def _follow(self, c: np.ndarray, usable: list) -> None:
+    def _follow(self, c: np.ndarray, usable: list, suspect: list) -> None:
         """The common-mode baseline per segment: over the first ``warmup`` samples a
         least-squares line; then double exponential smoothing (Brown's, discount ω: level gain
         1 - ω², trend gain (1 - ω)², over ~``baseline`` samples), its trend limited to
@@ -292,7 +298,7 @@ class ForceMonitor:
                 self._trend[j] = slope
             else:
                 pred = self._level[j] + self._trend[j]
-                v = c[j] - pred
+                v = 0.0 if suspect[j] else c[j] - pred
                 self._level[j] = pred + (1.0 - w * w) * v
                 t = self._trend[j] + (1.0 - w) ** 2 * v
                 self._trend[j] = min(max(t, -self.max_trend), self.max_trend)
