@@ -23,6 +23,8 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from ..evaluation.report import GOALS
+from .longrun import check_recording_fits, notice, progress_bar
+from .outputs import output_directory, output_file
 
 
 def register(sub) -> None:
@@ -63,6 +65,7 @@ def register(sub) -> None:
     t.add_argument("--record", metavar="NPZ", default=None, help="save the simulation recording")
     t.add_argument("--config", metavar="TOML", default=None,
                    help="controller and mapping configuration ([control], [teleop] tables)")
+    t.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
     t.set_defaults(func=teleop)
 
 
@@ -103,27 +106,32 @@ def evaluate(args) -> int:
                              f"(got {n!r})")
     if args.seed < 0:
         raise ValueError(f"--seed: expected an integer >= 0 (got {args.seed!r})")
-    runs_dir = _runs_directory(args.save_runs)
+    _report_output(args)
+    runs_dir = output_directory("--save-runs", args.save_runs)
     console = Console(highlight=False, stderr=args.json)
     runs, all_series, metrics = [], [], []
     wall0 = time.perf_counter()
-    with _progress(console) as progress:
-        for name in names:
-            task = progress.add_task(f"{name}: planning", total=1.0)
-            traj = build(robot, name, dt=config.timestep)
-            progress.update(task, description=f"{name}: simulating")
-            options = SimOptions(timestep=config.timestep, seed=args.seed)
-            run = run_trajectory(robot, traj, config, sim_options=options,
-                                 progress=lambda f, task=task: progress.update(task, completed=f))
-            if runs_dir is not None:
-                progress.update(task, description=f"{name}: saving")
-                run.save(runs_dir / f"{name}.npz")
-            progress.update(task, description=f"{name}: metrics")
-            s = series(robot, run)
-            runs.append(run)
-            all_series.append(s)
-            metrics.append(summarise(robot, run, s))
-            progress.update(task, description=f"{name}: done", completed=1.0)
+    try:
+        with _progress(console) as progress:
+            for name in names:
+                task = progress.add_task(f"{name}: planning", total=1.0)
+                traj = build(robot, name, dt=config.timestep)
+                progress.update(task, description=f"{name}: simulating")
+                options = SimOptions(timestep=config.timestep, seed=args.seed)
+                run = run_trajectory(robot, traj, config, sim_options=options,
+                                     progress=lambda f, task=task: progress.update(task,
+                                                                                   completed=f))
+                if runs_dir is not None:
+                    progress.update(task, description=f"{name}: saving")
+                    run.save(runs_dir / f"{name}.npz")
+                progress.update(task, description=f"{name}: metrics")
+                s = series(robot, run)
+                runs.append(run)
+                all_series.append(s)
+                metrics.append(summarise(robot, run, s))
+                progress.update(task, description=f"{name}: done", completed=1.0)
+    except KeyboardInterrupt:
+        return _interrupted(args, console, names, metrics, runs_dir, time.perf_counter() - wall0)
     notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
              f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "
              f"evaluation wall time {time.perf_counter() - wall0:.0f} s. Controller times "
@@ -133,17 +141,29 @@ def evaluate(args) -> int:
     return _conclude(args, console, [robot] * len(runs), runs, all_series, metrics, notes)
 
 
-def _runs_directory(path):
-    """``--save-runs``: the directory, created now so that a bad path fails before simulating."""
-    if path is None:
-        return None
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"--save-runs: cannot create the directory ({exc.strerror}) "
-                         f"(got {str(path)!r})") from None
-    return path
+def _report_output(args) -> None:
+    """``--output``: checked writable now, before the runs (unless ``--no-report``)."""
+    if not args.no_report:
+        output_file("--output", args.output)
+
+
+def _interrupted(args, console, names, metrics, runs_dir, wall: float) -> int:
+    """Ctrl-C during ``evaluate``: what was done (the finished trajectories' table or JSON,
+    the saved runs), no report; exit code 130."""
+    from .main import INTERRUPTED
+
+    done = names[:len(metrics)]  # the trajectories run in order
+    if args.json:
+        print(json.dumps([{k: getattr(m, k) for k in m.__dataclass_fields__} for m in metrics],
+                         indent=2))
+    elif metrics:
+        _print_table(console, metrics)
+    message = (f"interrupted after {wall:.0f} s: {len(done)} of {len(names)} trajectories done"
+               + (f" ({', '.join(done)})" if done else "")
+               + (f"; their runs are in {runs_dir.resolve()}" if runs_dir and done else "")
+               + "; no report written")
+    print(f"\nsheris evaluate: {message}", file=sys.stderr)
+    return INTERRUPTED
 
 
 def _run_files(paths) -> list[Path]:
@@ -169,6 +189,7 @@ def report(args) -> int:
     from .main import load_robot
 
     given = load_robot(args) if args.robot else None
+    _report_output(args)
     files = _run_files(args.runs)
     console = Console(highlight=False, stderr=args.json)
     robots, runs, all_series, metrics = [], [], [], []
@@ -265,15 +286,22 @@ def _teleop_configs(path):
 
 def teleop(args) -> int:
     from ..teleop import StreamPlayer, TeleopSession, read_stream, scripted_stream, write_stream
-    from .main import load_robot
+    from .main import INTERRUPTED, load_robot
 
     robot = load_robot(args)
     control, mapping = _teleop_configs(args.config)
-    if args.duration is not None and not args.duration > 0:
-        raise ValueError(f"--duration: expected a time > 0 s (got {args.duration!r})")
+    if args.duration is not None and not (args.duration > 0 and np.isfinite(args.duration)):
+        raise ValueError(f"--duration: expected a finite time > 0 s (got {args.duration!r})")
     if args.gap is not None and args.script is None:
         raise ValueError("--gap: only with --script")
     keyboard = args.keyboard or (args.stream is None and args.script is None)
+    if keyboard:
+        for option, value in (("--record", args.record), ("--write-stream", args.write_stream),
+                              ("--json", args.json)):
+            if value:
+                raise ValueError(f"{option}: only with --stream or --script")
+    record = output_file("--record", args.record, suffix=".npz")
+    stream_out = output_file("--write-stream", args.write_stream)
     session = TeleopSession(robot, controller_config=control, teleop_config=mapping)
     if keyboard:
         if not sys.stdin.isatty():
@@ -281,32 +309,70 @@ def teleop(args) -> int:
         from ..teleop.terminal import run_terminal
 
         run_terminal(session, args.duration)
+        _print_teleop_summary(Console(highlight=False), session)
+        return 0
+    samples = (read_stream(args.stream) if args.stream else
+               scripted_stream(args.script, gap=tuple(args.gap) if args.gap else None))
+    player = StreamPlayer(samples)
+    duration = args.duration if args.duration is not None else player.end_time + 0.5
+    if record:
+        check_recording_fits("--duration" if args.duration is not None else "--stream",
+                             duration, session.sim.options.sensor_rate)
+    if stream_out:
+        write_stream(stream_out, samples)
+    steps = int(round(duration / session.sim.options.timestep))
+    if record:
+        session.sim.start_recording()
+    notice(f"sheris teleop: simulating {duration:g} s (Ctrl-C stops it with a summary)")
+    interrupted = False
+    try:
+        with progress_bar() as progress:
+            task = progress.add_task("teleop: simulated time", total=duration)
+            chunk = max(1, int(round(0.1 / session.sim.options.timestep)))
+            for i in range(steps):
+                session.advance(player.due(session.sim.time))
+                if i % chunk == 0:
+                    progress.update(task, completed=session.sim.time)
+    except KeyboardInterrupt:
+        interrupted = True
+    saved = None
+    if record:
+        saved = session.sim.stop_recording().save(record)
+    if args.json:
+        print(json.dumps(_teleop_summary(session, duration, interrupted, saved), indent=2))
     else:
-        samples = (read_stream(args.stream) if args.stream else
-                   scripted_stream(args.script, gap=tuple(args.gap) if args.gap else None))
-        if args.write_stream:
-            write_stream(args.write_stream, samples)
-        player = StreamPlayer(samples)
-        duration = args.duration if args.duration is not None else player.end_time + 0.5
-        steps = int(round(duration / session.sim.options.timestep))
-        if args.record:
-            session.sim.start_recording()
-        for _ in range(steps):
-            session.advance(player.due(session.sim.time))
-        if args.record:
-            session.sim.stop_recording().save(args.record)
-    _print_teleop_summary(Console(highlight=False), session)
-    return 0
+        _print_teleop_summary(Console(highlight=False), session, duration, interrupted, saved)
+    return INTERRUPTED if interrupted else 0
 
 
-def _print_teleop_summary(console, session) -> None:
+def _teleop_summary(session, duration, interrupted, saved) -> dict:
+    """The session's summary in SI units (s, m, N), for ``--json``."""
+    s = session.status()
+    c = session.min_clearances
+    return {
+        "time": float(s["t"]), "duration_requested": float(duration),
+        "interrupted": interrupted, "tip_in_eye": np.asarray(s["tip_in_eye"]).tolist(),
+        "samples_accepted": int(s["accepted"]), "samples_rejected": int(s["rejected"]),
+        "watchdog_trips": int(s["watchdog_trips"]), "hold_cycles": int(session.hold_cycles),
+        "cycles": int(session.cycles),
+        "statuses": {str(k): int(v) for k, v in sorted(session.statuses.items())},
+        "rcm_error_max": float(session.max_rcm_error),
+        "clearances_min": None if c is None else {k: float(v) for k, v in c._asdict().items()},
+        "force_feedback": np.asarray(s["force_feedback"], dtype=float).tolist(),
+        "record": None if saved is None else str(saved),
+    }
+
+
+def _print_teleop_summary(console, session, duration=None, interrupted=False,
+                          saved=None) -> None:
     s = session.status()
     c = session.min_clearances
     table = Table(title="teleoperation (simulation)", show_header=False)
     table.add_column("quantity")
     table.add_column("value", justify="right")
     p = s["tip_in_eye"] * 1e3
-    rows = [("simulated time [s]", f"{s['t']:.2f}"),
+    rows = [("simulated time [s]", f"{s['t']:.2f}" + (f" (interrupted, of {duration:g})"
+                                                     if interrupted else "")),
             ("final tip in eye [mm]", " ".join(f"{v:+.3f}" for v in p)),
             ("device samples accepted / rejected", f"{s['accepted']} / {s['rejected']}"),
             ("watchdog trips", str(s["watchdog_trips"])),
@@ -320,6 +386,8 @@ def _print_teleop_summary(console, session) -> None:
                  ("min light-pipe clearance [mm]", f"{c.light_pipe * 1e3:.3f}")]
     rows.append(("last force feedback [N, device]",
                  " ".join(f"{v:+.3f}" for v in np.asarray(s["force_feedback"]))))
+    if saved is not None:
+        rows.append(("recording", str(saved)))
     for k, v in rows:
         table.add_row(escape(k), v)
     console.print(table)

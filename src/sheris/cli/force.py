@@ -8,9 +8,15 @@ Files are CSV (SI: N, m; shifts in m) and JSON (calibration).
 
 from __future__ import annotations
 
+import json
+import sys
+import tempfile
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
+
+from .outputs import STDOUT, output_file
 
 PM = 1e12
 MN = 1e3
@@ -39,6 +45,7 @@ def register(sub) -> None:
     sim.add_argument("--noise-free", action="store_true", help="no grating noise")
     sim.add_argument("--temperature", type=float, default=0.0, metavar="K",
                      help="random temperature change per row and segment, this std (K)")
+    _json_option(sim)
     sim.set_defaults(func=_simulate)
 
     cal = cmds.add_parser("calibrate", help="fit a calibration file to rig readings")
@@ -47,18 +54,33 @@ def register(sub) -> None:
     cal.add_argument("--validation", metavar="CSV", help="held-out rig loads to validate on")
     cal.add_argument("--averaged", type=int, default=200, metavar="N",
                      help="rows of the validation file are means of N samples")
+    _json_option(cal)
     cal.set_defaults(func=_calibrate)
 
     est = cmds.add_parser("estimate", help="forces, insertion depth and status from samples")
     est.add_argument("samples", metavar="CSV", help="columns: the 7 joints and dl_0..dl_8")
-    est.add_argument("-o", "--output", required=True, metavar="CSV")
+    est.add_argument("-o", "--output", required=True, metavar="CSV",
+                     help="estimates CSV; '-' writes it to standard output")
     est.add_argument("--calibration", metavar="JSON", help="calibration file (default: the "
                      "parameter file's matrices and bias)")
     est.add_argument("--averaged", type=int, default=1, metavar="N",
                      help="each row is the mean of N interrogator samples (sets the std)")
     est.add_argument("--dead", default="", metavar="I,J",
                      help="indices of gratings known to be dead")
+    _json_option(est)
     est.set_defaults(func=_estimate)
+
+
+def _json_option(p) -> None:
+    p.add_argument("--json", action="store_true",
+                   help="print the summary as JSON (SI units) instead of a sentence")
+
+
+def _report(args, data: dict, text: str) -> None:
+    """The command's summary: ``data`` as JSON with ``--json``, else ``text``; on standard
+    error when the output file is standard output."""
+    stream = sys.stderr if args.output == STDOUT else sys.stdout
+    print(json.dumps(data, indent=2) if args.json else text, file=stream)
 
 
 def _positive(name: str, value: int) -> int:
@@ -88,6 +110,7 @@ def _simulate(args) -> int:
                                        rig_validation)
 
     robot = load_robot(args)
+    output_file("--output", args.output)
     tool = _tool(robot, args)
     rng = np.random.default_rng(args.seed)
     n_avg = _positive("averaged", args.averaged)
@@ -100,7 +123,8 @@ def _simulate(args) -> int:
         data = rig_campaign(tool, rng, **common) if args.kind == "rig" \
             else rig_validation(tool, rng, count, **common)
         csvio.write_rig(args.output, data)
-        print(f"wrote {len(data)} rig readings to {args.output}")
+        _report(args, {"kind": args.kind, "output": args.output, "rows": len(data)},
+                f"wrote {len(data)} rig readings to {args.output}")
         return 0
     q = random_configurations(robot, rng, count)
     tip, sclera = random_loads(rng, count)
@@ -112,8 +136,9 @@ def _simulate(args) -> int:
     lateral = sclera - np.sum(sclera * z, axis=1)[:, None] * z
     truth = np.column_stack([tip, lateral, geometry.dist])
     csvio.write_samples(args.output, robot.joint_names, q, shifts, truth)
-    print(f"wrote {count} samples (joints, shifts, true forces in T and B, true depth) "
-          f"to {args.output}")
+    _report(args, {"kind": args.kind, "output": args.output, "rows": count},
+            f"wrote {count} samples (joints, shifts, true forces in T and B, true depth) "
+            f"to {args.output}")
     return 0
 
 
@@ -123,6 +148,7 @@ def _calibrate(args) -> int:
     from sheris.force.calibration import fit, save_calibration, validate
 
     robot = load_robot(args)
+    output_file("--output", args.output)
     estimator = ForceEstimator.from_robot(robot)
     data = csvio.read_rig(args.rig)
     cal, report = fit(estimator, data)
@@ -134,8 +160,8 @@ def _calibrate(args) -> int:
     save_calibration(args.output, cal, report=report, validation=validation, source=args.rig)
     rms = ", ".join(f"{n} {r * PM:.3f} pm" for n, r in zip(("I", "II", "III"),
                                                            report.residual_rms))
-    print(f"fitted {sum(report.readings)} segment readings ({report.unloaded} unloaded); "
-          f"residual RMS: {rms}")
+    lines = [f"fitted {sum(report.readings)} segment readings ({report.unloaded} unloaded); "
+             f"residual RMS: {rms}"]
     if validation:
         v = validation
 
@@ -143,10 +169,15 @@ def _calibrate(args) -> int:
             s = v[key]
             return "n/a" if s["rms"] is None else f"{s['rms'] * scale:.3f} {unit} ({s['count']})"
 
-        print(f"validation on {v['readings']} held-out loads, RMS: tip "
-              f"{show('tip_force', MN, 'mN')}, sclera {show('sclera_force', MN, 'mN')}, "
-              f"contact {show('contact_position', MM, 'mm')}")
-    print(f"wrote {args.output}")
+        lines.append(f"validation on {v['readings']} held-out loads, RMS: tip "
+                     f"{show('tip_force', MN, 'mN')}, sclera {show('sclera_force', MN, 'mN')}, "
+                     f"contact {show('contact_position', MM, 'mm')}")
+    lines.append(f"wrote {args.output}")
+    _report(args, {"output": args.output, "readings": int(sum(report.readings)),
+                   "unloaded": int(report.unloaded),
+                   "residual_rms": dict(zip(("I", "II", "III"),
+                                            map(float, report.residual_rms))),
+                   "validation": validation}, "\n".join(lines))
     return 0
 
 
@@ -165,13 +196,24 @@ def _estimate(args) -> int:
     from sheris.force.calibration import load_calibration
 
     robot = load_robot(args)
+    if args.output == STDOUT and args.json:
+        raise ValueError("--json: not with -o - (standard output carries the estimates)")
+    output_file("--output", args.output, stdout=True)
     cal = load_calibration(args.calibration) if args.calibration else None
     estimator = ForceEstimator.from_robot(robot, calibration=cal)
     q, shifts = csvio.read_samples(args.samples, robot.joint_names)
     e = estimator.estimate(shifts, q, n_averaged=_positive("averaged", args.averaged),
                            dead_gratings=_dead(args.dead))
-    csvio.write_estimate(args.output, e)
+    if args.output == STDOUT:
+        with tempfile.TemporaryDirectory() as tmp:  # the CSV writer writes files
+            sys.stdout.write(csvio.write_estimate(Path(tmp) / "estimate.csv", e)
+                             .read_text(encoding="utf-8"))
+            sys.stdout.flush()
+    else:
+        csvio.write_estimate(args.output, e)
     counts = Counter(flag.name for s in e.status for flag in Status if s & flag)
     flags = ", ".join(f"{k} {v}" for k, v in sorted(counts.items())) or "none"
-    print(f"estimated {len(e)} samples; flags: {flags}; wrote {args.output}")
+    where = "standard output" if args.output == STDOUT else args.output
+    _report(args, {"output": args.output, "samples": len(e), "flags": dict(sorted(counts.items()))},
+            f"estimated {len(e)} samples; flags: {flags}; wrote {where}")
     return 0

@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..kinematics import EYE_COORDINATES
+from .outputs import output_file
 
 MM, DEG = 1e3, 180.0 / math.pi
 
@@ -352,12 +353,13 @@ def cmd_urdf(args) -> int:
     from .main import load_robot
 
     robot = load_robot(args)
+    output_file("--output", args.output)
     text = to_urdf(robot.params)
     if args.output:
         try:
             Path(args.output).write_text(text, encoding="utf-8")
         except OSError as exc:
-            raise ValueError(f"output: cannot write: {exc.strerror} (got {args.output!r})") \
+            raise ValueError(f"--output: cannot write: {exc.strerror} (got {args.output!r})") \
                 from None
     if args.json:
         print(json.dumps({"path": args.output, "urdf": None if args.output else text,

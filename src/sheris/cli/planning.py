@@ -57,6 +57,7 @@ def _end(args, side: str):
 
 def run(args) -> int:
     from sheris.cli.main import load_robot
+    from sheris.cli.outputs import output_directory
     from sheris.planning import METHODS, Planner, PlanningOptions, Roadmap, TipTarget
 
     if args.method not in METHODS:
@@ -67,6 +68,7 @@ def run(args) -> int:
         raise ValueError("--nodes, --seed, --lazy: they build a roadmap; not with --roadmap")
     ends = [_end(args, "from"), _end(args, "to")]
     robot = load_robot(args)
+    output_directory("--save-roadmap", args.save_roadmap)  # before planning, not after
     if args.roadmap:
         roadmap = Roadmap.load(args.roadmap, robot)
         planner = Planner(robot, roadmap.motion.options)

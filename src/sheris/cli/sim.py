@@ -16,6 +16,9 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from .longrun import check_recording_fits, notice, progress_bar
+from .outputs import output_directory, output_file
+
 MM, MN, PM = 1e3, 1e3, 1e12
 
 
@@ -58,13 +61,29 @@ def _writing(option: str, path):
         raise ValueError(f"{option}: cannot write: {reason} (got {str(path)!r})") from None
 
 
+class _Progress:
+    """The controller, also advancing the progress display about every 0.1 s of simulated
+    time (it is called every control period with the state, so the run needs no hook)."""
+
+    def __init__(self, controller, progress, task):
+        self.controller, self.progress, self.task = controller, progress, task
+        self.next_update = 0.0
+
+    def __call__(self, state):
+        if state.t >= self.next_update:
+            self.progress.update(self.task, completed=state.t)
+            self.next_update = state.t + 0.1
+        return self.controller(state)
+
+
 def _sim(args) -> int:
-    from .main import load_robot
+    from .main import INTERRUPTED, load_robot
 
     robot = load_robot(args)
     if args.gazebo_urdf:
         from ..description.gazebo import write_gazebo_urdf
 
+        output_file("--gazebo-urdf", args.gazebo_urdf)
         with _writing("--gazebo-urdf", args.gazebo_urdf):
             path = write_gazebo_urdf(robot.params, args.gazebo_urdf)
         _print(args, {"gazebo_urdf": str(path), "joints": list(robot.joint_names)})
@@ -78,15 +97,16 @@ def _sim(args) -> int:
                          realtime=args.realtime)
     sim = Simulation(robot, options)
     sim.steps_for(args.duration)  # a bad duration fails before any file is opened
-    if args.record and not Path(args.record).parent.is_dir():  # fail before the run, not after
-        raise ValueError(f"--record: cannot write: no such directory (got {args.record!r})")
+    # The run is recorded whole (the summary and --record read it): refuse one too long to fit.
+    check_recording_fits("--duration", args.duration, options.sensor_rate)
     q0 = start_configuration(robot)
-    sim.reset(q0)
     controller = CircleController(robot, robot.forward(q0)[:3, 3], radius=args.radius,
                                   period=args.period)
-    if args.frames:
-        with _writing("--frames", args.frames):
-            Path(args.frames).mkdir(parents=True, exist_ok=True)
+    controller.check(q0)  # a circle out of the eye or beyond the limits: refused, with why
+    record = output_file("--record", args.record, suffix=".npz")
+    output_file("--video", args.video)
+    output_directory("--frames", args.frames)
+    sim.reset(q0)
     renderer = writer = None
     on_frame = None
     if args.video or args.frames:
@@ -105,10 +125,17 @@ def _sim(args) -> int:
                 with _writing("--frames", args.frames):
                     save_png(Path(args.frames) / f"frame_{count[0]:05d}.png", image)
             count[0] += 1
+    notice(f"sheris sim: simulating {args.duration:g} s (Ctrl-C stops it with a summary)")
+    interrupted = False
     wall0 = time.perf_counter()
     try:
-        rec = sim.run(args.duration, controller, record=True, on_frame=on_frame,
-                      frame_rate=args.fps)
+        with progress_bar() as progress:
+            task = progress.add_task("sim: simulated time", total=args.duration)
+            rec = sim.run(args.duration, _Progress(controller, progress, task), record=True,
+                          on_frame=on_frame, frame_rate=args.fps)
+    except KeyboardInterrupt:
+        interrupted = True
+        rec = sim.stop_recording()  # the samples up to the interruption
     finally:
         if renderer:
             renderer.close()
@@ -116,10 +143,10 @@ def _sim(args) -> int:
             with _writing("--video", args.video):
                 writer.close()
     wall = time.perf_counter() - wall0
-    reference = np.array([controller.reference(t)[0] for t in rec.t])
-    tip_error = np.linalg.norm(rec.tip_pose[:, :3, 3] - reference, axis=1)
+    tip_error = np.linalg.norm(rec.tip_pose[:, :3, 3] - controller.positions(rec.t), axis=1)
     summary = {
-        "duration": rec.duration, "samples": len(rec), "wall_time": wall,
+        "duration": rec.duration, "duration_requested": args.duration,
+        "interrupted": interrupted, "samples": len(rec), "wall_time": wall,
         "real_time_factor": rec.duration / wall if wall > 0 else None,
         "rendering": bool(renderer), "circle_radius": args.radius, "circle_period": args.period,
         "tip_error_max": float(tip_error.max()),
@@ -132,11 +159,11 @@ def _sim(args) -> int:
         "video": args.video, "frames": args.frames,
         "video_frames": writer.frames if writer else 0,
     }
-    if args.record:
+    if record:
         with _writing("--record", args.record):
-            summary["record"] = str(rec.save(args.record))
+            summary["record"] = str(rec.save(record))
     _print(args, summary)
-    return 0
+    return INTERRUPTED if interrupted else 0
 
 
 def _print(args, data: dict) -> None:
@@ -154,7 +181,9 @@ def _print(args, data: dict) -> None:
     table.add_column("value", justify="right", overflow="fold")
     rtf = data["real_time_factor"]
     rows = [
-        ("simulated time", f"{data['duration']:.3f} s ({data['samples']} samples)"),
+        ("simulated time", f"{data['duration']:.3f} s ({data['samples']} samples)"
+         + (f", [yellow]interrupted[/] of {data['duration_requested']:g} s"
+            if data["interrupted"] else "")),
         ("wall time", f"{data['wall_time']:.2f} s" + (" (with rendering)" if data["rendering"]
                                                       else "")),
         ("real-time factor", f"{rtf:.1f}×" if rtf else "-"),

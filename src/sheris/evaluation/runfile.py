@@ -36,7 +36,7 @@ from ..control import ControllerConfig
 from ..control.constraints import Clearances
 from ..model import params as model_params
 from ..model.fields import ParameterError, Table
-from ..sim.recording import EXTRA_PREFIX, Recording
+from ..sim.recording import EXTRA_PREFIX, Recording, UnreadableFile
 
 FORMAT = "sheris.evaluation-run/1"
 #: Controller statuses a cycle may report.
@@ -305,10 +305,13 @@ class EvaluationRun:
 
     @classmethod
     def load(cls, path: str | Path) -> EvaluationRun:
-        """Read a run written by :meth:`save`; ``ValueError`` naming the file, the field and
-        the value for a file that is not one."""
-        recording = Recording.load(path)
+        """Read a run written by :meth:`save` (never unpickling); ``UnreadableFile`` (a
+        ``ValueError``: "not a readable run file: <why> (got '<path>')", the why naming the
+        field and the value) for a file that is not one: missing, empty, truncated or damaged,
+        not an ``.npz``, a plain recording or another kind of ``.npz``."""
         try:
-            return cls.from_recording(recording)
+            return cls.from_recording(Recording.load(path))
+        except UnreadableFile as exc:
+            raise UnreadableFile("run file", path, exc.why) from None
         except ValueError as exc:
-            raise ValueError(f"{exc} in {str(path)!r}") from None
+            raise UnreadableFile("run file", path, str(exc)) from None

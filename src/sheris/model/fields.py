@@ -7,6 +7,7 @@ path of the field (``joints[3].lower``) and the offending value.
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -25,13 +26,19 @@ class ParameterError(ValueError):
 
 
 _MISSING = object()
+#: How alike (``difflib`` ratio) an unknown key and a known one must be to be named as a
+#: misspelling of it: 0.8 takes ``shaft_lenght`` for ``shaft_length``, not ``lower`` for ``upper``.
+SIMILARITY = 0.8
 
 
 class Table:
     """A TOML table with its dotted path; reads are typed, checked and recorded.
 
     Call :meth:`finish` once all fields are read: any key that was never read is an unknown
-    key, which is an error (a typo in a parameter file must not be silently ignored).
+    key, which is an error (a typo in a parameter file must not be silently ignored). A
+    misspelling is named as such: a missing field with a close unknown key beside it
+    (``shaft_lenght``), and an unknown key close to a field that was asked for, both suggest the
+    match (``difflib``).
     """
 
     def __init__(self, data: Any, path: str):
@@ -39,7 +46,7 @@ class Table:
             raise ParameterError(path, "expected a table", data)
         self._data = data
         self.path = path
-        self._read: set[str] = set()
+        self._read: set[str] = set()   # keys asked for: the table's known keys
 
     def _field(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
@@ -49,10 +56,17 @@ class Table:
         if key in self._data:
             return self._data[key]
         if default is _MISSING:
+            unread = [k for k in self._data if k not in self._read and isinstance(k, str)]
+            close = difflib.get_close_matches(key, unread, n=1, cutoff=SIMILARITY)
+            if close:
+                raise ParameterError(
+                    self._field(key), f"missing; the table has {close[0]!r} "
+                    f"(= {self._data[close[0]]!r}): a misspelling of {key!r}?", has_value=False)
             raise ParameterError(self._field(key), "missing", has_value=False)
         return default
 
     def has(self, key: str) -> bool:
+        self._read.add(key)  # an optional key: known, whether given or not
         return key in self._data
 
     def number(self, key: str, default: Any = _MISSING, *, positive: bool = False,
@@ -102,7 +116,10 @@ class Table:
         unknown = sorted(set(self._data) - self._read)
         if unknown:
             key = unknown[0]
-            raise ParameterError(self._field(key), "unknown key", self._data[key])
+            close = difflib.get_close_matches(key, sorted(self._read), n=1, cutoff=SIMILARITY)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ParameterError(self._field(key), f"unknown key (got {self._data[key]!r})"
+                                 + hint, has_value=False)
 
 
 def check_number(field: str, value: Any, *, positive: bool = False,

@@ -6,6 +6,8 @@ Units: s, m, rad, N; wavelength shifts in m. Frames: base B unless the name says
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -179,24 +181,69 @@ class Recording:
 
     @classmethod
     def load(cls, path: str | Path) -> Recording:
-        """Read a recording written by :meth:`save`; ``ValueError`` for a file that is not one."""
+        """Read a recording written by :meth:`save`. Never unpickles (``allow_pickle=False``).
+        :class:`UnreadableFile` (a ``ValueError``: "not a readable recording: <why>") for a
+        file that is not one: missing, empty, truncated or damaged, not an ``.npz``, another
+        kind of ``.npz``, or a field of the wrong shape."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as npz:
-                data = {key: npz[key] for key in npz.files}
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"path: not a readable .npz recording ({exc}) (got {str(path)!r})"
-                             ) from None
-        fmt = str(data.get("format", ""))
-        if fmt != FORMAT:
-            raise ValueError(f"format: expected {FORMAT!r} (got {fmt!r} in {str(path)!r})")
-        missing = [name for name in CHANNELS if name not in data]
-        if missing:
-            raise ValueError(f"{missing[0]}: channel missing from {str(path)!r}")
-        try:
-            meta = json.loads(str(data["meta"])) if "meta" in data else {}
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"meta: not valid JSON ({exc}) in {str(path)!r}") from None
-        extra = {key[len(EXTRA_PREFIX):]: a for key, a in data.items()
-                 if key.startswith(EXTRA_PREFIX)}
-        return cls(**{name: data[name] for name in CHANNELS}, meta=meta, extra=extra)
+            data = _read_npz(path)
+            fmt = str(data.get("format", ""))
+            if fmt != FORMAT:
+                raise ValueError(f"format: expected {FORMAT!r} (got {fmt!r})")
+            missing = [name for name in CHANNELS if name not in data]
+            if missing:
+                raise ValueError(f"{missing[0]}: channel missing")
+            try:
+                meta = json.loads(str(data["meta"])) if "meta" in data else {}
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"meta: not valid JSON ({exc})") from None
+            extra = {key[len(EXTRA_PREFIX):]: a for key, a in data.items()
+                     if key.startswith(EXTRA_PREFIX)}
+            return cls(**{name: data[name] for name in CHANNELS}, meta=meta, extra=extra)
+        except ValueError as exc:
+            raise UnreadableFile("recording", path, str(exc)) from None
+
+
+#: Longest "why" an UnreadableFile message carries (characters).
+MESSAGE_LIMIT = 300
+
+
+class UnreadableFile(ValueError):
+    """A file that is not a readable ``kind`` (``recording``, ``run file``): the message is
+    "not a readable <kind>: <why> (got '<path>')"; ``why`` and ``path`` are kept."""
+
+    def __init__(self, kind: str, path, why: str):
+        why = " ".join(str(why).split())  # one line, whatever the layer below said
+        if len(why) > MESSAGE_LIMIT:
+            why = why[:MESSAGE_LIMIT - 1] + "…"
+        self.kind, self.path, self.why = kind, str(path), why
+        super().__init__(f"not a readable {kind}: {why} (got {self.path!r})")
+
+
+def _read_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` at ``path``, never unpickling; ``ValueError`` saying why a
+    file cannot be read as one (the zip and npy layers' own errors, in words)."""
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError as exc:
+        raise ValueError(f"cannot open: {exc.strerror or exc}") from None
+    if not magic:
+        raise ValueError("the file is empty")
+    if magic != b"PK\x03\x04":
+        raise ValueError("not an .npz (zip) file" + (": a single .npy array" if
+                                                       magic == b"\x93NUM" else ""))
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {key: npz[key] for key in npz.files}
+    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+        raise ValueError(f"truncated or damaged ({type(exc).__name__}: {exc})") from None
+    except ValueError as exc:
+        if "allow_pickle" in str(exc):  # an object array: never unpickled
+            raise ValueError("holds pickled (object) data, which sheris never loads") from None
+        raise ValueError(f"damaged array ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 - numpy's header parser on damaged bytes can
+        # raise nearly anything (SyntaxError, tokenize.TokenError, MemoryError, KeyError...):
+        # for a file, every one of them means "damaged", never a traceback
+        raise ValueError(f"damaged ({type(exc).__name__}: {exc})") from None

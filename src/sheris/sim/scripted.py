@@ -5,6 +5,12 @@ pressing the retina: :func:`retina_contact_configuration`).
 Resolved-rate control in eye coordinates (``Robot.tip_jacobian_eye``: the shaft stays on the
 trocar by construction), with position feedback on the tip and on the RCM error. Commands are
 scaled down together, never clipped per joint, if they would exceed a speed limit.
+
+:meth:`CircleController.check` refuses, before a run, a circle that leaves the reachable and
+valid workspace (the tip outside the eye, an unreachable point, a joint limit, a keep-out) or
+that needs joints faster than their limits: the same checks as the standard trajectories'
+(``sheris.trajectories``), so a bad circle fails with its reason instead of being simulated
+with a large tip error.
 """
 
 from __future__ import annotations
@@ -16,6 +22,9 @@ import numpy as np
 from ..kinematics import checks
 from ..kinematics.robot import Robot
 from ..model.fields import check_number
+
+#: Points per circle at which :meth:`CircleController.check` solves the inverse kinematics.
+CHECK_POINTS = 180
 
 #: Nominal start in eye coordinates: 8 mm of shaft inside the eye, shaft rolled and pitched
 #: toward the posterior pole, the snake straight.
@@ -47,6 +56,53 @@ class CircleController:
         p = self.centre + self.radius * np.array([c, s, 0.0])
         v = self.radius * w * np.array([-s, c, 0.0])
         return p, v
+
+    def positions(self, t) -> np.ndarray:
+        """Tip positions (N, 3) on the circle at times ``t`` (N,) s (m, base frame)."""
+        w_t = 2.0 * math.pi / self.period * np.asarray(t, dtype=float)
+        return self.centre + self.radius * np.stack(
+            [np.cos(w_t), np.sin(w_t), np.zeros_like(w_t)], axis=-1)
+
+    def check(self, q_start, config=None, points: int = CHECK_POINTS) -> np.ndarray:
+        """Joints (points + 1, 7) along one circle from ``q_start`` (7,), by position inverse
+        kinematics seeded by the previous point; ``ValueError`` with the reason if the circle
+        leaves the reachable, valid workspace: a point outside the eye (beyond the retina
+        margin), not reachable, outside the joint limits or too close to the lens or the
+        light pipe (``config``: a ``ControllerConfig`` for the clearances; default its
+        defaults), or if following it needs a joint beyond its speed limit."""
+        robot, eye = self.robot, self.robot.eye
+        t = np.linspace(0.0, self.period, int(points) + 1)
+        tips = self.positions(t)
+        depth = eye.depth_inside(tips)
+        worst = int(np.argmin(depth))
+        if depth[worst] < eye.retina_margin:
+            raise ValueError(
+                f"radius: a circle of {self.radius!r} m leaves the eye: at t = {t[worst]:.3f} s "
+                f"the tip would be {(eye.retina_margin - depth[worst]) * 1e3:.3g} mm beyond the "
+                f"retina margin ({eye.radius * 1e3:.3g} mm eye, "
+                f"{eye.retina_margin * 1e3:.3g} mm margin)")
+        q = np.empty((len(t), 7))
+        q[0] = checks.vector("q_start", q_start, 7)
+        for i in range(1, len(t)):
+            r = robot.solve_ik_position(eye.to_eye(tips[i]), seed=q[i - 1])
+            if not r.converged:
+                raise ValueError(f"radius: a circle of {self.radius!r} m is not reachable at "
+                                 f"t = {t[i]:.3f} s ({r.status})")
+            q[i] = r.q
+        from ..control import ControllerConfig  # the layers above the simulation's core
+        from ..trajectories.standard import check_clearances
+
+        config = ControllerConfig() if config is None else config
+        check_clearances(robot, config, f"radius: a circle of {self.radius!r} m", q, t)
+        speed = np.abs(np.gradient(q, t, axis=0)) / robot.velocity_limit
+        ratio = float(speed.max())
+        if ratio > 1.0:
+            j = int(np.argmax(speed.max(axis=0)))
+            raise ValueError(f"period: a circle of {self.radius!r} m in {self.period!r} s needs "
+                             f"{robot.joint_names[j]} at {ratio:.2f}x its speed limit: give a "
+                             f"period of at least {self.period * ratio:.3g} s "
+                             f"(got {self.period!r})")
+        return q
 
     def __call__(self, state) -> np.ndarray:
         robot = self.robot

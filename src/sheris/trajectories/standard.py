@@ -185,7 +185,7 @@ def build_path(robot, name, description, path: Path, limits: TimingLimits | None
         limits = limits.scaled(0.95 * SPEED_BUDGET / ratio)
     else:
         raise ValueError(f"{name}: joint speeds stay above {SPEED_BUDGET:.0%} of their limits")
-    _check_clearances(robot, config, name, q_ref, samples.t[idx])
+    check_clearances(robot, config, name, q_ref, samples.t[idx])
     labels = tuple(s.label for s in path.segments)
     return Trajectory(name, description, samples, q_ref[0].copy(), q_ref, samples.t[idx],
                       labels, dt)
@@ -206,7 +206,10 @@ def _ik_along(robot, name, positions, directions, times) -> np.ndarray:
     return q
 
 
-def _check_clearances(robot, config, name, q_ref, times) -> None:
+def check_clearances(robot, config, name, q_ref, times) -> None:
+    """``ValueError`` naming ``name`` and the first time (s) at which the joints ``q_ref``
+    (M, 7) leave the joint limits or come closer to the retina, the lens or the light pipe than
+    ``config`` (a ``ControllerConfig``) allows."""
     model = ConstraintModel(robot, config)
     for qi, ti in zip(q_ref, times):
         e, _ = robot.rcm_error_vector(qi)
