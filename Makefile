@@ -7,7 +7,7 @@ STAMP := $(VENV)/.sheris-installed
 BUILD_DEPS := 'scikit-build-core>=0.10' 'nanobind>=2.4' 'cmeel-eigen>=3.4'
 SOURCES := pyproject.toml CMakeLists.txt $(shell find cpp -name '*.cpp' -o -name '*.hpp')
 
-.PHONY: demo tour test install bench clean
+.PHONY: demo tour test test-fast install bench clean
 
 demo: $(STAMP)
 	mkdir -p out && $(VENV)/bin/sheris evaluate --save-runs out/runs -o out/evaluation.html
@@ -17,6 +17,11 @@ tour: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# The quick subset while you work (under 2 minutes on 2 cores): every test not marked slow
+# (tests/conftest.py marks them); `make test` runs them all.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
 
 install: $(STAMP)
 

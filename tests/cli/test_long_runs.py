@@ -5,7 +5,6 @@ traceback; ``evaluate`` interrupted between trajectories reports the finished on
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -36,45 +35,48 @@ def test_the_memory_cap_is_the_available_memory(monkeypatch):
     assert longrun.available_memory() > 0
 
 
-def test_the_per_sample_estimate_bounds_the_real_peak(tmp_path):
-    """A real run of 20 s (20001 samples) in a fresh process: the peak resident memory it adds
-    stays below the estimate the cap uses."""
-    code = f"""
+_PEAK = """
 import resource, sys
-from sheris.cli.main import main
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-import sheris.sim, sheris.sim.scripted, mujoco  # noqa: the imports are not the recording
+import mujoco, sheris.sim.scripted  # noqa: F401  the imports are not the recording
 from sheris import Robot
+from sheris.cli.main import main
 from sheris.sim import Simulation
 Simulation(Robot.reference())
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-assert main(["sim", "--duration", "20", "--json", "--record", {str(tmp_path / "r.npz")!r}]) == 0
+assert main(["sim", "--duration", sys.argv[1], "--json", "--record", sys.argv[2]]) == 0
 print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) * 1024)
 """
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=300).stdout
-    peak = float(out.strip().splitlines()[-1])
-    assert peak < longrun.recording_bytes(20.0, 1000.0), peak
 
 
-def _interrupt(argv, tmp_path, wait_for: str, after: float = 1.5):
-    """Run ``sheris ARGV`` in a subprocess, send SIGINT ``after`` s after it prints
-    ``wait_for`` on stderr; (exit code, stdout, stderr)."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+def _peak_bytes(duration: float, record) -> float:
+    """The peak resident memory (bytes) a ``sheris sim --record`` run adds, in a fresh
+    process."""
+    out = subprocess.run([sys.executable, "-c", _PEAK, str(duration), str(record)],
+                         capture_output=True, text=True, check=True, timeout=600).stdout
+    return float(out.strip().splitlines()[-1])
+
+
+def test_the_per_sample_estimate_bounds_the_real_peak(tmp_path):
+    """Runs of 10 s and 50 s: the peak memory per extra sample (the slope: the fixed costs
+    drop out) stays below the estimate the cap uses, and not far below (an honest bound)."""
+    short, long = _peak_bytes(10.0, tmp_path / "a.npz"), _peak_bytes(50.0, tmp_path / "b.npz")
+    per_sample = (long - short) / 40000.0
+    assert 0.3 * longrun.RECORDING_BYTES_PER_SAMPLE < per_sample \
+        < longrun.RECORDING_BYTES_PER_SAMPLE, per_sample
+
+
+def _interrupt(argv, tmp_path, started, after: float = 1.0):
+    """Run ``sheris ARGV`` in a subprocess (in ``tmp_path``), send it SIGINT ``after`` s once
+    the file ``started`` exists (the run is under way); (exit code, stdout, stderr)."""
     proc = subprocess.Popen([sys.executable, "-m", "sheris.cli.main", *argv], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
-        seen = []
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            line = proc.stderr.readline()
-            if not line:
-                break
-            seen.append(line)
-            if wait_for in line:
-                break
-        assert any(wait_for in s for s in seen), "".join(seen)
+        deadline = time.monotonic() + 180
+        while not (tmp_path / started).exists() and proc.poll() is None:
+            assert time.monotonic() < deadline, "the run never started"
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
         time.sleep(after)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=120)
@@ -82,17 +84,20 @@ def _interrupt(argv, tmp_path, wait_for: str, after: float = 1.5):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    return proc.returncode, out, "".join(seen) + err
+    return proc.returncode, out, err
 
 
 def test_ctrl_c_stops_sim_with_a_summary(tmp_path):
+    """Paced to the wall clock, with frames written as it goes (they tell the test that the
+    run is under way)."""
     code, out, err = _interrupt(["sim", "--duration", "60", "--realtime", "--json", "--record",
-                                 "run.npz"], tmp_path, "sheris sim: simulating")
+                                 "run.npz", "--frames", "frames", "--fps", "5", "--size", "32",
+                                 "32"], tmp_path, "frames/frame_00002.png")
     assert code == INTERRUPTED, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     summary = json.loads(out)
     assert summary["interrupted"] and summary["duration_requested"] == 60.0
-    assert 0.2 < summary["duration"] < 60.0 and summary["tip_error_max"] < 1e-4
+    assert 0.3 < summary["duration"] < 60.0 and summary["tip_error_max"] < 1e-4
     from sheris.sim import Recording
 
     rec = Recording.load(tmp_path / "run.npz")  # what was done is saved, readable
@@ -100,13 +105,17 @@ def test_ctrl_c_stops_sim_with_a_summary(tmp_path):
 
 
 def test_ctrl_c_stops_teleop_with_a_summary(tmp_path):
-    code, out, err = _interrupt(["teleop", "--script", "circle", "--duration", "1e5",
-                                 "--record", "t.npz"], tmp_path, "sheris teleop: simulating",
-                                after=2.0)
+    """The scripted stream is written before the session starts: once it exists, the run is
+    under way (teleoperation simulates slower than real time, so 1000 s do not end first)."""
+    code, out, err = _interrupt(["teleop", "--script", "circle", "--duration", "1000",
+                                 "--write-stream", "s.csv", "--record", "t.npz"], tmp_path,
+                                "s.csv", after=2.0)
     assert code == INTERRUPTED, err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
-    assert "interrupted, of 100000" in out and "teleoperation" in out
-    assert (tmp_path / "t.npz").exists()
+    assert "interrupted, of 1000" in out and "teleoperation" in out
+    from sheris.sim import Recording
+
+    assert len(Recording.load(tmp_path / "t.npz")) > 1
 
 
 def test_ctrl_c_between_evaluate_trajectories(monkeypatch, tmp_path, capsys):

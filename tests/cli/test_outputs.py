@@ -4,6 +4,7 @@ exit 2, and the expensive part never starts."""
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -62,18 +63,25 @@ def test_the_directory_helper(tmp_path):
         output_directory("--save-runs", tmp_path / "file" / "sub")
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
 def test_a_read_only_directory_is_refused(tmp_path):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
+    """A directory the user may not write into (root may write anywhere but sysfs)."""
+    if os.geteuid() == 0:
+        if not os.path.isdir("/sys/kernel"):
+            pytest.skip("root, and no sysfs to be refused by")
+        ro = Path("/sys/kernel")
+    else:
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
     try:
         with pytest.raises(ValueError, match="Permission denied"):
             output_file("-o", ro / "x.html")
-        with pytest.raises(ValueError, match="cannot write into the directory"):
+        with pytest.raises(ValueError, match=r"--frames: cannot write into the directory "
+                                             r"\(Permission denied\)"):
             output_directory("--frames", ro)
     finally:
-        ro.chmod(0o700)
+        if os.geteuid() != 0:
+            ro.chmod(0o700)
 
 
 def _commands(tmp_path):

@@ -94,7 +94,7 @@ def test_report_cli_prints_the_table_and_fails_clearly(robot, short_run, tmp_pat
     # errors: one line, exit 2
     assert main(["evaluate", "--trajectories", "nope"]) == 2
     assert main(["report", str(tmp_path / "missing.npz")]) == 2
-    assert "not a readable .npz" in capsys.readouterr().err
+    assert "not a readable run file: cannot open" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()
     assert main(["report", str(tmp_path / "empty")]) == 2
     assert "no .npz run files" in capsys.readouterr().err

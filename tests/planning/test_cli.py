@@ -103,7 +103,7 @@ def test_no_plan_exits_1_with_the_reason(capsys):
     (["--to-eye", "0.005", "0", "0", "0", "0", "--roadmap", "rm", "--seed", "1"],
      "not with --roadmap"),
     (["--to-eye", "0.0081", "0.8224", "-0.0752", "-0.526", "-0.5826", "--no-timing", "--nodes",
-      "20", "--save-roadmap", "/dev/null/rm"], "roadmap: cannot create /dev/null/rm"),
+      "20", "--save-roadmap", "/dev/null/rm"], "--save-roadmap: cannot create the directory"),
 ])
 def test_bad_input_is_one_line_exit_2(capsys, extra, message):
     code, out, err = run(capsys, ["plan"] + args("--from-eye", LENS_BEHIND) + extra)

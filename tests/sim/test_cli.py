@@ -48,7 +48,7 @@ def test_sim_writes_the_gazebo_urdf(tmp_path, capsys):
 @pytest.mark.parametrize("args, field", [
     (["--duration", "-1"], "duration"), (["--duration", "0.0005"], "duration"),
     (["--radius", "0"], "radius"), (["--control-rate", "300"], "control_rate"),
-    (["--video", "out.avi"], "path"), (["--video", "clips.mp4"], "path"),
+    (["--video", "out.avi"], "path"), (["--video", "clips.mp4"], "--video: cannot write: Is a"),
     (["--video", "missing/out.mp4"], "--video"), (["--record", "missing/run.npz"], "--record"),
     (["--frames", "taken"], "--frames"), (["--frames", "taken/frames"], "--frames"),
     (["--gazebo-urdf", "missing/sher.urdf"], "--gazebo-urdf")])

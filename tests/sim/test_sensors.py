@@ -141,10 +141,10 @@ def test_recording_files_are_checked(tmp_path, loaded_recording):
     np.savez(bad, x=np.zeros(3))
     with pytest.raises(ValueError, match="format"):
         Recording.load(bad)
-    with pytest.raises(ValueError, match="path"):
+    with pytest.raises(ValueError, match="not a readable recording: cannot open"):
         Recording.load(tmp_path / "missing.npz")
     (tmp_path / "text.npz").write_text("not a zip")
-    with pytest.raises(ValueError, match="path"):
+    with pytest.raises(ValueError, match="not a readable recording: not an .npz"):
         Recording.load(tmp_path / "text.npz")
     arrays = {k: getattr(loaded_recording, k) for k in ("t", "q", "qd", "q_cmd", "tip_pose",
                                                        "rcm_error", "tip_force_in_base",

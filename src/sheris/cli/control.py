@@ -23,7 +23,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from ..evaluation.report import GOALS
-from .longrun import check_recording_fits, notice, progress_bar
+from .longrun import check_recording_fits, progress_bar
 from .outputs import output_directory, output_file
 
 
@@ -323,7 +323,6 @@ def teleop(args) -> int:
     steps = int(round(duration / session.sim.options.timestep))
     if record:
         session.sim.start_recording()
-    notice(f"sheris teleop: simulating {duration:g} s (Ctrl-C stops it with a summary)")
     interrupted = False
     try:
         with progress_bar() as progress:

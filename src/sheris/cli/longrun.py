@@ -11,17 +11,18 @@ terminal. Ctrl-C is caught by the command, which prints what it did and returns
 from __future__ import annotations
 
 import os
-import sys
 
 from rich.console import Console
 from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
                            TimeRemainingColumn)
 
-#: Peak bytes of memory per recorded sample, from the simulation's log to the saved file: the
-#: log's rows (57 float64), their concatenation, the channels cut from it, the command's
-#: summary arrays and the compressed save's buffers. Measured (tests/cli/test_long_runs.py
-#: checks it stays an upper bound): about 1.9 kB.
-RECORDING_BYTES_PER_SAMPLE = 2500
+#: Peak bytes of memory per recorded sample, from the simulation's log to the saved file: at
+#: the end of a run the log's rows (57 float64, 456 B) and their concatenation coexist, then the
+#: concatenation and the recording's read-only channels; the command's summary arrays come on
+#: top. Measured from the peak resident memory of ``sheris sim`` runs of two durations (the
+#: slope, so the fixed cost of the imports and the model drops out): about 0.76 kB a sample
+#: (tests/cli/test_long_runs.py checks that the measure stays below this bound and near it).
+RECORDING_BYTES_PER_SAMPLE = 1200
 #: Fraction of the available memory a recording may take.
 MEMORY_FRACTION = 0.5
 
@@ -88,10 +89,3 @@ def progress_bar(console: Console | None = None) -> Progress:
                     TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
                     TextColumn("left"), TimeRemainingColumn(), console=console,
                     transient=True, disable=not console.is_terminal)
-
-
-def notice(text: str) -> None:
-    """One line on standard error when it is not a terminal (logs, pipes): what a terminal
-    sees on its progress bar."""
-    if not sys.stderr.isatty():
-        print(text, file=sys.stderr, flush=True)

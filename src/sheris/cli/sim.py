@@ -16,7 +16,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from .longrun import check_recording_fits, notice, progress_bar
+from .longrun import check_recording_fits, progress_bar
 from .outputs import output_directory, output_file
 
 MM, MN, PM = 1e3, 1e3, 1e12
@@ -125,7 +125,6 @@ def _sim(args) -> int:
                 with _writing("--frames", args.frames):
                     save_png(Path(args.frames) / f"frame_{count[0]:05d}.png", image)
             count[0] += 1
-    notice(f"sheris sim: simulating {args.duration:g} s (Ctrl-C stops it with a summary)")
     interrupted = False
     wall0 = time.perf_counter()
     try:
