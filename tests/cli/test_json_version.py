@@ -82,5 +82,5 @@ def test_teleop_json(capsys, tmp_path):
 
 
 def test_teleop_keyboard_refuses_what_it_cannot_do(cli_error):
-    for option in (["--record", "x.npz"], ["--write-stream", "s.csv"], ["--json"]):
+    for option in (["--record", "x.npz"], ["--write-stream", "s.csv"]):
         assert "only with --stream or --script" in cli_error("teleop", "--keyboard", *option)

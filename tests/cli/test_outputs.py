@@ -51,6 +51,8 @@ def test_the_helper_checks_for_real(tmp_path):
     with pytest.raises(ValueError, match=r"--record: cannot write: Is a directory"):
         output_file("--record", tmp_path / "run", suffix=".npz")
     assert output_file("-o", None) is None and output_file("-o", "-", stdout=True) is None
+    with pytest.raises(ValueError, match="cannot write to standard output"):
+        output_file("-o", "-")
 
 
 def test_the_directory_helper(tmp_path):

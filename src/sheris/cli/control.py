@@ -296,8 +296,7 @@ def teleop(args) -> int:
         raise ValueError("--gap: only with --script")
     keyboard = args.keyboard or (args.stream is None and args.script is None)
     if keyboard:
-        for option, value in (("--record", args.record), ("--write-stream", args.write_stream),
-                              ("--json", args.json)):
+        for option, value in (("--record", args.record), ("--write-stream", args.write_stream)):
             if value:
                 raise ValueError(f"{option}: only with --stream or --script")
     record = output_file("--record", args.record, suffix=".npz")
@@ -309,7 +308,10 @@ def teleop(args) -> int:
         from ..teleop.terminal import run_terminal
 
         run_terminal(session, args.duration)
-        _print_teleop_summary(Console(highlight=False), session)
+        if args.json:
+            print(json.dumps(_teleop_summary(session, session.sim.time, False, None), indent=2))
+        else:
+            _print_teleop_summary(Console(highlight=False), session)
         return 0
     samples = (read_stream(args.stream) if args.stream else
                scripted_stream(args.script, gap=tuple(args.gap) if args.gap else None))

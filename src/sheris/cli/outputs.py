@@ -32,8 +32,11 @@ def output_file(option: str, path, *, suffix: str | None = None,
     if path is None:
         return None
     text = str(path)
-    if stdout and text == STDOUT:
-        return None
+    if text == STDOUT:
+        if stdout:
+            return None
+        raise ValueError(f"{option}: this command cannot write to standard output; give a file "
+                         f"name (./- for a file named '-') (got {text!r})")
     if not text:
         raise ValueError(f"{option}: expected a file name (got {text!r})")
     path = Path(text)
