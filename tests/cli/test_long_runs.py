@@ -36,20 +36,16 @@ def test_the_memory_cap_is_the_available_memory(monkeypatch):
 
 
 _PEAK = """
-import resource, sys
-import mujoco, sheris.sim.scripted  # noqa: F401  the imports are not the recording
-from sheris import Robot
+import sys, tracemalloc
 from sheris.cli.main import main
-from sheris.sim import Simulation
-Simulation(Robot.reference())
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+tracemalloc.start()  # numpy reports its buffers to it: the peak of the arrays, deterministic
 assert main(["sim", "--duration", sys.argv[1], "--json", "--record", sys.argv[2]]) == 0
-print((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - base) * 1024)
+print(tracemalloc.get_traced_memory()[1])
 """
 
 
 def _peak_bytes(duration: float, record) -> float:
-    """The peak resident memory (bytes) a ``sheris sim --record`` run adds, in a fresh
+    """The peak of the memory (bytes) a ``sheris sim --record`` run allocates, in a fresh
     process."""
     out = subprocess.run([sys.executable, "-c", _PEAK, str(duration), str(record)],
                          capture_output=True, text=True, check=True, timeout=600).stdout
@@ -57,11 +53,11 @@ def _peak_bytes(duration: float, record) -> float:
 
 
 def test_the_per_sample_estimate_bounds_the_real_peak(tmp_path):
-    """Runs of 10 s and 50 s: the peak memory per extra sample (the slope: the fixed costs
-    drop out) stays below the estimate the cap uses, and not far below (an honest bound)."""
-    short, long = _peak_bytes(10.0, tmp_path / "a.npz"), _peak_bytes(50.0, tmp_path / "b.npz")
-    per_sample = (long - short) / 40000.0
-    assert 0.3 * longrun.RECORDING_BYTES_PER_SAMPLE < per_sample \
+    """Runs of 2 s and 8 s: the peak memory per extra sample (the slope: the fixed costs drop
+    out) stays below the estimate the cap uses, and not far below it (an honest bound)."""
+    short, long = _peak_bytes(2.0, tmp_path / "a.npz"), _peak_bytes(8.0, tmp_path / "b.npz")
+    per_sample = (long - short) / 6000.0
+    assert 0.5 * longrun.RECORDING_BYTES_PER_SAMPLE < per_sample \
         < longrun.RECORDING_BYTES_PER_SAMPLE, per_sample
 
 

@@ -19,8 +19,8 @@ from rich.progress import (BarColumn, Progress, TextColumn, TimeElapsedColumn,
 #: Peak bytes of memory per recorded sample, from the simulation's log to the saved file: at
 #: the end of a run the log's rows (57 float64, 456 B) and their concatenation coexist, then the
 #: concatenation and the recording's read-only channels; the command's summary arrays come on
-#: top. Measured from the peak resident memory of ``sheris sim`` runs of two durations (the
-#: slope, so the fixed cost of the imports and the model drops out): about 0.76 kB a sample
+#: top. Measured with tracemalloc on ``sheris sim --record`` runs of two durations (the
+#: slope, so the fixed cost of the imports and the model drops out): 0.91 kB a sample
 #: (tests/cli/test_long_runs.py checks that the measure stays below this bound and near it).
 RECORDING_BYTES_PER_SAMPLE = 1200
 #: Fraction of the available memory a recording may take.
