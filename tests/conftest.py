@@ -90,3 +90,20 @@ def cli_error(capsys):
         return err
 
     return run
+
+
+#: Tests that take long (whole simulated trajectories, subprocesses, roadmaps), by node id
+#: prefix: marked ``slow`` here, in one place, so that ``make test-fast`` (``pytest -m "not
+#: slow"``) runs the rest in under 2 minutes on 2 cores; ``make test`` runs them all.
+SLOW = (
+    "tests/cli/test_long_runs.py::test_the_per_sample_estimate_bounds_the_real_peak",
+    "tests/cli/test_long_runs.py::test_ctrl_c_stops",
+    "tests/cli/test_long_runs.py::test_ctrl_c_between_evaluate_trajectories",
+    "tests/cli/test_figures.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.nodeid.startswith(SLOW):
+            item.add_marker(pytest.mark.slow)
