@@ -100,6 +100,9 @@ SLOW = (
     "tests/cli/test_long_runs.py::test_ctrl_c_stops",
     "tests/cli/test_long_runs.py::test_ctrl_c_between_evaluate_trajectories",
     "tests/cli/test_figures.py",
+    "tests/control/test_planned_execution.py",
+    "tests/planning/test_roadmap.py::test_batched_edge_checks_equal_checks_inside_ompl",
+    "tests/planning/test_roadmap.py::test_roadmap_milestones_and_edges_are_valid",
 )
 
 
