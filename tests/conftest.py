@@ -101,6 +101,8 @@ SLOW = (
     "tests/cli/test_long_runs.py::test_ctrl_c_between_evaluate_trajectories",
     "tests/cli/test_figures.py",
     "tests/control/test_planned_execution.py",
+    "tests/control/test_evaluation.py::test_evaluate_saves_runs_and_report_rebuilds_from_them",
+    "tests/control/test_evaluation.py::test_report_from_the_saved_run_is_self_contained",
     "tests/planning/test_roadmap.py::test_batched_edge_checks_equal_checks_inside_ompl",
     "tests/planning/test_roadmap.py::test_roadmap_milestones_and_edges_are_valid",
 )
