@@ -90,3 +90,25 @@ def cli_error(capsys):
         return err
 
     return run
+
+
+#: Tests that take long (whole simulated trajectories, subprocesses, roadmaps), by node id
+#: prefix: marked ``slow`` here, in one place, so that ``make test-fast`` (``pytest -m "not
+#: slow"``) runs the rest in under 2 minutes on 2 cores; ``make test`` runs them all.
+SLOW = (
+    "tests/cli/test_long_runs.py::test_the_per_sample_estimate_bounds_the_real_peak",
+    "tests/cli/test_long_runs.py::test_ctrl_c_stops",
+    "tests/cli/test_long_runs.py::test_ctrl_c_between_evaluate_trajectories",
+    "tests/cli/test_figures.py",
+    "tests/control/test_planned_execution.py",
+    "tests/control/test_evaluation.py::test_evaluate_saves_runs_and_report_rebuilds_from_them",
+    "tests/control/test_evaluation.py::test_report_from_the_saved_run_is_self_contained",
+    "tests/planning/test_roadmap.py::test_batched_edge_checks_equal_checks_inside_ompl",
+    "tests/planning/test_roadmap.py::test_roadmap_milestones_and_edges_are_valid",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.nodeid.startswith(SLOW):
+            item.add_marker(pytest.mark.slow)
