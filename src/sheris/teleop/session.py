@@ -19,6 +19,7 @@ import numpy as np
 
 from ..control import Clearances, Controller, ControllerConfig
 from ..control.modes import ControlLoop, HoldMode, TeleopMode
+from ..force.status import format_status
 from .haptics import HapticFeedback
 from .mapping import ForceFeedback, TeleopConfig, TeleopMapping
 
@@ -116,7 +117,7 @@ class TeleopSession:
             self.force_status = f"no estimate: {exc}"
             self.haptics.reject(self.force_status)
             return
-        self.force_status = est.status_text(0)
+        self.force_status = format_status(int(est.status[0]))
         self.haptics.estimate(state.t, est, state.tip_pose)
 
     def status(self) -> dict:
