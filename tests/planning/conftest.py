@@ -57,7 +57,7 @@ def tip_pose(robot, q_eye):
 
 
 def tip_of(robot, q_eye) -> TipTarget:
-    return TipTarget.of("target", *tip_pose(robot, q_eye))
+    return TipTarget(*tip_pose(robot, q_eye))
 
 
 def ellipsoid_distance(p, centre, axes):

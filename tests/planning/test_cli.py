@@ -94,7 +94,7 @@ def test_no_plan_exits_1_with_the_reason(capsys):
     (["--to-eye", "0.005", "x", "0", "0", "0"], "--to-eye: expected 5 numbers"),
     (["--to-eye", "0.005", "nan", "0", "0", "0"], "goal_eye: must be finite"),
     (["--to-tip", "0", "0", "0.0119", "0", "0", "-1"], "outside the eye"),
-    (["--to-tip", "0", "0", "0.001", "0", "0", "0"], "direction: must not be zero"),
+    (["--to-tip", "0", "0", "0.001", "0", "0", "0"], "--to-tip: direction_in_eye: must not be zero"),
     (["--to-eye", "0.005", "0", "0", "0", "0", "--method", "RRT"], "--method"),
     (["--to-eye", "0.005", "0", "0", "0", "0", "--nodes", "1"], "--nodes"),
     (["--to-eye", "0.005", "0", "0", "0", "0", "--method", "linear_tip"], "needs --from-tip"),

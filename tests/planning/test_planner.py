@@ -80,15 +80,19 @@ def test_timing_through_the_planner(robot, planner):
 
 
 def test_tip_targets_are_checked_before_ik(robot, planner):
-    with pytest.raises(ValueError, match="direction: must not be zero"):
-        TipTarget.of("goal", [0, 0, 0], [0, 0, 0])
-    with pytest.raises(ValueError, match=r"goal.position: must be finite"):
-        TipTarget.of("goal", [0, np.nan, 0], [0, 0, -1])
-    far = TipTarget.of("goal", [0.0, 0.0, -0.0119], [0, 0, -1])  # inside the sphere, past margin
+    with pytest.raises(ValueError, match="direction_in_eye: must not be zero"):
+        TipTarget([0, 0, 0], [0, 0, 0])
+    with pytest.raises(ValueError, match=r"position_in_eye: must be finite"):
+        TipTarget([0, np.nan, 0], [0, 0, -1])
+    far = TipTarget([0.0, 0.0, -0.0119], [0, 0, -1])  # inside the sphere, past margin
     near = tip_of(robot, LENS_BEHIND)
-    with pytest.raises(ValueError, match="goal.position: .* outside the eye"):
+    with pytest.raises(ValueError, match="goal.position_in_eye: .* outside the eye"):
         planner.plan_tip(near, far)
     with pytest.raises(ValueError, match="start: expected a TipTarget"):
         planner.plan_tip((0, 0, 0), near)
-    target = TipTarget.of("t", [0.0, 0.0, 0.001], [0.0, 0.0, -2.0])
-    assert np.allclose(target.direction, [0, 0, -1])
+    target = TipTarget([0.0, 0.0, 0.001], [0.0, 0.0, -2.0])
+    assert np.allclose(target.direction_in_eye, [0, 0, -1])
+    with pytest.raises(ValueError, match="goal.direction_in_eye: the planner needs"):
+        planner.plan_tip(near, TipTarget(near.position_in_eye))
+    with pytest.raises(ValueError, match="method"):
+        planner.plan_tip(near, near, method="RRT")

@@ -18,28 +18,28 @@ def test_tip_space_line_crossing_the_lens_falls_back_on_the_roadmap(robot, plann
     assert motion.check_path(res.waypoints).valid
     for target, end in ((a, res.waypoints[0]), (b, res.waypoints[-1])):
         p, d = tip_pose(robot, end)
-        assert np.linalg.norm(p - target.position) < 1e-5
-        assert np.arccos(np.clip(d @ target.direction, -1, 1)) < 1e-4
+        assert np.linalg.norm(p - target.position_in_eye) < 1e-5
+        assert np.arccos(np.clip(d @ target.direction_in_eye, -1, 1)) < 1e-4
 
 
 def test_short_tip_space_line_is_straight(robot, planner):
     a = tip_of(robot, LENS_BEHIND)
-    b = TipTarget.of("b", a.position + [0.001, -0.0005, 0.0], a.direction)
+    b = TipTarget(a.position_in_eye + [0.001, -0.0005, 0.0], a.direction_in_eye)
     line = planner.linear_tip(a, b)
     assert line.valid, line.status
     tips = robot.forward_batch(line.q)[:, :3, 3] - robot.eye.centre_in_base
-    d = b.position - a.position
-    t = np.clip((tips - a.position) @ d / (d @ d), 0, 1)
-    off = np.linalg.norm(a.position + t[:, None] * d - tips, axis=1)
+    d = b.position_in_eye - a.position_in_eye
+    t = np.clip((tips - a.position_in_eye) @ d / (d @ d), 0, 1)
+    off = np.linalg.norm(a.position_in_eye + t[:, None] * d - tips, axis=1)
     assert off.max() <= planner.options.max_step
-    assert np.linalg.norm(tips[-1] - b.position) < 1e-5
+    assert np.linalg.norm(tips[-1] - b.position_in_eye) < 1e-5
     res = planner.plan_tip(a, b)
     assert res.ok and res.planner == "linear_tip"
 
 
 def test_unreachable_goal_is_a_status(planner, robot):
     a = tip_of(robot, LENS_BEHIND)
-    up = TipTarget.of("goal", [0.0, 0.0, 0.0], [0.0, 0.0, 1.0])  # back toward the cornea
+    up = TipTarget([0.0, 0.0, 0.0], [0.0, 0.0, 1.0])  # back toward the cornea
     res = planner.plan_tip(a, up)
     assert res.status == "unreachable_goal" and "IK" in res.message and not res.ok
     assert planner.tip_to_eye("goal", up) == (None, res.message)
@@ -50,7 +50,7 @@ def test_tip_to_eye_solves_one_end(planner, robot):
     q_eye, why = planner.tip_to_eye("end", a)
     assert why == ""
     p, d = tip_pose(robot, q_eye)
-    assert np.linalg.norm(p - a.position) < 1e-6 and np.arccos(min(d @ a.direction, 1.0)) < 1e-5
+    assert np.linalg.norm(p - a.position_in_eye) < 1e-6 and np.arccos(min(d @ a.direction_in_eye, 1.0)) < 1e-5
 
 
 def test_cli_between_tips(capsys, robot):

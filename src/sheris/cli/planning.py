@@ -36,6 +36,10 @@ def register(subparsers) -> None:
                    help="save the roadmap to DIR (built even when the straight line is free)")
     p.add_argument("--rate", type=float, default=1000.0, help="trajectory sample rate, Hz")
     p.add_argument("--no-timing", action="store_true", help="skip the timed trajectory")
+    p.add_argument("--output", "-o", metavar="FILE",
+                   help="write the timed joint and tip trajectory to FILE (.csv or .npz, by "
+                        "extension; `sheris sim --reference FILE` and `sheris evaluate "
+                        "--reference FILE` run it)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a summary")
     p.set_defaults(func=run)
 
@@ -55,9 +59,19 @@ def _end(args, side: str):
     return kind, np.array(numbers)
 
 
+def _tip(option: str, values):
+    """A TipTarget from the 6 numbers of ``--from-tip``/``--to-tip``, errors naming the option."""
+    from sheris.planning import TipTarget
+
+    try:
+        return TipTarget(values[:3], values[3:])
+    except ValueError as exc:
+        raise ValueError(f"{option}: {exc}") from None
+
+
 def run(args) -> int:
     from sheris.cli.main import load_robot
-    from sheris.planning import METHODS, Planner, PlanningOptions, Roadmap, TipTarget
+    from sheris.planning import METHODS, Planner, PlanningOptions, Roadmap
 
     if args.method not in METHODS:
         raise ValueError(f"--method: expected one of {', '.join(METHODS)} (got {args.method!r})")
@@ -66,6 +80,12 @@ def run(args) -> int:
     if args.roadmap and (args.nodes is not None or args.seed is not None or args.lazy):
         raise ValueError("--nodes, --seed, --lazy: they build a roadmap; not with --roadmap")
     ends = [_end(args, "from"), _end(args, "to")]
+    if args.output is not None:
+        from sheris.planning.export import check_output
+
+        if args.no_timing:
+            raise ValueError("--output: writes the timed trajectory; not with --no-timing")
+        check_output(args.output, "--output")  # before planning, not after
     robot = load_robot(args)
     if args.roadmap:
         roadmap = Roadmap.load(args.roadmap, robot)
@@ -77,7 +97,7 @@ def run(args) -> int:
         planner = Planner(robot, options, seed=args.seed or 0, lazy=args.lazy)
     targets = []
     for (kind, values), name in zip(ends, ("from", "to")):
-        targets.append(TipTarget.of(f"--{name}-tip", values[:3], values[3:]) if kind == "tip"
+        targets.append(_tip(f"--{name}-tip", values) if kind == "tip"
                        else values)
     kinds = [k for k, _ in ends]
     if args.method == "linear_tip" and kinds != ["tip", "tip"]:
@@ -95,6 +115,14 @@ def run(args) -> int:
                                   else "PRM")
         planner.roadmap.save(args.save_roadmap)
     summary = _summary(planner, result, trajectory)
+    if args.output is not None and trajectory is not None:
+        from sheris.planning.export import save_planned
+
+        try:
+            summary["output"] = str(save_planned(args.output, trajectory, robot))
+        except OSError as exc:
+            raise ValueError(f"--output: cannot write: {exc.strerror or exc} "
+                             f"(got {args.output!r})") from None
     if args.save_roadmap:
         rm = planner.roadmap
         summary["saved_roadmap"] = {"directory": str(args.save_roadmap), "planner": rm.planner,
@@ -181,6 +209,8 @@ def _print(s: dict) -> None:
         print(f"  min margins: {margins}")
     for a in s["attempts"]:
         print(f"  tried {a}")
+    if s.get("output"):
+        print(f"  timed trajectory written to {s['output']}")
     if "saved_roadmap" in s:
         r = s["saved_roadmap"]
         print(f"  roadmap {r['planner']} ({r['nodes']} nodes, {r['edges']} edges) saved to "

@@ -6,7 +6,8 @@ Start with ``Planner(Robot.reference())``: ``plan_eye``, ``plan_q``, ``plan_tip`
 
 from .motion import MotionChecker, MotionResult, linear_eye
 from .options import PlanningOptions, ValidityOptions
-from .planner import METHODS, Planner, PlanResult, TipTarget
+from ..kinematics.target import TipTarget
+from .planner import METHODS, Planner, PlanResult
 from .roadmap import PLANNERS, Roadmap, RoadmapPath
 from .timing import TimedTrajectory, time_path
 from .validity import CHECKS, CheckResult, ValidityChecker, ValidityReport

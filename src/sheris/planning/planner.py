@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kinematics import checks as _checks
+from ..kinematics.target import TipTarget
 from ..geometry import distances as _g
 from .motion import MotionChecker, MotionResult, to_eye_checked
 from .options import PlanningOptions
@@ -23,24 +24,6 @@ from .timing import TimedTrajectory, time_path
 from .validity import ValidityChecker
 
 METHODS = ("auto", "linear", "linear_tip") + PLANNERS
-
-
-@dataclass(frozen=True)
-class TipTarget:
-    """A tip target in the eye frame E: position (m) and pointing direction (unit, normalised
-    on construction). The tip's roll about its axis is free."""
-
-    position: np.ndarray
-    direction: np.ndarray
-
-    @classmethod
-    def of(cls, name: str, position, direction) -> TipTarget:
-        p = _checks.vector(f"{name}.position", position, 3)
-        d = _checks.vector(f"{name}.direction", direction, 3)
-        norm = float(np.linalg.norm(d))
-        if norm < 1e-12:
-            raise ValueError(f"{name}.direction: must not be zero (got {d.tolist()!r})")
-        return cls(p, d / norm)
 
 
 @dataclass(frozen=True)
@@ -75,6 +58,23 @@ class PlanResult:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+    def __repr__(self) -> str:
+        """One line per fact, arrays summarised by their shape (a plan is thousands of rows)."""
+        out = [f"PlanResult(status={self.status!r}, planner={self.planner!r}, "
+               f"plan_time={self.plan_time:.3g} s", f"  message={self.message!r}",
+               f"  waypoints: {len(self.waypoints)} (eye coordinates, m and rad)"]
+        if self.motion is not None:
+            out.append(f"  motion: {len(self.motion.q_eye)} configurations checked, max step "
+                       f"{self.motion.max_step:.3g} m")
+        if self.roadmap_nodes:
+            out.append(f"  roadmap: {self.roadmap_nodes} nodes, {self.roadmap_edges} edges")
+        for name in ("start_eye", "goal_eye"):
+            a = getattr(self, name)
+            if a is not None:
+                out.append(f"  {name}=[{', '.join(f'{x:.4g}' for x in a)}]")
+        out += [f"  tried {a}" for a in self.attempts]
+        return "\n".join(out) + ")"
 
 
 class Planner:
@@ -116,17 +116,20 @@ class Planner:
         b = to_eye_checked(self.checker, "goal_q", goal_q)
         return self.plan_eye(a, b, method=method)
 
-    def plan_eye(self, start_eye, goal_eye, *, method: str = "auto",
-                 _attempts: tuple[str, ...] = (), _t0: float | None = None) -> PlanResult:
+    def plan_eye(self, start_eye, goal_eye, *, method: str = "auto") -> PlanResult:
         """Plan between eye-coordinate configurations (5,) (m, rad). ``method``: "auto" (the
         straight line, else the roadmap), "linear", "PRM" or "PRMstar" (the roadmap only; a
         roadmap already in use is reused whatever its planner)."""
-        t0 = time.perf_counter() if _t0 is None else _t0
+        t0 = time.perf_counter()
         a = _checks.vector("start_eye", start_eye, 5)
         b = _checks.vector("goal_eye", goal_eye, 5)
         if method not in METHODS or method == "linear_tip":
             raise ValueError(f"method: expected one of auto, linear, {', '.join(PLANNERS)} "
                              f"(got {method!r})")
+        return self._plan_eye(a, b, method, (), t0)
+
+    def _plan_eye(self, a, b, method: str, _attempts: tuple[str, ...], t0: float) -> PlanResult:
+        """plan_eye on checked ends, after the ``_attempts`` already made since ``t0``."""
         report = self.checker.check_eye(np.vstack((a, b)))
         for i, name in enumerate(("start", "goal")):
             if not report.valid[i]:
@@ -161,6 +164,8 @@ class Planner:
         """Plan between tip targets (eye frame). Both ends are solved by IK; "auto" tries the
         straight line in tip space, then plans between the two IK solutions (``plan_eye``)."""
         t0 = time.perf_counter()
+        if method not in METHODS:
+            raise ValueError(f"method: expected one of {', '.join(METHODS)} (got {method!r})")
         for name, target in (("start", start), ("goal", goal)):  # both, before any IK
             self._check_tip(name, target)
         ends = []
@@ -179,14 +184,14 @@ class Planner:
             if method == "linear_tip":
                 return self._result("linear_blocked", line.status, "", None, attempts, t0,
                                     ends[0], ends[1])
-        return self.plan_eye(ends[0], ends[1], method=method, _attempts=tuple(attempts), _t0=t0)
+        return self._plan_eye(ends[0], ends[1], method, tuple(attempts), t0)
 
     def tip_to_eye(self, name: str, target: TipTarget, *, seed_q=None):
         """The eye coordinates (5,) (m, rad) of an IK solution for a tip target, and "";
         or None and why IK failed. ``ValueError`` (naming ``name``) for a target that is not
         a TipTarget or lies outside the eye sphere less the retina margin."""
         self._check_tip(name, target)
-        sol = self.robot.solve_ik(target.position, target.direction, seed=seed_q)
+        sol = self.robot.solve_ik(target.position_in_eye, target.direction_in_eye, seed=seed_q)
         if not sol.converged:
             return None, (f"IK did not reach the {name} ({sol.status}: position error "
                           f"{sol.position_error:.3g} m, direction error "
@@ -196,9 +201,13 @@ class Planner:
     def _check_tip(self, name: str, target) -> None:
         if not isinstance(target, TipTarget):
             raise ValueError(f"{name}: expected a TipTarget (got {target!r})")
-        depth = self.checker.inner_radius - float(np.linalg.norm(target.position))
+        if target.direction_in_eye is None:
+            raise ValueError(f"{name}.direction_in_eye: the planner needs a tip direction "
+                             f"(got a position-only target {target!r})")
+        depth = self.checker.inner_radius - float(np.linalg.norm(target.position_in_eye))
         if depth < 0.0:
-            raise ValueError(f"{name}.position: {np.round(target.position, 6).tolist()} m "
+            p = np.round(target.position_in_eye, 6).tolist()
+            raise ValueError(f"{name}.position_in_eye: {p} m "
                              f"lies {-depth:.3g} m outside the eye's reachable sphere "
                              f"(radius less the retina margin)")
 
@@ -209,12 +218,12 @@ class Planner:
         is then checked at the eye-coordinate resolution. Fails if IK fails at a node or if the
         tip leaves the line by more than ``max_step``."""
         o = self.options
-        angle = float(np.arccos(np.clip(np.dot(start.direction, goal.direction), -1.0, 1.0)))
-        dist = float(np.linalg.norm(goal.position - start.position))
+        angle = float(np.arccos(np.clip(np.dot(start.direction_in_eye, goal.direction_in_eye), -1.0, 1.0)))
+        dist = float(np.linalg.norm(goal.position_in_eye - start.position_in_eye))
         n = max(int(np.ceil(max(dist / o.max_step, angle / o.max_step_angle) - 1e-9)), 1)
         s = np.linspace(0.0, 1.0, n + 1)
-        positions = start.position + s[:, None] * (goal.position - start.position)
-        directions = _slerp(start.direction, goal.direction, s)
+        positions = start.position_in_eye + s[:, None] * (goal.position_in_eye - start.position_in_eye)
+        directions = _slerp(start.direction_in_eye, goal.direction_in_eye, s)
         seed = None if seed_q is None else _checks.vector("seed_q", seed_q, 7)
         nodes = []
         for k in range(n + 1):
@@ -230,7 +239,7 @@ class Planner:
             seed = sol.q
         result = self.motion.check_path(np.array(nodes), exact=True)
         tips = self.robot.forward_batch(result.q)[:, :3, 3] - self.robot.eye.centre_in_base
-        off = _g.point_segment_distance(tips.T, start.position[:, None], goal.position[:, None])
+        off = _g.point_segment_distance(tips.T, start.position_in_eye[:, None], goal.position_in_eye[:, None])
         if result.valid and off.max() > o.max_step:
             return _blocked(self, nodes, f"the tip leaves the straight line by {off.max():.3g} m "
                             f"(an IK branch change)", result)

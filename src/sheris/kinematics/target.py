@@ -1,0 +1,81 @@
+"""A tip target in the eye frame E: the one target type of the API (planning and control).
+
+It lives here, below planning and control, so that both use it without importing each other;
+``sheris.control.TipTarget`` and ``sheris.planning.TipTarget`` are this class.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import checks
+
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+
+
+def _fmt(a) -> str:
+    return "None" if a is None else "[" + ", ".join(f"{x:.6g}" for x in a) + "]"
+
+
+@dataclass(frozen=True, eq=False)
+class TipTarget:
+    """A tip target in the eye frame E (B's orientation, origin at the eye centre).
+
+    Attributes:
+        position_in_eye: where the tip should be (m).
+        direction_in_eye: unit vector the tip should point along (normalised on construction),
+            or None for a position-only target (the controller then tracks the position only;
+            the planner needs a direction).
+        velocity_in_eye: feed-forward tip velocity (m/s), zero by default.
+        angular_velocity_in_eye: feed-forward angular velocity of the tip direction (rad/s),
+            zero by default.
+
+    The constructor checks every field and normalises the direction: ``ValueError`` names the
+    field and the value when one is not a finite 3-vector or the direction has zero length.
+    The tip's roll about its axis is free. :meth:`make` is the same constructor.
+    """
+
+    position_in_eye: np.ndarray
+    direction_in_eye: np.ndarray | None = None
+    velocity_in_eye: np.ndarray | None = None
+    angular_velocity_in_eye: np.ndarray | None = None
+
+    def __post_init__(self):
+        p = checks.vector("position_in_eye", self.position_in_eye, 3)
+        d = self.direction_in_eye
+        if d is not None:
+            d = checks.vector("direction_in_eye", d, 3)
+            n = float(np.linalg.norm(d))
+            if n < 1e-9:
+                raise ValueError(f"direction_in_eye: must not be zero (got {d.tolist()!r})")
+            d = d / n
+            d.setflags(write=False)
+        v = _ZERO3 if self.velocity_in_eye is None else checks.vector(
+            "velocity_in_eye", self.velocity_in_eye, 3)
+        w = _ZERO3 if self.angular_velocity_in_eye is None else checks.vector(
+            "angular_velocity_in_eye", self.angular_velocity_in_eye, 3)
+        for name, a in (("position_in_eye", p), ("direction_in_eye", d),
+                        ("velocity_in_eye", v), ("angular_velocity_in_eye", w)):
+            if a is not None and a is not _ZERO3:
+                if a is getattr(self, name):  # never alias (and freeze) the caller's array
+                    a = a.copy()
+                a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @classmethod
+    def make(cls, position_in_eye, direction_in_eye=None, velocity_in_eye=None,
+             angular_velocity_in_eye=None) -> TipTarget:
+        """The same as the constructor (kept for the callers that use it)."""
+        return cls(position_in_eye, direction_in_eye, velocity_in_eye, angular_velocity_in_eye)
+
+    def __repr__(self) -> str:
+        out = f"TipTarget(position_in_eye={_fmt(self.position_in_eye)}"
+        out += f", direction_in_eye={_fmt(self.direction_in_eye)}"
+        for name in ("velocity_in_eye", "angular_velocity_in_eye"):
+            a = getattr(self, name)
+            if np.any(a):
+                out += f", {name}={_fmt(a)}"
+        return out + ")"
