@@ -133,8 +133,9 @@ class Planner:
         report = self.checker.check_eye(np.vstack((a, b)))
         for i, name in enumerate(("start", "goal")):
             if not report.valid[i]:
-                return self._result(f"invalid_{name}", f"{name} is not valid: "
-                                    + "; ".join(report.reasons(i)), "", None, _attempts, t0, a, b)
+                return self._result(f"invalid_{name}", f"the {name} is not valid: "
+                                    + "; ".join(self.checker.explain(report, i)), "", None,
+                                    _attempts, t0, a, b)
         attempts = list(_attempts)
         if method in ("auto", "linear"):
             line = self.motion.check_path(np.vstack((a, b)), exact=True)

@@ -103,6 +103,23 @@ class ValidityReport:
                 if name != "joint_limits"}
 
 
+def part_in_words(part: str) -> str:
+    """An instrument part of the checks (``shaft``, ``snake``, ``<frame>-><frame>``) in words:
+    ``snake_yaw_09a->snake_pitch_10a`` is the snake's link between rolling joints 9 and 10."""
+    if part in ("shaft", "snake", "tip"):
+        return f"the {'snake' if part == 'snake' else part}"
+    if "->" not in part:
+        return part
+    ends = []
+    for frame in part.split("->"):
+        ends.append("its base" if frame == "snake_base" else "the tip" if frame == "tip" else
+                    int(frame.rsplit("_", 1)[1][:-1]))
+    if all(isinstance(e, int) for e in ends):
+        return f"the snake's link between rolling joints {ends[0]} and {ends[1]}"
+    return "the snake's link between " + " and ".join(
+        e if isinstance(e, str) else f"rolling joint {e}" for e in ends)
+
+
 def _skipped_frame_bound(p) -> float:
     """Largest distance (m) from a rolling joint's middle virtual frame to the chord joining the
     frames either side of it, at the snake's largest bend per joint: the instrument is modelled
@@ -155,6 +172,7 @@ class ValidityChecker:
         arc_to_tip = (links - self._middle) * pitch + p.snake.tip_length
         self.snake_ball_radius = max(arc_to_base, arc_to_tip) + self.radii[1]
         self.centre = eye.centre_in_base
+        self.centre_radius = eye.radius
         self.inner_radius = eye.radius - (eye.retina_margin if options.retina_margin is None
                                           else options.retina_margin)
         self.lens_centre = eye.lens_centre_in_base
@@ -215,6 +233,54 @@ class ValidityChecker:
             m, _ = self._geometry(q[part], q_eye[part, 0], 0.0, verdict=True)
             ok[part] = np.all(m >= 0.0, axis=0)
         return ok
+
+    def explain(self, report: ValidityReport, i: int) -> list[str]:
+        """Why configuration i of ``report`` is not valid, one sentence per failed check, in
+        words a user can act on: which part, by how much (mm), what the rule is, what to try."""
+        o = self.options
+        out = []
+        for name in report.failed(i):
+            c = report.checks[name]
+            w = int(c.worst[i])
+            short = -float(c.worst_margin()[i])
+            part = part_in_words(c.parts[w])
+            mm = f"{short * 1e3:.3g} mm"
+            if name == "joint_limits":
+                amount = mm if c.units[w] == "m" else f"{np.degrees(short):.3g}°"
+                out.append(f"joint {c.parts[w]} would pass its limit by {amount}: the robot "
+                           "cannot take this pose; try a target nearer the middle of the eye")
+            elif name == "rcm":
+                out.append(f"the shaft would miss the trocar by {mm} more than the "
+                           f"{o.rcm_tolerance * 1e3:.3g} mm allowed")
+            elif name == "insertion":
+                out.append(f"the shaft's insertion is {mm} outside its range (0 to "
+                           f"{self.shaft_length * 1e3:.3g} mm): the snake would bend inside the "
+                           "trocar, or the tool mount enter the eye; try a deeper or shallower "
+                           "target")
+            elif name == "retina":
+                out.append(f"the tip would come {mm} too close to the retina (it keeps "
+                           f"{(self.centre_radius - self.inner_radius) * 1e3:.3g} mm inside the "
+                           "eye sphere); try a target farther from the retina")
+            elif name == "lens":
+                out.append(f"{part} would come {mm} too close to the lens (the instrument keeps "
+                           f"{o.lens_margin * 1e3:.3g} mm from it); try a target or a tip "
+                           "direction that keeps the instrument off the lens")
+            elif name == "light_pipe":
+                out.append(f"{part} would come {mm} too close to the light pipe (the "
+                           f"instrument keeps {o.light_pipe_margin * 1e3:.3g} mm from it); try "
+                           "a target farther from the light pipe")
+            elif name == "line_of_sight":
+                gap = (o.sight_margin - short) * 1e3
+                out.append(f"{part} would shade the tip from the light pipe: the straight line "
+                           f"from the light pipe's end to the tool tip passes {gap:.3g} mm from "
+                           f"the instrument's surface, {o.sight_margin * 1e3:.3g} mm required "
+                           f"({mm} short; the line's last {o.sight_exclusion * 1e3:.3g} mm, next to "
+                           "the tip, are not checked). The light comes from behind the tool: try a tip "
+                           "direction turned toward the light pipe, or a target on its side; or "
+                           "lower ValidityOptions.sight_margin if that shade is acceptable")
+            else:
+                out.append(report.reasons(i)[report.failed(i).index(name)])
+        return out
 
     # ---- evaluation -----------------------------------------------------------------------
     def _from_eye(self, q_eye):
