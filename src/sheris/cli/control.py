@@ -36,6 +36,9 @@ def register(sub) -> None:
     p.add_argument("--save-runs", metavar="DIR", default=None,
                    help="also write each trajectory's run to DIR/<name>.npz (recording, "
                    "reference, controller log and configuration; read by `sheris report`)")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="also evaluate a trajectory written by `sheris plan -o FILE` (.csv or "
+                   ".npz); alone unless --trajectories names standard ones too")
     _report_options(p, "evaluation.html")
     p.set_defaults(func=evaluate)
 
@@ -96,21 +99,27 @@ def evaluate(args) -> int:
 
     robot = load_robot(args)
     config = _controller_config(args.config)
-    names = tuple(args.trajectories or STANDARD)
+    names = tuple(args.trajectories or (() if args.reference else STANDARD))
     for n in names:
         if n not in STANDARD:
             raise ValueError(f"--trajectories: unknown name, expected some of {list(STANDARD)} "
                              f"(got {n!r})")
     if args.seed < 0:
         raise ValueError(f"--seed: expected an integer >= 0 (got {args.seed!r})")
+    planned = None
+    if args.reference:  # read and checked before anything is simulated
+        from .reference import load_reference
+
+        planned = load_reference(args.reference, robot)
     runs_dir = _runs_directory(args.save_runs)
     console = Console(highlight=False, stderr=args.json)
     runs, all_series, metrics = [], [], []
     wall0 = time.perf_counter()
     with _progress(console) as progress:
-        for name in names:
+        for name, given in [(n, None) for n in names] + ([(planned.name, planned)] if planned
+                                                           else []):
             task = progress.add_task(f"{name}: planning", total=1.0)
-            traj = build(robot, name, dt=config.timestep)
+            traj = build(robot, name, dt=config.timestep) if given is None else given
             progress.update(task, description=f"{name}: simulating")
             options = SimOptions(timestep=config.timestep, seed=args.seed)
             run = run_trajectory(robot, traj, config, sim_options=options,

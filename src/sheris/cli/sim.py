@@ -44,6 +44,9 @@ def register(subparsers) -> None:
     p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
     p.add_argument("--gazebo-urdf", metavar="URDF",
                    help="write the Gazebo-ready URDF (ros2_control, F/T sensor) and exit")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="play a timed trajectory written by `sheris plan -o FILE` (.csv or .npz) "
+                        "instead of the circle, for its duration plus 0.5 s")
     p.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
     p.set_defaults(func=_sim)
 
@@ -77,13 +80,24 @@ def _sim(args) -> int:
                          eye_rotation=args.eye_rotation, snake_model=args.snake_model,
                          realtime=args.realtime)
     sim = Simulation(robot, options)
+    planned = None
+    if args.reference:  # a planned trajectory instead of the circle, checked before the run
+        from .reference import load_reference
+
+        planned = load_reference(args.reference, robot)
+        args.duration = planned.duration + 0.5
     sim.steps_for(args.duration)  # a bad duration fails before any file is opened
     if args.record and not Path(args.record).parent.is_dir():  # fail before the run, not after
         raise ValueError(f"--record: cannot write: no such directory (got {args.record!r})")
-    q0 = start_configuration(robot)
+    q0 = start_configuration(robot) if planned is None else planned.q_start
     sim.reset(q0)
-    controller = CircleController(robot, robot.forward(q0)[:3, 3], radius=args.radius,
-                                  period=args.period)
+    if planned is None:
+        controller = CircleController(robot, robot.forward(q0)[:3, 3], radius=args.radius,
+                                      period=args.period)
+    else:
+        from .reference import JointPlayer
+
+        controller = JointPlayer(robot, planned)
     if args.frames:
         with _writing("--frames", args.frames):
             Path(args.frames).mkdir(parents=True, exist_ok=True)
@@ -116,7 +130,10 @@ def _sim(args) -> int:
             with _writing("--video", args.video):
                 writer.close()
     wall = time.perf_counter() - wall0
-    reference = np.array([controller.reference(t)[0] for t in rec.t])
+    if planned is None:
+        reference = np.array([controller.reference(t)[0] for t in rec.t])
+    else:
+        reference = planned.reference(rec.t)[0] + robot.eye.centre_in_base
     tip_error = np.linalg.norm(rec.tip_pose[:, :3, 3] - reference, axis=1)
     summary = {
         "duration": rec.duration, "samples": len(rec), "wall_time": wall,
@@ -131,6 +148,7 @@ def _sim(args) -> int:
         "q_final": rec.q[-1].tolist(),
         "video": args.video, "frames": args.frames,
         "video_frames": writer.frames if writer else 0,
+        "reference": args.reference,
     }
     if args.record:
         with _writing("--record", args.record):
@@ -158,6 +176,7 @@ def _print(args, data: dict) -> None:
         ("wall time", f"{data['wall_time']:.2f} s" + (" (with rendering)" if data["rendering"]
                                                       else "")),
         ("real-time factor", f"{rtf:.1f}×" if rtf else "-"),
+        ("reference", data["reference"]) if data.get("reference") else
         ("circle", f"radius {data['circle_radius'] * MM:.3f} mm, period "
                    f"{data['circle_period']:.2f} s"),
         ("tip error (max / RMS)", f"{data['tip_error_max'] * MM * 1e3:.2f} / "

@@ -68,14 +68,17 @@ class TimedTrajectory:
         ``sheris.control.TrajectoryMode``."""
         from ..trajectories import Trajectory
 
-        # The reference wants uniform samples: the last one here may come early (at duration),
-        # so resample on the rate's grid up to the first step past the end (at rest there).
-        t = np.arange(int(math.ceil(self.duration * self.rate - 1e-9)) + 1) / self.rate
-        q, qd = np.empty((len(t), 7)), np.empty((len(t), 7))
-        for i, ti in enumerate(t):
-            q[i], qd[i], _ = self.sample(ti)
+        t, q, qd, _, _ = self.uniform_samples()
         return Trajectory.from_joints(self._robot, name, t, q, qd,
                                       description="planned path, timed with Ruckig")
+
+    def uniform_samples(self) -> tuple[np.ndarray, ...]:
+        """``(t, q, qd, qdd, q_eye)`` on the uniform grid of ``rate`` up to the first step at or
+        past ``duration`` (held at rest there), exactly on the profile: what a reference that
+        wants uniform samples (a controller's, a file's) takes. ``t`` (M,) s, ``q``, ``qd``,
+        ``qdd`` (M, 7), ``q_eye`` (M, 5), SI units."""
+        t = np.arange(int(math.ceil(self.duration * self.rate - 1e-9)) + 1) / self.rate
+        return (t, *_sample_segments(self._robot, self._segments, t, self.q[0], self.q_eye[0]))
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, qd, qdd)`` (7,) at time t (s), exactly on the profile; t is clamped to
@@ -129,6 +132,16 @@ def time_path(robot, waypoints_eye, *, rate: float = 1000.0, ramp_time: float = 
         zero = np.zeros_like(q)
         return TimedTrajectory(t, q, zero, zero.copy(), np.repeat(w[:1], len(t), axis=0), rate,
                                duration, w, robot, ())
+    return TimedTrajectory(t, *_sample_segments(robot, segments, t, None, None), rate, duration,
+                           w, robot, tuple(segments))
+
+
+def _sample_segments(robot, segments, t, q_rest, q_eye_rest):
+    """q, qd, qdd (M, 7) and q_eye (M, 5) at times t (M,) on the segments (clamped to their
+    span: at rest past the end); with no segment, ``q_rest``/``q_eye_rest`` held at rest."""
+    if not segments:
+        q = np.repeat(q_rest[None], len(t), axis=0)
+        return q, np.zeros_like(q), np.zeros_like(q), np.repeat(q_eye_rest[None], len(t), axis=0)
     starts = np.array([s.start_time for s in segments])
     which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(segments) - 1)
     out = [np.zeros((len(t), n)) for n in (7, 7, 7, 5)]
@@ -137,7 +150,7 @@ def time_path(robot, waypoints_eye, *, rate: float = 1000.0, ramp_time: float = 
         if len(idx):
             for arr, val in zip(out, _evaluate(robot, seg, t[idx])):
                 arr[idx] = val
-    return TimedTrajectory(t, *out, rate, duration, w, robot, tuple(segments))
+    return out
 
 
 def _derivatives(robot, a, delta, s):
@@ -176,7 +189,8 @@ def _evaluate(robot, seg: _Segment, t):
     """q, qd, qdd (7) and q_eye (5) at times t within one segment."""
     s, sd, sdd = np.zeros(len(t)), np.zeros(len(t)), np.zeros(len(t))
     for i, ti in enumerate(t):
-        pos, vel, acc = seg.profile.at_time(float(ti - seg.start_time))
+        pos, vel, acc = seg.profile.at_time(min(max(float(ti - seg.start_time), 0.0),
+                                                seg.profile.duration))
         s[i], sd[i], sdd[i] = pos[0], vel[0], acc[0]
     s = np.clip(s, 0.0, 1.0)
     q, d1, d2 = _derivatives(robot, seg.a, seg.delta, s)
