@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
-from ..control.geometry import (lens_clearance, point_segment, segment_lens_clearance_batch,
-                                segment_segment_batch)
+from ..control.geometry import (lens_signed_distance, point_segment,
+                                segment_lens_clearance_batch, segment_segment_batch)
 from .runfile import STATUSES
 
 #: Slack (m, or m/s and rad/s for speeds) before a sample counts as a violation.
@@ -113,6 +113,91 @@ def _geometry(robot, q):
     return frames, a, b, foot - trocar
 
 
+def _lens_bounds(a, b, eye):
+    """Lower and upper bounds (..., ) of the smallest signed lens distance over segments [a, b]
+    (..., 3), cheap and exact bounds of what ``segment_lens_distance_batch`` computes. With
+    rho the ellipsoid's level (|y / axes|; 1 on the surface) and r the distance from the centre:
+    ``(rho - 1) a_min <= d <= (rho - 1) a_max`` outside, the other way round inside (the level
+    sets are homothetic), and ``r - a_max <= d <= r - a_min`` (the lens lies between its inner
+    and outer spheres). The lower bounds take the segment's smallest rho and r, the upper ones
+    its end a."""
+    axes = np.asarray(eye.lens_semi_axes, dtype=float)
+    lo_axis, hi_axis = float(axes.min()), float(axes.max())
+    ya, yb = a - eye.lens_centre_in_base, b - eye.lens_centre_in_base
+
+    def nearest(p, q):  # distance from the origin to the segments [p, q]
+        d = q - p
+        dd = np.einsum("...i,...i->...", d, d)
+        t = np.clip(-np.einsum("...i,...i->...", p, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+        return np.linalg.norm(p + t[..., None] * d, axis=-1)
+
+    def level(rho, outside_axis, inside_axis):
+        return (rho - 1.0) * np.where(rho >= 1.0, outside_axis, inside_axis)
+
+    lower = np.maximum(nearest(ya, yb) - hi_axis, level(nearest(ya / axes, yb / axes), lo_axis,
+                                                        hi_axis))
+    upper = np.minimum(np.linalg.norm(ya, axis=-1) - lo_axis,
+                       level(np.linalg.norm(ya / axes, axis=-1), hi_axis, lo_axis))
+    return lower, upper
+
+
+def min_lens_clearance(a, b, radii, eye) -> np.ndarray:
+    """Per sample (N,), the smallest ``segment signed lens distance - radius`` over P parts:
+    segments [a, b] (N, P, 3) of radii (P,) (m). The same numbers as computing every part
+    exactly and taking the minimum, faster: the exact distance (bisection) is computed only
+    for the parts whose lower bound (:func:`_lens_bounds`) can reach the sample's smallest
+    upper bound, usually one or two of the P."""
+    n, parts = a.shape[:2]
+    lower, upper = _lens_bounds(a, b, eye)
+    lower, upper = lower - radii, upper - radii
+    slack = 1e-9  # the bounds' rounding against the bisection's
+    need = lower <= upper.min(axis=1, keepdims=True) + slack
+    rows, cols = np.nonzero(need)
+    exact = np.full((n, parts), np.inf)
+    exact[rows, cols] = _segment_lens_min(a[rows, cols], b[rows, cols], eye) - radii[cols]
+    return exact.min(axis=1)
+
+
+def _segment_lens_min(a, b, eye, rounds: int = 12, width: float = 1e-9) -> np.ndarray:
+    """The smallest signed lens distance (M,) over segments [a, b] (M, 3), as
+    ``segment_lens_clearance_batch`` (the root of the increasing slope ``n(p(t)) . (b - a)``),
+    with regula falsi (Illinois) in place of its bisection: a dozen distance evaluations
+    instead of some 56. Segments whose bracket is still wider than ``width`` after ``rounds``
+    go to the bisection."""
+    ab = b - a
+
+    def slope(rows, t):
+        return np.einsum("ij,ij->i", lens_signed_distance(a[rows] + t[:, None] * ab[rows],
+                                                          eye)[1], ab[rows])
+
+    every = np.arange(len(a))
+    s0 = slope(every, np.zeros(len(a)))
+    t = np.where((np.einsum("ij,ij->i", ab, ab) <= 1e-30) | (s0 >= 0.0), 0.0, 1.0)
+    rows = np.flatnonzero(t == 1.0)
+    s1 = slope(rows, np.ones(len(rows)))
+    inner = rows[s1 > 0.0]
+    lo, hi = np.zeros(len(inner)), np.ones(len(inner))
+    flo, fhi = s0[inner], s1[s1 > 0.0]
+    last = np.zeros(len(inner))
+    for _ in range(rounds):
+        m = np.clip(hi - fhi * (hi - lo) / (fhi - flo), lo, hi)
+        fm = slope(inner, m)
+        left = fm < 0.0
+        fhi = np.where(left & (last > 0), 0.5 * fhi, fhi)  # Illinois: the stale end halved
+        flo = np.where(~left & (last < 0), 0.5 * flo, flo)
+        lo, flo = np.where(left, m, lo), np.where(left, fm, flo)
+        hi, fhi = np.where(left, hi, m), np.where(left, fhi, fm)
+        last = np.where(left, 1.0, -1.0)
+        done = fm == 0.0
+        lo, hi = np.where(done, m, lo), np.where(done, m, hi)
+    t[inner] = 0.5 * (lo + hi)
+    out = lens_signed_distance(a + t[:, None] * ab, eye)[0]
+    wide = inner[hi - lo > width]
+    if len(wide):
+        out[wide] = segment_lens_clearance_batch(a[wide], b[wide], eye)
+    return out
+
+
 def series(robot, run) -> Series:
     """The per-sample series of an :class:`~sheris.evaluation.runfile.EvaluationRun`."""
     from ..force import ForceEstimator
@@ -131,8 +216,11 @@ def series(robot, run) -> Series:
     retina = eye.radius - np.linalg.norm(snake - eye.centre_in_base, axis=-1)
     body = robot.params.snake.radius
     shaft_r = robot.params.tool.shaft_radius
-    lens_snake = lens_clearance(snake.reshape(-1, 3), eye).reshape(N, -1).min(axis=1) - body
-    lens_shaft = segment_lens_clearance_batch(a, b, eye) - shaft_r
+    # the shaft's segment and the snake's axis points (segments of zero length)
+    parts_a = np.concatenate((a[:, None], snake), axis=1)
+    parts_b = np.concatenate((b[:, None], snake), axis=1)
+    radii = np.array([shaft_r] + [body] * snake.shape[1])
+    lens = min_lens_clearance(parts_a, parts_b, radii, eye)
     pipe_a, pipe_b = eye.light_pipe_trocar_in_base, eye.light_pipe_tip_in_base
     pipe_snake, _ = point_segment(snake.reshape(-1, 3), pipe_a, pipe_b)
     pipe_shaft = segment_segment_batch(a, b, pipe_a, pipe_b)
@@ -148,7 +236,7 @@ def series(robot, run) -> Series:
     tip_est = np.linalg.norm(est.tip_force_in_tip, axis=1)
     sclera_est = np.linalg.norm(est.sclera_force_in_base, axis=1)
     return Series(rec.t, pos_err, dir_err, rec.rcm_error, retina.min(axis=1),
-                  np.minimum(lens_snake, lens_shaft), pipe,
+                  lens, pipe,
                   np.linalg.norm(rec.tip_force_in_base, axis=1),
                   np.linalg.norm(rec.sclera_force_in_base, axis=1), tip_est, sclera_est,
                   tip_in_eye, ref_p)

@@ -181,7 +181,13 @@ def load_planned(path) -> PlannedFile:
 
 
 def _read_npz(path: Path):
-    with np.load(path, allow_pickle=False) as npz:
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except ValueError:  # numpy's "pickled data" message for a file that is no npz
+        raise ValueError(f"{path}: not a readable planned trajectory (not an npz file)") from None
+    if not isinstance(npz, np.lib.npyio.NpzFile):
+        raise ValueError(f"{path}: not a readable planned trajectory (a .npy array, not an npz)")
+    with npz:
         missing = [n for n in ("meta", *_ARRAYS) if n not in npz.files]
         if missing:
             raise ValueError(f"{path}: {missing[0]}: missing")
