@@ -35,10 +35,11 @@ def _eye_axes(ax, eye):
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 25), np.linspace(0, np.pi, 13))
     sph = np.stack((np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)))
     R = eye.radius * 1e3
-    ax.plot_wireframe(*(R * sph), color="0.8", linewidth=0.4)
+    ax.plot_wireframe(*(R * sph), color="0.8", linewidth=0.4,
+                      label=f"eye sphere (retina), radius {R:.3g} mm")
     lc = (eye.lens_centre_in_base - eye.centre_in_base) * 1e3
     ax.plot_wireframe(*(sph * (eye.lens_semi_axes * 1e3)[:, None, None] + lc[:, None, None]),
-                      color="tab:cyan", linewidth=0.4)
+                      color="tab:cyan", linewidth=0.4, label="lens (keep-out ellipsoid)")
     a = (eye.light_pipe_trocar_in_base - eye.centre_in_base) * 1e3
     b = (eye.light_pipe_tip_in_base - eye.centre_in_base) * 1e3
     ax.plot(*np.stack((a, b)).T, color="tab:orange", linewidth=3, label="light pipe")
@@ -46,66 +47,123 @@ def _eye_axes(ax, eye):
     ax.scatter(*t, color="k", s=20, label="instrument trocar (RCM)")
 
 
+def _few_ticks(ax, n: int = 4) -> None:
+    """At most ``n`` ticks per axis of a 3-D plot, small labels: they stay apart when zoomed."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(n))
+    ax.tick_params(labelsize=7, pad=1)
+
+
 def _path_figure(robot, s, name):
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(11, 4.6))
+    fig = plt.figure(figsize=(12, 5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     _eye_axes(ax, robot.eye)
     k = max(1, len(s.t) // 2000)
     ref, tip = s.reference_in_eye[::k] * 1e3, s.tip_in_eye[::k] * 1e3
-    ax.plot(*ref.T, "--", color="tab:blue", label="reference")
-    ax.plot(*tip.T, color="tab:red", linewidth=1, label="simulated tip")
-    ax.set(xlabel="x [mm]", ylabel="y [mm]", zlabel="z [mm]", title=f"{name}: path in the eye")
+    ax.plot(*ref.T, "--", color="tab:blue", label="reference tip path")
+    ax.plot(*tip.T, color="tab:red", linewidth=1, label="simulated tip path")
+    ax.set(xlabel="x [mm]", ylabel="y [mm]", zlabel="z [mm]",
+           title=f"{name}: tip path in the eye (frame E, origin at the eye centre)")
+    _few_ticks(ax, 5)
     ax.set_box_aspect((1, 1, 1))
-    ax.legend(loc="upper left", fontsize=7)
+    ax.legend(loc="upper left", fontsize=7, bbox_to_anchor=(-0.05, 1.0))
     ax2 = fig.add_subplot(1, 2, 2, projection="3d")
-    ax2.plot(*ref.T, "--", color="tab:blue", label="reference")
-    ax2.plot(*tip.T, color="tab:red", linewidth=1, label="simulated tip")
-    ax2.set(xlabel="x [mm]", ylabel="y [mm]", zlabel="z [mm]", title="zoom on the path")
+    # relative to the path's centre, so the tick labels stay short at any zoom
     span = np.ptp(ref, axis=0).max() / 2 + 0.1
-    mid = (ref.max(axis=0) + ref.min(axis=0)) / 2
-    ax2.set(xlim=(mid[0] - span, mid[0] + span), ylim=(mid[1] - span, mid[1] + span),
-            zlim=(mid[2] - span, mid[2] + span))
+    mid = (ref.max(axis=0) + ref.min(axis=0)) / 2 + 0.0  # + 0.0: no "-0.00" in the title
+    mid = np.where(np.abs(mid) < 5e-3, 0.0, mid)
+    ax2.plot(*(ref - mid).T, "--", color="tab:blue", label="reference tip path")
+    ax2.plot(*(tip - mid).T, color="tab:red", linewidth=1, label="simulated tip path")
+    ax2.set(xlabel="x − x₀ [mm]", ylabel="y − y₀ [mm]", zlabel="z − z₀ [mm]",
+            xlim=(-span, span), ylim=(-span, span), zlim=(-span, span),
+            title=f"zoom on the path, about its centre\n(x₀, y₀, z₀) = "
+                  f"({mid[0]:.2f}, {mid[1]:.2f}, {mid[2]:.2f}) mm in E")
+    _few_ticks(ax2)
     ax2.set_box_aspect((1, 1, 1))
+    ax2.legend(loc="upper left", fontsize=7)
     return _figure_png(fig)
+
+
+def _log_axis(ax, bottom: float) -> None:
+    """A log axis with labels on the decades only (no "6×10⁰" minor labels)."""
+    from matplotlib.ticker import LogLocator, NullFormatter
+
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=bottom)
+    ax.yaxis.set_major_locator(LogLocator(base=10))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def _legend(ax) -> None:
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
 
 
 def _time_figure(s, config, robot):
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(4, 1, figsize=(11, 9), sharex=True)
+    fig, axes = plt.subplots(5, 1, figsize=(12, 12), sharex=True)
     t = s.t
+    floor = 1e-4  # lower limit of the log axes: exact tracking would be -inf
     ax = axes[0]
-    ax.plot(t, s.position_error * 1e6, label="tip position error [um]")
-    ax.plot(t, s.direction_error * 1e3, label="direction error [mrad]")
-    ax.set_yscale("log")
-    ax.set_ylim(bottom=1e-3)
-    ax.legend(fontsize=8)
-    ax.set_title("tracking")
+    pos = s.position_error * 1e6
+    ax.plot(t, np.maximum(pos, floor), color="tab:blue", label="tip position error")
+    rms = float(np.sqrt(np.mean(pos ** 2)))
+    ax.axhline(rms, color="tab:blue", linestyle="--", linewidth=0.8,
+               label=f"its RMS over the run: {rms:.3g} µm")
+    ax.axhline(GOALS["tip RMS [um]"], color="k", linestyle=":",
+               label=f"performance goal for the RMS: {GOALS['tip RMS [um]']:g} µm")
+    _log_axis(ax, floor)
+    ax.set_ylabel("position error [µm]")
+    ax.set_title("tracking: the simulated tip against the reference at the same instant "
+                 f"(log axes; values below {floor:g} drawn on the axis)")
+    _legend(ax)
     ax = axes[1]
-    ax.plot(t, s.rcm_error * 1e6, color="tab:purple", label="RCM error [um]")
-    ax.axhline(config.rcm_tolerance * 1e6, color="k", linestyle=":", label="tolerance")
-    ax.legend(fontsize=8)
+    ax.plot(t, np.maximum(s.direction_error * 1e3, floor), color="tab:green",
+            label="tip direction error\n(angle to the reference direction)")
+    _log_axis(ax, floor)
+    ax.set_ylabel("direction error [mrad]")
+    _legend(ax)
     ax = axes[2]
-    ax.plot(t, s.retina * 1e3, label="retina depth (tip/snake axis)")
-    ax.plot(t, s.lens * 1e3, label="lens gap (exact)")
-    ax.plot(t, s.light_pipe * 1e3, label="light pipe gap")
-    ax.axhline(robot.eye.retina_margin * 1e3, color="tab:blue", linestyle=":")
-    ax.axhline(config.lens_clearance * 1e3, color="tab:orange", linestyle=":")
-    ax.set_yscale("log")
-    ax.set_ylabel("clearance [mm]")
-    ax.legend(fontsize=8)
+    ax.plot(t, np.maximum(s.rcm_error * 1e6, floor), color="tab:purple",
+            label="RCM error (trocar to shaft line)")
+    ax.axhline(config.rcm_tolerance * 1e6, color="tab:purple", linestyle=":",
+               label=f"controller's RCM tolerance\n(its constraint): {config.rcm_tolerance * 1e6:g} µm")
+    ax.axhline(GOALS["RCM max [um]"], color="k", linestyle=":",
+               label=f"performance goal for the max: {GOALS['RCM max [um]']:g} µm")
+    _log_axis(ax, floor)
+    ax.set_ylabel("RCM error [µm]")
+    _legend(ax)
     ax = axes[3]
+    limits = ((s.retina, robot.eye.retina_margin, "tab:blue",
+               "retina depth (snake axis inside the sphere)", "retina margin"),
+              (s.lens, config.lens_clearance, "tab:orange",
+               "lens gap (tool surface to lens)", "lens clearance"),
+              (s.light_pipe, config.light_pipe_clearance, "tab:green",
+               "light-pipe gap (surface to surface)", "light-pipe clearance"))
+    for values, limit, color, label, limit_label in limits:
+        ax.plot(t, values * 1e3, color=color, label=label)
+        ax.axhline(limit * 1e3, color=color, linestyle=":",
+                   label=f"{limit_label} (limit): {limit * 1e3:g} mm")
+    ax.set_ylim(bottom=0.0)
+    ax.set_ylabel("clearance [mm]")
+    ax.set_title("clearances (must stay above their dotted limits)")
+    _legend(ax)
+    ax = axes[4]
     ax.plot(t, s.tip_force_estimate * 1e3, color="tab:green", alpha=0.5, linewidth=0.6,
-            label="tip force, estimated from FBG")
-    ax.plot(t, s.tip_force * 1e3, color="tab:green", label="tip force, true")
+            label="tip force, estimated from the FBG")
+    ax.plot(t, s.tip_force * 1e3, color="tab:green", label="tip force, true (simulation)")
     ax.plot(t, s.sclera_force_estimate * 1e3, color="tab:brown", alpha=0.5, linewidth=0.6,
-            label="sclera force, estimated")
-    ax.plot(t, s.sclera_force * 1e3, color="tab:brown", label="sclera force, true")
-    ax.set_ylabel("force [mN]")
+            label="sclera force, estimated from the FBG")
+    ax.plot(t, s.sclera_force * 1e3, color="tab:brown", label="sclera force, true (simulation)")
+    ax.set_ylabel("force magnitude [mN]")
+    ax.set_title("forces: true against estimated (gaps: no estimate)")
     ax.set_xlabel("time [s]")
-    ax.legend(fontsize=8, ncol=2)
+    ax.set_xlim(t[0], t[-1])
+    _legend(ax)
     fig.tight_layout()
     return _figure_png(fig)
 

@@ -3,10 +3,11 @@
 All in the eye frame E (origin at the eye centre, +z toward the cornea; the posterior pole at
 ``(0, 0, -radius)``). Standoffs are depths inside the retina sphere, above its margin.
 
-- ``circle``: a 2 mm radius circle about the posterior pole, 1 mm off the retina, the tip
-  pointing at the retina (along its normal).
-- ``spiral``: an Archimedean spiral scan, 2.5 turns out to 2 mm about a point 1 mm from the
-  pole, 1 mm off the retina, the tip along the normal.
+- ``circle``: a circle about the posterior pole, 1 mm off the retina, of radius 2 mm along the
+  retina (an arc of the sphere; the tip's own circle, 1 mm inside, has a radius of
+  ``(R - 1 mm) sin(2 mm / R)``, 1.82 mm in a 12 mm eye), the tip pointing at the retina.
+- ``spiral``: an Archimedean spiral scan, 2.5 turns out to 2 mm along the retina about a point
+  1 mm from the pole, 1 mm off the retina, the tip along the normal.
 - ``point_to_point``: four retinal targets 3 mm around the pole, 0.6 mm off the retina, visited
   in straight lines from rest to rest, the direction turning from one normal to the next.
 - ``anterior_three_directions``: one anterior target (10 deg in front of the equator, 1.5 mm
@@ -68,7 +69,10 @@ def _circle_path(eye) -> tuple[Path, str]:
                          -np.cos(alpha) * np.ones_like(th)), axis=1)
 
     seg = curve(lambda s: (R - standoff) * normal(s), normal, "circle")
-    return Path((seg,)), "2 mm radius circle about the posterior pole, 1 mm off the retina"
+    # 2 mm is the radius along the retina (an arc); the tip, 1 mm inside it, circles tighter
+    return Path((seg,)), (f"circle about the posterior pole, 1 mm off the retina: radius 2 mm "
+                          f"along the retina, {(R - standoff) * math.sin(alpha) * 1e3:.2f} mm "
+                          f"for the tip")
 
 
 def _spiral_path(eye) -> tuple[Path, str]:
@@ -84,7 +88,9 @@ def _spiral_path(eye) -> tuple[Path, str]:
                     * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2))
 
     seg = curve(lambda s: (R - standoff) * normal(s), normal, "spiral")
-    return Path((seg,)), "spiral scan, 2.5 turns out to 2 mm, 1 mm off the retina"
+    return Path((seg,)), (f"spiral scan, 1 mm off the retina, 2.5 turns out to 2 mm along the "
+                          f"retina ({(R - standoff) * math.sin(r_max / R) * 1e3:.2f} mm for "
+                          f"the tip)")
 
 
 def _point_to_point_path(eye) -> tuple[Path, str]:
