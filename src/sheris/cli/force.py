@@ -19,7 +19,7 @@ MM = 1e3
 
 def register(sub) -> None:
     force = sub.add_parser("force", help="FBG force sensing: simulate, calibrate, estimate",
-                           description=__doc__.split("\n\n")[1])
+                           description=__doc__.split("\n\n")[1].replace("``", ""))
     cmds = force.add_subparsers(dest="force_command", metavar="SUBCOMMAND", required=True)
 
     sim = cmds.add_parser("simulate", help="write an example CSV from a synthetic tool")

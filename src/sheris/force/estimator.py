@@ -80,8 +80,11 @@ class ForceEstimate:
     def depth_known(self) -> np.ndarray:
         return (self.status & int(Status.DEPTH_UNKNOWN)) == 0
 
-    def status_text(self, i: int) -> str:
-        """Sample i's status as ``"OK"`` or flag names joined by ``|``."""
+    def status_text(self, i: int | None = None) -> str | list[str]:
+        """Sample i's status as ``"OK"`` or flag names joined by ``|``; without ``i``, the
+        list of every sample's."""
+        if i is None:
+            return [format_status(v) for v in self.status]
         return format_status(self.status[i])
 
 
@@ -102,6 +105,10 @@ class ForceEstimator:
 
     @classmethod
     def from_robot(cls, robot, calibration: Calibration | None = None) -> ForceEstimator:
+        """The estimator of ``robot.params.sections["force_sensor"]`` (the ``[force_sensor]``
+        table of its parameter file); ``ParameterError`` names any bad field. ``calibration``
+        (for instance from :func:`sheris.force.calibration.load_calibration`) replaces the
+        file's matrices and bias."""
         return cls(robot, from_robot_params(robot.params), calibration)
 
     def estimate(self, shifts, q, *, n_averaged: int = 1, dead_gratings=None) -> ForceEstimate:
