@@ -158,12 +158,13 @@ def min_lens_clearance(a, b, radii, eye) -> np.ndarray:
     return exact.min(axis=1)
 
 
-def _segment_lens_min(a, b, eye, rounds: int = 12, width: float = 1e-9) -> np.ndarray:
+def _segment_lens_min(a, b, eye, rounds: int = 8, tolerance: float = 1e-13) -> np.ndarray:
     """The smallest signed lens distance (M,) over segments [a, b] (M, 3), as
     ``segment_lens_clearance_batch`` (the root of the increasing slope ``n(p(t)) . (b - a)``),
-    with regula falsi (Illinois) in place of its bisection: a dozen distance evaluations
-    instead of some 56. Segments whose bracket is still wider than ``width`` after ``rounds``
-    go to the bisection."""
+    with regula falsi (Illinois) in place of its bisection: ten distance evaluations instead of
+    some 56. The slope is monotone, so within the final bracket the distance is off its minimum
+    by at most ``max |slope at the ends| * width``; segments where that exceeds ``tolerance``
+    (m) go to the bisection."""
     ab = b - a
 
     def slope(rows, t):
@@ -177,24 +178,23 @@ def _segment_lens_min(a, b, eye, rounds: int = 12, width: float = 1e-9) -> np.nd
     s1 = slope(rows, np.ones(len(rows)))
     inner = rows[s1 > 0.0]
     lo, hi = np.zeros(len(inner)), np.ones(len(inner))
-    flo, fhi = s0[inner], s1[s1 > 0.0]
+    slo, shi = s0[inner], s1[s1 > 0.0]  # the slopes at the bracket's ends
+    flo, fhi = slo.copy(), shi.copy()   # the same, halved when stale (Illinois)
     last = np.zeros(len(inner))
     for _ in range(rounds):
         m = np.clip(hi - fhi * (hi - lo) / (fhi - flo), lo, hi)
         fm = slope(inner, m)
         left = fm < 0.0
-        fhi = np.where(left & (last > 0), 0.5 * fhi, fhi)  # Illinois: the stale end halved
+        fhi = np.where(left & (last > 0), 0.5 * fhi, fhi)
         flo = np.where(~left & (last < 0), 0.5 * flo, flo)
-        lo, flo = np.where(left, m, lo), np.where(left, fm, flo)
-        hi, fhi = np.where(left, hi, m), np.where(left, fhi, fm)
+        lo, flo, slo = np.where(left, m, lo), np.where(left, fm, flo), np.where(left, fm, slo)
+        hi, fhi, shi = np.where(left, hi, m), np.where(left, fhi, fm), np.where(left, shi, fm)
         last = np.where(left, 1.0, -1.0)
-        done = fm == 0.0
-        lo, hi = np.where(done, m, lo), np.where(done, m, hi)
     t[inner] = 0.5 * (lo + hi)
     out = lens_signed_distance(a + t[:, None] * ab, eye)[0]
-    wide = inner[hi - lo > width]
-    if len(wide):
-        out[wide] = segment_lens_clearance_batch(a[wide], b[wide], eye)
+    loose = inner[np.maximum(-slo, shi) * (hi - lo) > tolerance]
+    if len(loose):
+        out[loose] = segment_lens_clearance_batch(a[loose], b[loose], eye)
     return out
 
 
