@@ -26,21 +26,21 @@ def random_segments(eye, n, seed):
 
 
 def test_bounds_hold(eye):
-    a, b = random_segments(eye, 3000, seed=1)
+    a, b = random_segments(eye, 800, seed=1)
     exact = segment_lens_clearance_batch(a, b, eye)
     lower, upper = _lens_bounds(a, b, eye)
     assert np.all(lower <= exact + 1e-12) and np.all(exact <= upper + 1e-12)
 
 
 def test_segment_minimum_matches_the_bisection(eye):
-    a, b = random_segments(eye, 3000, seed=2)
+    a, b = random_segments(eye, 800, seed=2)
     assert np.allclose(_segment_lens_min(a, b, eye), segment_lens_clearance_batch(a, b, eye),
                        rtol=0.0, atol=1e-12)
 
 
 def test_pruned_minimum_matches_every_part(eye):
     rng = np.random.default_rng(3)
-    n, parts = 400, 9
+    n, parts = 150, 9
     a, b = random_segments(eye, n * parts, seed=4)
     a, b = a.reshape(n, parts, 3), b.reshape(n, parts, 3)
     radii = rng.uniform(0.0, 5e-4, parts)

@@ -150,12 +150,19 @@ def min_lens_clearance(a, b, radii, eye) -> np.ndarray:
     n, parts = a.shape[:2]
     lower, upper = _lens_bounds(a, b, eye)
     lower, upper = lower - radii, upper - radii
+    every = np.arange(n)
+    # first the part most likely nearest (the smallest upper bound), exactly; then only the
+    # parts whose lower bound comes within its value
+    first = np.argmin(upper, axis=1)
+    best = _segment_lens_min(a[every, first], b[every, first], eye) - radii[first]
     slack = 1e-9  # the bounds' rounding against the bisection's
-    need = lower <= upper.min(axis=1, keepdims=True) + slack
+    need = lower <= best[:, None] + slack
+    need[every, first] = False
     rows, cols = np.nonzero(need)
-    exact = np.full((n, parts), np.inf)
-    exact[rows, cols] = _segment_lens_min(a[rows, cols], b[rows, cols], eye) - radii[cols]
-    return exact.min(axis=1)
+    if len(rows):
+        other = _segment_lens_min(a[rows, cols], b[rows, cols], eye) - radii[cols]
+        np.minimum.at(best, rows, other)
+    return best
 
 
 def _segment_lens_min(a, b, eye, rounds: int = 8, tolerance: float = 1e-13) -> np.ndarray:
@@ -171,9 +178,13 @@ def _segment_lens_min(a, b, eye, rounds: int = 8, tolerance: float = 1e-13) -> n
         return np.einsum("ij,ij->i", lens_signed_distance(a[rows] + t[:, None] * ab[rows],
                                                           eye)[1], ab[rows])
 
-    every = np.arange(len(a))
-    s0 = slope(every, np.zeros(len(a)))
-    t = np.where((np.einsum("ij,ij->i", ab, ab) <= 1e-30) | (s0 >= 0.0), 0.0, 1.0)
+    out = np.empty(len(a))
+    point = np.einsum("ij,ij->i", ab, ab) <= 1e-30
+    out[point] = lens_signed_distance(a[point], eye)[0]  # a point: its distance
+    every = np.flatnonzero(~point)
+    s0 = np.zeros(len(a))
+    s0[every] = slope(every, np.zeros(len(every)))
+    t = np.where(point | (s0 >= 0.0), 0.0, 1.0)
     rows = np.flatnonzero(t == 1.0)
     s1 = slope(rows, np.ones(len(rows)))
     inner = rows[s1 > 0.0]
@@ -191,7 +202,7 @@ def _segment_lens_min(a, b, eye, rounds: int = 8, tolerance: float = 1e-13) -> n
         hi, fhi, shi = np.where(left, hi, m), np.where(left, fhi, fm), np.where(left, shi, fm)
         last = np.where(left, 1.0, -1.0)
     t[inner] = 0.5 * (lo + hi)
-    out = lens_signed_distance(a + t[:, None] * ab, eye)[0]
+    out[every] = lens_signed_distance(a[every] + t[every, None] * ab[every], eye)[0]
     loose = inner[np.maximum(-slo, shi) * (hi - lo) > tolerance]
     if len(loose):
         out[loose] = segment_lens_clearance_batch(a[loose], b[loose], eye)
