@@ -165,10 +165,10 @@ def min_lens_clearance(a, b, radii, eye) -> np.ndarray:
     return best
 
 
-def _segment_lens_min(a, b, eye, rounds: int = 8, tolerance: float = 1e-13) -> np.ndarray:
+def _segment_lens_min(a, b, eye, rounds: int = 10, tolerance: float = 1e-12) -> np.ndarray:
     """The smallest signed lens distance (M,) over segments [a, b] (M, 3), as
     ``segment_lens_clearance_batch`` (the root of the increasing slope ``n(p(t)) . (b - a)``),
-    with regula falsi (Illinois) in place of its bisection: ten distance evaluations instead of
+    with regula falsi (Illinois) in place of its bisection: a dozen distance evaluations instead of
     some 56. The slope is monotone, so within the final bracket the distance is off its minimum
     by at most ``max |slope at the ends| * width``; segments where that exceeds ``tolerance``
     (m) go to the bisection."""
