@@ -38,6 +38,9 @@ def register(sub) -> None:
     p.add_argument("--save-runs", metavar="DIR", default=None,
                    help="also write each trajectory's run to DIR/<name>.npz (recording, "
                    "reference, controller log and configuration; read by `sheris report`)")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="also evaluate a trajectory written by `sheris plan -o FILE` (.csv or "
+                   ".npz); alone unless --trajectories names standard ones too")
     _report_options(p, "evaluation.html")
     p.set_defaults(func=evaluate)
 
@@ -99,7 +102,7 @@ def evaluate(args) -> int:
 
     robot = load_robot(args)
     config = _controller_config(args.config)
-    names = tuple(args.trajectories or STANDARD)
+    names = tuple(args.trajectories or (() if args.reference else STANDARD))
     for n in names:
         if n not in STANDARD:
             raise ValueError(f"--trajectories: unknown name, expected some of {list(STANDARD)} "
@@ -107,15 +110,21 @@ def evaluate(args) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed: expected an integer >= 0 (got {args.seed!r})")
     _report_output(args)
+    planned = None
+    if args.reference:  # read and checked before anything is simulated
+        from .reference import load_reference
+
+        planned = load_reference(args.reference, robot)
     runs_dir = output_directory("--save-runs", args.save_runs)
     console = Console(highlight=False, stderr=args.json)
     runs, all_series, metrics = [], [], []
     wall0 = time.perf_counter()
+    jobs = [(n, None) for n in names] + ([(planned.name, planned)] if planned else [])
     try:
         with _progress(console) as progress:
-            for name in names:
+            for name, given in jobs:
                 task = progress.add_task(f"{name}: planning", total=1.0)
-                traj = build(robot, name, dt=config.timestep)
+                traj = build(robot, name, dt=config.timestep) if given is None else given
                 progress.update(task, description=f"{name}: simulating")
                 options = SimOptions(timestep=config.timestep, seed=args.seed)
                 run = run_trajectory(robot, traj, config, sim_options=options,
@@ -131,6 +140,7 @@ def evaluate(args) -> int:
                 metrics.append(summarise(robot, run, s))
                 progress.update(task, description=f"{name}: done", completed=1.0)
     except KeyboardInterrupt:
+        names = tuple(name for name, _ in jobs)
         return _interrupted(args, console, names, metrics, runs_dir, time.perf_counter() - wall0)
     notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
              f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "

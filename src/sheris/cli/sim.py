@@ -47,6 +47,9 @@ def register(subparsers) -> None:
     p.add_argument("--realtime", action="store_true", help="pace to the wall clock")
     p.add_argument("--gazebo-urdf", metavar="URDF",
                    help="write the Gazebo-ready URDF (ros2_control, F/T sensor) and exit")
+    p.add_argument("--reference", metavar="FILE", default=None,
+                   help="play a timed trajectory written by `sheris plan -o FILE` (.csv or .npz) "
+                        "instead of the circle, for its duration plus 0.5 s")
     p.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
     p.set_defaults(func=_sim)
 
@@ -96,13 +99,24 @@ def _sim(args) -> int:
                          eye_rotation=args.eye_rotation, snake_model=args.snake_model,
                          realtime=args.realtime)
     sim = Simulation(robot, options)
+    planned = None
+    if args.reference:  # a planned trajectory instead of the circle, checked before the run
+        from .reference import load_reference
+
+        planned = load_reference(args.reference, robot)
+        args.duration = planned.duration + 0.5
     sim.steps_for(args.duration)  # a bad duration fails before any file is opened
     # The run is recorded whole (the summary and --record read it): refuse one too long to fit.
     check_recording_fits("--duration", args.duration, options.sensor_rate)
-    q0 = start_configuration(robot)
-    controller = CircleController(robot, robot.forward(q0)[:3, 3], radius=args.radius,
-                                  period=args.period)
-    controller.check(q0)  # a circle out of the eye or beyond the limits: refused, with why
+    q0 = start_configuration(robot) if planned is None else planned.q_start
+    if planned is None:
+        controller = CircleController(robot, robot.forward(q0)[:3, 3], radius=args.radius,
+                                      period=args.period)
+        controller.check(q0)  # a circle out of the eye or beyond the limits: refused, with why
+    else:
+        from .reference import JointPlayer
+
+        controller = JointPlayer(robot, planned)
     record = output_file("--record", args.record, suffix=".npz")
     output_file("--video", args.video)
     output_directory("--frames", args.frames)
@@ -142,7 +156,11 @@ def _sim(args) -> int:
             with _writing("--video", args.video):
                 writer.close()
     wall = time.perf_counter() - wall0
-    tip_error = np.linalg.norm(rec.tip_pose[:, :3, 3] - controller.positions(rec.t), axis=1)
+    if planned is None:
+        reference = controller.positions(rec.t)
+    else:
+        reference = planned.reference(rec.t)[0] + robot.eye.centre_in_base
+    tip_error = np.linalg.norm(rec.tip_pose[:, :3, 3] - reference, axis=1)
     summary = {
         "duration": rec.duration, "duration_requested": args.duration,
         "interrupted": interrupted, "samples": len(rec), "wall_time": wall,
@@ -157,6 +175,7 @@ def _sim(args) -> int:
         "q_final": rec.q[-1].tolist(),
         "video": args.video, "frames": args.frames,
         "video_frames": writer.frames if writer else 0,
+        "reference": args.reference,
     }
     if record:
         with _writing("--record", args.record):
@@ -186,6 +205,7 @@ def _print(args, data: dict) -> None:
         ("wall time", f"{data['wall_time']:.2f} s" + (" (with rendering)" if data["rendering"]
                                                       else "")),
         ("real-time factor", f"{rtf:.1f}×" if rtf else "-"),
+        ("reference", data["reference"]) if data.get("reference") else
         ("circle", f"radius {data['circle_radius'] * MM:.3f} mm, period "
                    f"{data['circle_period']:.2f} s"),
         ("tip error (max / RMS)", f"{data['tip_error_max'] * MM * 1e3:.2f} / "

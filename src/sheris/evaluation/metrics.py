@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.bodies import SNAKE_BASE_FRAME, TOOL_FRAME
-from ..control.geometry import piece_lens_distance, segment_lens_clearance_batch
+from ..control.geometry import lens_signed_distance, segment_lens_clearance_batch
 from ..geometry.distances import segment_segment_distance
 from .runfile import STATUSES
 
@@ -128,6 +128,102 @@ def _pipe_distances(snake, a, b, eye):
     return pieces, shaft
 
 
+def _lens_bounds(a, b, eye):
+    """Lower and upper bounds (..., ) of the smallest signed lens distance over segments [a, b]
+    (..., 3), cheap and exact bounds of what ``segment_lens_distance_batch`` computes. With
+    rho the ellipsoid's level (|y / axes|; 1 on the surface) and r the distance from the centre:
+    ``(rho - 1) a_min <= d <= (rho - 1) a_max`` outside, the other way round inside (the level
+    sets are homothetic), and ``r - a_max <= d <= r - a_min`` (the lens lies between its inner
+    and outer spheres). The lower bounds take the segment's smallest rho and r, the upper ones
+    its end a."""
+    axes = np.asarray(eye.lens_semi_axes, dtype=float)
+    lo_axis, hi_axis = float(axes.min()), float(axes.max())
+    ya, yb = a - eye.lens_centre_in_base, b - eye.lens_centre_in_base
+
+    def nearest(p, q):  # distance from the origin to the segments [p, q]
+        d = q - p
+        dd = np.einsum("...i,...i->...", d, d)
+        t = np.clip(-np.einsum("...i,...i->...", p, d) / np.where(dd > 0.0, dd, 1.0), 0.0, 1.0)
+        return np.linalg.norm(p + t[..., None] * d, axis=-1)
+
+    def level(rho, outside_axis, inside_axis):
+        return (rho - 1.0) * np.where(rho >= 1.0, outside_axis, inside_axis)
+
+    lower = np.maximum(nearest(ya, yb) - hi_axis, level(nearest(ya / axes, yb / axes), lo_axis,
+                                                        hi_axis))
+    upper = np.minimum(np.linalg.norm(ya, axis=-1) - lo_axis,
+                       level(np.linalg.norm(ya / axes, axis=-1), hi_axis, lo_axis))
+    return lower, upper
+
+
+def min_lens_clearance(a, b, radii, eye) -> np.ndarray:
+    """Per sample (N,), the smallest ``segment signed lens distance - radius`` over P parts:
+    segments [a, b] (N, P, 3) of radii (P,) (m). The same numbers as computing every part
+    exactly and taking the minimum, faster: the exact distance (bisection) is computed only
+    for the parts whose lower bound (:func:`_lens_bounds`) can reach the sample's smallest
+    upper bound, usually one or two of the P."""
+    n, parts = a.shape[:2]
+    lower, upper = _lens_bounds(a, b, eye)
+    lower, upper = lower - radii, upper - radii
+    every = np.arange(n)
+    # first the part most likely nearest (the smallest upper bound), exactly; then only the
+    # parts whose lower bound comes within its value
+    first = np.argmin(upper, axis=1)
+    best = _segment_lens_min(a[every, first], b[every, first], eye) - radii[first]
+    slack = 1e-9  # the bounds' rounding against the bisection's
+    need = lower <= best[:, None] + slack
+    need[every, first] = False
+    rows, cols = np.nonzero(need)
+    if len(rows):
+        other = _segment_lens_min(a[rows, cols], b[rows, cols], eye) - radii[cols]
+        np.minimum.at(best, rows, other)
+    return best
+
+
+def _segment_lens_min(a, b, eye, rounds: int = 10, tolerance: float = 1e-12) -> np.ndarray:
+    """The smallest signed lens distance (M,) over segments [a, b] (M, 3), as
+    ``segment_lens_clearance_batch`` (the root of the increasing slope ``n(p(t)) . (b - a)``),
+    with regula falsi (Illinois) in place of its bisection: a dozen distance evaluations instead of
+    some 56. The slope is monotone, so within the final bracket the distance is off its minimum
+    by at most ``max |slope at the ends| * width``; segments where that exceeds ``tolerance``
+    (m) go to the bisection."""
+    ab = b - a
+
+    def slope(rows, t):
+        return np.einsum("ij,ij->i", lens_signed_distance(a[rows] + t[:, None] * ab[rows],
+                                                          eye)[1], ab[rows])
+
+    out = np.empty(len(a))
+    point = np.einsum("ij,ij->i", ab, ab) <= 1e-30
+    out[point] = lens_signed_distance(a[point], eye)[0]  # a point: its distance
+    every = np.flatnonzero(~point)
+    s0 = np.zeros(len(a))
+    s0[every] = slope(every, np.zeros(len(every)))
+    t = np.where(point | (s0 >= 0.0), 0.0, 1.0)
+    rows = np.flatnonzero(t == 1.0)
+    s1 = slope(rows, np.ones(len(rows)))
+    inner = rows[s1 > 0.0]
+    lo, hi = np.zeros(len(inner)), np.ones(len(inner))
+    slo, shi = s0[inner], s1[s1 > 0.0]  # the slopes at the bracket's ends
+    flo, fhi = slo.copy(), shi.copy()   # the same, halved when stale (Illinois)
+    last = np.zeros(len(inner))
+    for _ in range(rounds):
+        m = np.clip(hi - fhi * (hi - lo) / (fhi - flo), lo, hi)
+        fm = slope(inner, m)
+        left = fm < 0.0
+        fhi = np.where(left & (last > 0), 0.5 * fhi, fhi)
+        flo = np.where(~left & (last < 0), 0.5 * flo, flo)
+        lo, flo, slo = np.where(left, m, lo), np.where(left, fm, flo), np.where(left, fm, slo)
+        hi, fhi, shi = np.where(left, hi, m), np.where(left, fhi, fm), np.where(left, shi, fm)
+        last = np.where(left, 1.0, -1.0)
+    t[inner] = 0.5 * (lo + hi)
+    out[every] = lens_signed_distance(a[every] + t[every, None] * ab[every], eye)[0]
+    loose = inner[np.maximum(-slo, shi) * (hi - lo) > tolerance]
+    if len(loose):
+        out[loose] = segment_lens_clearance_batch(a[loose], b[loose], eye)
+    return out
+
+
 def keepout_series(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(retina, lens, light_pipe)`` (N,) of joint configurations q (N, 7), m: the smallest
     depth of the snake's axis inside the sphere, and the smallest surface gaps to the lens
@@ -139,12 +235,15 @@ def keepout_series(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     retina = eye.radius - np.linalg.norm(snake - eye.centre_in_base, axis=-1)
     body = robot.params.snake.radius
     shaft_r = robot.params.tool.shaft_radius
-    lens_snake = piece_lens_distance(snake, eye).min(axis=1) - body
-    lens_shaft = segment_lens_clearance_batch(a, b, eye) - shaft_r
+    # the shaft inside the eye and every rigid piece of the snake, each a segment with its radius
+    parts_a = np.concatenate((a[:, None], snake[:, :-1]), axis=1)
+    parts_b = np.concatenate((b[:, None], snake[:, 1:]), axis=1)
+    radii = np.array([shaft_r] + [body] * (snake.shape[1] - 1))
+    lens = min_lens_clearance(parts_a, parts_b, radii, eye)
     pipe_snake, pipe_shaft = _pipe_distances(snake, a, b, eye)
     pipe = np.minimum(pipe_snake.min(axis=1) - body, pipe_shaft - shaft_r) \
         - eye.light_pipe_radius
-    return retina.min(axis=1), np.minimum(lens_snake, lens_shaft), pipe
+    return retina.min(axis=1), lens, pipe
 
 
 def series(robot, run) -> Series:
