@@ -111,11 +111,16 @@ class Simulation:
         self.reset(np.clip(np.zeros(7), robot.lower, robot.upper))
 
     # ---- set-up --------------------------------------------------------------------------------
-    def reset(self, q0) -> None:
+    def reset(self, q0, seed: int | None = None) -> None:
         """Restart at joints ``q0`` (7,) (m, rad) at rest, time 0, zero command, the eye in its
-        neutral pose, the noise re-seeded. ``ValueError`` if q0 is not finite or outside the
-        joint limits."""
+        neutral pose, the noise re-seeded (with ``seed``, default ``SimOptions.seed``).
+        ``ValueError`` if q0 is not finite or outside the joint limits, or seed is not a
+        non-negative integer."""
         q0 = checks.vector("q0", q0, 7)
+        if seed is None:
+            seed = self.options.seed
+        elif isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed: expected a non-negative integer (got {seed!r})")
         r = self.robot
         for i, name in enumerate(r.joint_names):
             if not r.lower[i] <= q0[i] <= r.upper[i]:
@@ -129,7 +134,7 @@ class Simulation:
         stepper = self._stepper
         stepper.steps = 0
         self._cmd = np.zeros(7)
-        self._log = SensorLog(self._fbg, np.random.default_rng(self.options.seed),
+        self._log = SensorLog(self._fbg, np.random.default_rng(int(seed)),
                               self.options.fbg_noise, self.options.temperature_change, stepper)
         mujoco.mj_forward(m, d)
         stepper.update()
