@@ -176,9 +176,14 @@ class StreamResult:
     watchdog_trips: int
 
 
-def run_stream(session, samples, duration: float | None = None) -> StreamResult:
+def run_stream(session, samples, duration: float | None = None, *, measured=None,
+               fbg_fault=None, on_cycle=None) -> StreamResult:
     """Play ``samples`` through ``session`` (a fresh :class:`TeleopSession`) for ``duration`` s
-    (default: to the player's end plus 0.1 s), checking every cycle."""
+    (default: to the player's end plus 0.1 s), checking every cycle.
+
+    Fault injection (see :meth:`TeleopSession.advance`): ``measured(k, state)`` returns the
+    state the controller sees in cycle k (or None for the true one), ``fbg_fault(t, shifts)``
+    the faulty FBG reading. ``on_cycle(k, session)`` is called after each cycle."""
     player = StreamPlayer(samples)
     if duration is None:
         duration = min(player.end_time, 3600.0) + 0.1
@@ -189,9 +194,10 @@ def run_stream(session, samples, duration: float | None = None) -> StreamResult:
     timeout = session.mapping.config.watchdog_timeout
     escaped, messages, late, max_late, speed = 0, [], 0, 0, 0
     cycles = 0
-    for _ in range(steps):
+    for k in range(steps):
         try:
-            session.play(player)
+            glitch = None if measured is None else measured(k, session.sim.state())
+            session.play(player, measured=glitch, fbg_fault=fbg_fault)
         except Exception as exc:  # a crash: count it and end this stream
             escaped += 1
             messages.append(f"escaped: {type(exc).__name__}: {exc}")
@@ -207,6 +213,8 @@ def run_stream(session, samples, duration: float | None = None) -> StreamResult:
         stale = last is None or t - last > timeout
         late = late + 1 if stale and not session.holding else 0
         max_late = max(max_late, late)
+        if on_cycle is not None:
+            on_cycle(k, session)
     return StreamResult(cycles, escaped, session.loop.exceptions, tuple(messages),
                         session.hold_cycles, max_late, speed, dict(session.statuses),
                         player.rejected + session.mapping.rejected,

@@ -44,23 +44,40 @@ class TeleopSession:
     """Simulation + controller + mapping for teleoperation (mutable)."""
 
     def __init__(self, robot, *, controller_config: ControllerConfig | None = None,
-                 teleop_config: TeleopConfig | None = None, sim_options=None, q0=None):
+                 teleop_config: TeleopConfig | None = None, sim_options=None, q0=None,
+                 force_every: int = FORCE_EVERY):
+        """``force_every``: control cycles between two force estimates (1: every cycle, the
+        FBG interrogator's rate; the streaming monitor then sees every sample)."""
         from ..force import ForceEstimator
         from ..sim import SimOptions, Simulation
 
+        if isinstance(force_every, bool) or not isinstance(force_every, int) or force_every < 1:
+            raise ValueError(f"force_every: expected an integer >= 1 (got {force_every!r})")
         self.robot = robot
         config = ControllerConfig() if controller_config is None else controller_config
         self.teleop_config = TeleopConfig() if teleop_config is None else teleop_config
         options = SimOptions(timestep=config.timestep) if sim_options is None else sim_options
         self.sim = Simulation(robot, options)
-        self.sim.reset(start_configuration(robot) if q0 is None else q0)
-        self.mapping = TeleopMapping(self.teleop_config, robot.eye)
-        self.teleop_mode = TeleopMode(self.mapping, robot.eye)
-        self.loop = ControlLoop(Controller(robot, config), self.teleop_mode, keep_log=False)
+        self.force_every = force_every
+        self._controller = Controller(robot, config)
         self._estimator = ForceEstimator.from_robot(robot)
+        self.restart(start_configuration(robot) if q0 is None else q0)
+
+    def restart(self, q0, *, seed: int | None = None) -> None:
+        """Start afresh at joints ``q0`` (7,) on the same simulation (reset, noise seeded with
+        ``seed``): a new mapping, controller data, force monitor and feedback, counters at 0.
+        ``ValueError`` if q0 is not within the joint limits."""
+        from ..force import ForceMonitor
+
+        self.sim.reset(q0, seed)
+        self.mapping = TeleopMapping(self.teleop_config, self.robot.eye)
+        self.teleop_mode = TeleopMode(self.mapping, self.robot.eye)
+        self.loop = ControlLoop(self._controller, self.teleop_mode, keep_log=False)
+        self.monitor = ForceMonitor(self._estimator)
         self.haptics = HapticFeedback(self.teleop_config)
         self.feedback = ForceFeedback(np.zeros(3), False, True, "no estimate yet")
         self.force_status = "-"  # the latest estimate's status
+        self.last_estimate = None  # the latest ForceEstimate (N = 1) of the monitor
         self.player = None  # the StreamPlayer of play(), for its counters
         self.hold_requested = False
         self.cycles = 0
@@ -81,19 +98,24 @@ class TeleopSession:
     def holding(self) -> bool:
         return self.hold_requested or self.teleop_mode.holding
 
-    def play(self, player) -> None:
+    def play(self, player, *, measured=None, fbg_fault=None) -> None:
         """One control cycle with the samples a StreamPlayer has due now (its counters then
-        show in :meth:`status`)."""
+        show in :meth:`status`); ``measured`` and ``fbg_fault`` as for :meth:`advance`."""
         self.player = player
-        self.advance(player.due(self.sim.time))
+        self.advance(player.due(self.sim.time), measured=measured, fbg_fault=fbg_fault)
 
-    def advance(self, samples=()) -> None:
-        """Feed device samples (already due), then run one control cycle."""
+    def advance(self, samples=(), *, measured=None, fbg_fault=None) -> None:
+        """Feed device samples (already due), then run one control cycle.
+
+        For fault injection: ``measured`` is the state the controller is given in place of
+        the simulation's (a glitched joint measurement: the robot stays where it is), and
+        ``fbg_fault(t, shifts) -> shifts`` turns the simulated FBG reading (9,) (m) into what
+        a faulty interrogator reports at time t (s)."""
         for s in samples:
             self.mapping.update(s)  # never raises: a bad sample is rejected and counted
         sim = self.sim
         state = sim.state()
-        qd = self.loop(state)
+        qd = self.loop(state if measured is None else measured)
         sim.command_velocity(qd)
         sim.step(1)
         out = self.loop.last
@@ -106,17 +128,20 @@ class TeleopSession:
             self.min_clearances = c if m is None else Clearances(
                 max(m.rcm_error, c.rcm_error), min(m.retina, c.retina), min(m.lens, c.lens),
                 min(m.light_pipe, c.light_pipe))
-        if self.cycles % FORCE_EVERY == 0:
-            self._estimate_force(state)
+        if self.cycles % self.force_every == 0:
+            self._estimate_force(state, fbg_fault)
         self.feedback = self.haptics.step(state.t)
 
-    def _estimate_force(self, state) -> None:
+    def _estimate_force(self, state, fbg_fault=None) -> None:
+        shifts = state.fbg_shifts if fbg_fault is None else fbg_fault(state.t, state.fbg_shifts)
         try:
-            est = self._estimator.estimate(state.fbg_shifts, state.q)
-        except ValueError as exc:  # joints not finite: no estimate, no feedback
+            est = self.monitor.step(shifts, state.q)
+        except ValueError as exc:  # joints or shifts not usable: no estimate, no feedback
+            self.last_estimate = None
             self.force_status = f"no estimate: {exc}"
             self.haptics.reject(self.force_status)
             return
+        self.last_estimate = est
         self.force_status = format_status(int(est.status[0]))
         self.haptics.estimate(state.t, est, state.tip_pose)
 
