@@ -28,6 +28,12 @@ from .controller import Controller, ControlOutput
 from .target import TipTarget
 
 _NO_CLEARANCES = Clearances(*[float("nan")] * len(Clearances._fields))
+#: A measured joint may move this many times its speed limit times the elapsed time before the
+#: measurement is taken for a glitch (the plant's speed never exceeds the limit; the margin
+#: covers timing jitter).
+JUMP_MARGIN = 1.5
+#: A measurement off for longer than this (s) latches a fault.
+JUMP_TIMEOUT = 0.02
 
 
 class HoldMode:
@@ -115,6 +121,15 @@ class ControlLoop:
     and the message ``"exception in <where>: <type>: <text>"`` (counted in
     :attr:`exceptions`, the latest in :attr:`last_exception`); its logged target is the
     tip's pose (a hold), or the previous target if the pose is not usable.
+
+    A joint measurement that moved farther since the last accepted one than the joint's speed
+    limit allows (times :data:`JUMP_MARGIN`, over the time between them) is not believed: an
+    encoder glitch would make the controller "correct" an error the robot does not have, and
+    move the real tool off the RCM. Such a cycle is a ``safe_stop`` naming the joint and the
+    jump (counted in :attr:`measurement_jumps`); when the measurement comes back within reach
+    of the last accepted one the loop goes on, and if it stays off for longer than
+    :data:`JUMP_TIMEOUT` the controller latches a fault (a jump that persists is a real one:
+    re-home, then :meth:`reset`).
     """
 
     def __init__(self, controller: Controller, mode, *, keep_log: bool = True):
@@ -126,28 +141,76 @@ class ControlLoop:
         self.last: ControlOutput | None = None
         self.exceptions = 0
         self.last_exception = ""
+        #: thread CPU time (s) of the latest cycle's controller step
+        self.last_cpu_seconds = 0.0
+        self.measurement_jumps = 0
         self._last_target: TipTarget | None = None
+        self._accepted: tuple[float, np.ndarray] | None = None  # (t, q) last believed
+        self._reach = JUMP_MARGIN * np.asarray(controller.robot.velocity_limit, dtype=float)
 
     def set_mode(self, mode) -> None:
         self.mode = mode
 
+    def reset(self) -> None:
+        """Clear a latched fault and the warm start, and believe the next measurement."""
+        self.data.reset()
+        self._accepted = None
+
     def __call__(self, state) -> np.ndarray:
         where = "mode " + getattr(self.mode, "name", type(self.mode).__name__)
         t0 = time.perf_counter()
-        target = None
+        target, c0 = None, time.thread_time()
         try:
+            jump = self._jump(state)
+            if jump:
+                out = self._untrusted(state, jump)
+                self.last_cpu_seconds = time.thread_time() - c0
+                self.last = out
+                return out.qd
             target = self.mode.target(state.t, state.tip_pose)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             where = "controller"
             out = self.controller.step(self.data, state.q, target)
         except Exception as exc:  # any input, any bug: this cycle stops, the loop goes on
             out, target = self._safe_stop(state, target, f"{where}: {type(exc).__name__}: {exc}")
         seconds = time.perf_counter() - t0
+        self.last_cpu_seconds = time.thread_time() - c0
         self.last = out
         self._last_target = target
         if self.keep_log and target is not None:
             self.log.append((state.t, out, seconds, target))
         return out.qd
+
+    def _jump(self, state) -> str:
+        """Why the measured joints are not believed ("" if they are)."""
+        q = np.asarray(state.q, dtype=float)
+        t = float(state.t)
+        if self._accepted is None or q.shape != (7,) or not np.all(np.isfinite(q)):
+            if q.shape == (7,) and np.all(np.isfinite(q)):
+                self._accepted = (t, q.copy())
+            return ""  # the controller refuses a bad q itself (a safe stop with its message)
+        t0, q0 = self._accepted
+        dt = max(t - t0, self.controller.config.timestep)
+        off = np.abs(q - q0) - self._reach * dt
+        if np.all(off <= 1e-12):
+            self._accepted = (t, q.copy())
+            return ""
+        j = int(np.argmax(off))
+        name = self.controller.robot.joint_names[j]
+        return (f"measurement jump: {name} moved {float(q[j] - q0[j])!r} in {dt:.3g} s, beyond "
+                f"its speed limit's reach {float(self._reach[j] * dt)!r}")
+
+    def _untrusted(self, state, why: str) -> ControlOutput:
+        """Zero velocity for a cycle whose measurement is not believed; a fault if it lasts."""
+        self.measurement_jumps += 1
+        data = self.data
+        if not data.fault and state.t - self._accepted[0] > JUMP_TIMEOUT:
+            data.fault = f"{why}; off for more than {JUMP_TIMEOUT} s"
+        status = "fault" if data.fault else "safe_stop"
+        return ControlOutput(qd=np.zeros(7), status=status, relaxed=(),
+                             slack=np.zeros(len(GROUPS)), clearances=_NO_CLEARANCES,
+                             position_error=float("nan"), direction_error=float("nan"),
+                             iterations=0, message=data.fault or why)
 
     def _safe_stop(self, state, target, why: str) -> tuple[ControlOutput, TipTarget | None]:
         """Zero velocity for a cycle that raised, with what the state still allows to say:
