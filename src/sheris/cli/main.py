@@ -22,6 +22,7 @@ AREAS = (
     "planning",
     "sim",
     "control",
+    "fuzz",
 )
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as the shells report it).
