@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from sheris.control import ControllerConfig, Controller, TipTarget
 from sheris.model.fields import ParameterError
-from sheris.trajectories import Path, TimingLimits, Trajectory, build_path, line
+from sheris.trajectories import Path, Trajectory, build_path, line
 from .plant import KinematicPlant, aimed, tip_in_eye
 
 SOLVED = ("ok", "relaxed")
