@@ -14,7 +14,7 @@ robot). With N recorded samples and M controller cycles, all SI units, frame E =
 - ``extra/reference_position`` (N, 3) m, ``extra/reference_direction`` (N, 3) unit: the
   reference at the recorded instants (what the tracking errors compare against).
 - ``extra/control_t`` (M,) s; ``extra/control_qd`` (M, 7) the command; ``extra/control_status``
-  (M,) str (``ok``, ``relaxed``, ``safe_stop``, ``fault``); ``extra/control_seconds`` (M,) the
+  (M,) str (``ok``, ``relaxed``, ``safe_stop``, ``fault``, ``deadline``); ``extra/control_seconds`` (M,) the
   controller's wall time per cycle; ``extra/control_iterations`` (M,) QP iterations;
   ``extra/control_clearances`` (M, 4) m: RCM error, retina depth, lens and light-pipe gaps by
   the controller's own measure; ``extra/control_position_error`` (M,) m and
@@ -40,7 +40,7 @@ from ..sim.recording import EXTRA_PREFIX, Recording
 
 FORMAT = "sheris.evaluation-run/1"
 #: Controller statuses a cycle may report.
-STATUSES = ("ok", "relaxed", "safe_stop", "fault")
+STATUSES = ("ok", "relaxed", "safe_stop", "fault", "deadline")
 #: Columns of ``control_clearances``.
 CLEARANCE_COLUMNS = Clearances._fields
 
