@@ -19,9 +19,14 @@ def _oracle(robot, config) -> ReferenceRows:
     return ReferenceRows(robot, config)
 
 
+#: These tests are about the QP's geometry; the largest budget keeps a loaded machine's rare
+#: deadline cycle out of them (the deadline has its own tests, test_cycle_bound.py).
+GEOMETRY = ControllerConfig(cycle_budget=1.0)
+
+
 @pytest.fixture(scope="module")
 def controller(robot):
-    return Controller(robot)
+    return Controller(robot, GEOMETRY)
 
 
 def _check_state(robot, controller, q):
@@ -71,7 +76,7 @@ def test_tracking_converges_to_a_feasible_pose(robot, controller):
 
 
 def test_position_task_converges_and_straightens_the_snake(robot):
-    c = Controller(robot, ControllerConfig(task="position"))
+    c = Controller(robot, GEOMETRY.replace(task="position"))
     q0 = _start(robot)
     q0[5:] = [0.3, -0.2]
     p_goal = tip_in_eye(robot, q0) + np.array([-0.5e-3, 0.5e-3, 0.3e-3])
