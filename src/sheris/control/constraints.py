@@ -47,7 +47,8 @@ ROWS = int(sum(GROUP_ROWS))
 
 #: Extra distance (m) the lens and light-pipe rows keep beyond their clearances: it covers the
 #: standing overshoot e / (eta dt) of the rows' first-order prediction error e per cycle
-#: (measured below 2 nm per cycle, 0.2 um of overshoot, on adversarial closed-loop runs).
+#: (without it: 7-10 nm inside on a kinematic plant driven into the lens, 0.14 um at the
+#: points in simulated held-out runs; docs/control.md).
 KEEPOUT_TIGHTENING = 1e-6
 
 #: Speed (m/s) that scales the QP's residuals to order one.
