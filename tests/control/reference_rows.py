@@ -248,7 +248,18 @@ class ReferenceRows:
         gradient at that point."""
         P = len(snake) - 1
         dist, s, grad = np.empty((2, P)), np.empty((2, P)), np.empty((2, P, 3))
-        dist[0], s[0], _, grad[0] = g.segment_lens_distance_batch(snake[:-1], snake[1:], self.eye)
+        # lens: convex along a piece, so at an end unless the ends' slopes straddle zero
+        d_pt, n_pt = g.lens_signed_distance(snake, self.eye)
+        ab = snake[1:] - snake[:-1]
+        g0, g1 = np.sum(n_pt[:-1] * ab, axis=1), np.sum(n_pt[1:] * ab, axis=1)
+        at_a = (np.sum(ab * ab, axis=1) <= 1e-30) | (g0 >= 0.0)
+        end = np.where(at_a, 0, 1)
+        dist[0], s[0] = d_pt[np.arange(P) + end], end.astype(float)
+        grad[0] = n_pt[np.arange(P) + end]
+        inner = np.flatnonzero(~at_a & (g1 > 0.0))
+        if len(inner):
+            dist[0, inner], s[0, inner], _, grad[0, inner] = g.segment_lens_distance_batch(
+                snake[inner], snake[inner + 1], self.eye)
         for k in range(P):
             d, cp, cq = segment_segment(snake[k], snake[k + 1], self.pipe_a, self.pipe_b)
             ab = snake[k + 1] - snake[k]
