@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from sheris.control import ControllerConfig, Controller, TipTarget
+from sheris.evaluation.metrics import keepout_series
+
 from .plant import KinematicPlant, aimed, tip_in_eye
 from .reference_rows import ReferenceRows
 
@@ -41,19 +43,33 @@ def _check_state(robot, controller, q):
     return cl
 
 
+def _check_states(robot, controller, Q):
+    """Every state of a run (N, 7) against the constraints, measured by the evaluation's numpy
+    geometry per rigid piece (batched: the per-state oracle costs ~0.4 s a call)."""
+    c = controller.config
+    retina, lens, pipe = keepout_series(robot, Q)
+    rcm = np.array([np.linalg.norm(robot.rcm_error_vector(q)[0]) for q in Q])
+    assert rcm.max() <= c.rcm_tolerance + TOL
+    assert retina.min() >= robot.eye.retina_margin - TOL
+    assert lens.min() >= c.lens_clearance - TOL
+    assert pipe.min() >= c.light_pipe_clearance - TOL
+    assert all(robot.within_limits(q) for q in Q)
+
+
 def _run(robot, controller, q0, target_at, steps, check=True):
     plant = KinematicPlant(robot, q0)
     data = controller.new_data()
-    outs = []
+    outs, states = [], []
     for k in range(steps):
         out = controller.step(data, plant.q, target_at(k))
         assert np.all(np.isfinite(out.qd))
         assert np.all(np.abs(out.qd) <= robot.velocity_limit)
         assert out.status in ("ok", "relaxed"), out.message
         plant.step(out.qd)
-        if check:
-            _check_state(robot, controller, plant.q)
+        states.append(np.array(plant.q))
         outs.append(out)
+    if check:
+        _check_states(robot, controller, np.array(states))
     return plant, outs
 
 
