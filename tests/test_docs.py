@@ -109,7 +109,11 @@ def shell_examples(path: Path):
                 if nxt.startswith("$ ") or not nxt.strip():
                     break
                 out.append(nxt)
-            yield shlex.split(text[2:], comments=True)[1:], "\n".join(out), line + 1 + i
+            argv = shlex.split(text[2:], comments=True)[1:]
+            if "|" in argv:  # a pipeline: run its first command, its output is the pipe's
+                argv = argv[:argv.index("|")]
+                out = []
+            yield argv, "\n".join(out), line + 1 + i
 
 
 def test_readme_shell_examples(tmp_path, monkeypatch, capsys):
