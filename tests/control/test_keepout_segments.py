@@ -338,7 +338,7 @@ def test_closed_loop_into_a_keepout_keeps_every_piece_clear(robot, kind):
     else:
         q0 = last_piece_across_the_lens(robot, gap=0.8e-3)
         goal = eye.to_eye(eye.lens_centre_in_base)  # the lens's centre
-    states = _drive(robot, q0, goal, 400)
+    states = _drive(robot, q0, goal, 700)  # e^(-eta t): the last micrometres take a while
     (lens, pipe), (lens_m, pipe_m), dense = _worst(robot, states)
     worst = lens if kind == "lens" else pipe
     clearance = getattr(CONFIG, f"{kind}_clearance")

@@ -25,7 +25,9 @@ TOL = 1e-9  # m: rounding in the recorded clearances
 
 
 def test_a_path_planned_around_the_lens_is_tracked(robot):
-    config = ControllerConfig()
+    # every cycle "ok" is asserted below: the largest budget keeps a loaded machine's rare
+    # deadline cycle (stolen time on the thread clock) out of a tracking test
+    config = ControllerConfig(cycle_budget=1.0)
     validity = ValidityOptions(lens_margin=config.lens_clearance,
                                light_pipe_margin=config.light_pipe_clearance,
                                rcm_tolerance=config.rcm_tolerance)
