@@ -12,7 +12,7 @@ import importlib
 import os
 import sys
 
-AREAS = ("kinematics", "force", "planning", "sim", "control")
+AREAS = ("kinematics", "force", "planning", "sim", "control", "ros2")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,191 @@
+"""DDS plumbing with ROS 2's conventions: the domain, localhost-only discovery, names, QoS.
+
+- Domain: ``ROS_DOMAIN_ID`` (default 0).
+- Discovery: localhost only by default (ROS 2's ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``):
+  the participant uses the loopback interface only, multicast off, and finds its peers by
+  unicast on 127.0.0.1 (participant indices chosen automatically, so several processes on the
+  host see each other). ``network=True`` uses Cyclone's defaults (every interface, multicast).
+  When ``CYCLONEDDS_URI`` is set it is honoured as it is (it replaces sheris' configuration).
+- Names: ROS 2 topic ``/a/b`` is the DDS topic ``rt/a/b``.
+- QoS: :data:`DEFAULT` (RELIABLE, VOLATILE, KEEP_LAST 10) for streams, :data:`LATCHED`
+  (TRANSIENT_LOCAL, KEEP_LAST 1) for state, :data:`SENSOR` (BEST_EFFORT, KEEP_LAST 5); all
+  restricted to XCDR1, the representation ROS 2 uses.
+
+:class:`Node` owns one participant and its writers and readers; a reader hands every sample
+to a callback in Cyclone's receive thread (keep callbacks short: queue the sample).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import threading
+
+from cyclonedds.core import Listener, Policy, Qos
+from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.internal import InvalidSample
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+#: DDS domain ids ROS 2 allows (the RTPS port formula leaves 0..232).
+MAX_DOMAIN_ID = 232
+#: Participants per host per domain reachable by localhost unicast discovery.
+MAX_PARTICIPANTS = 32
+
+_XCDR1 = Policy.DataRepresentation(use_cdrv0_representation=True)
+_RELIABLE = Policy.Reliability.Reliable(max_blocking_time=duration(milliseconds=100))
+DEFAULT = Qos(_RELIABLE, Policy.Durability.Volatile, Policy.History.KeepLast(10), _XCDR1)
+LATCHED = Qos(_RELIABLE, Policy.Durability.TransientLocal, Policy.History.KeepLast(1), _XCDR1)
+SENSOR = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile,
+             Policy.History.KeepLast(5), _XCDR1)
+
+_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def domain_id(env=None) -> int:
+    """The ROS 2 domain: ``ROS_DOMAIN_ID`` (default 0); ``ValueError`` naming it if it is not
+    an integer in [0, 232]."""
+    env = os.environ if env is None else env
+    text = env.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return 0
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"ROS_DOMAIN_ID: expected an integer in [0, {MAX_DOMAIN_ID}] "
+                         f"(got {text!r})") from None
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise ValueError(f"ROS_DOMAIN_ID: expected an integer in [0, {MAX_DOMAIN_ID}] "
+                         f"(got {value!r})")
+    return value
+
+
+def localhost_config(domain: int) -> str:
+    """Cyclone DDS configuration (XML) for discovery on this host only."""
+    return ("<CycloneDDS><Domain id=\"%d\"><General>"
+            "<Interfaces><NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
+            "<AllowMulticast>false</AllowMulticast></General>"
+            "<Discovery><ParticipantIndex>auto</ParticipantIndex>"
+            "<MaxAutoParticipantIndex>%d</MaxAutoParticipantIndex>"
+            "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery>"
+            "</Domain></CycloneDDS>" % (domain, MAX_PARTICIPANTS - 1))
+
+
+def topic_name(name: str) -> str:
+    """The DDS topic of a ROS 2 topic: ``/SHER/measured_js`` -> ``rt/SHER/measured_js``.
+    ``ValueError`` for a name that is not absolute or has an invalid token."""
+    if not isinstance(name, str) or not name.startswith("/"):
+        raise ValueError(f"topic: expected an absolute ROS 2 name starting with / (got {name!r})")
+    tokens = name[1:].split("/")
+    if not all(_TOKEN.match(t) for t in tokens):
+        raise ValueError(f"topic: each part must be letters, digits and _ , not starting with "
+                         f"a digit (got {name!r})")
+    out = "rt" + name
+    if len(out) > 256:
+        raise ValueError(f"topic: the DDS name is limited to 256 characters (got {len(out)})")
+    return out
+
+
+def namespace(name: str) -> str:
+    """A checked namespace: ``/SHER`` (a leading / added, the trailing one removed)."""
+    if not isinstance(name, str) or not name.strip("/"):
+        raise ValueError(f"namespace: expected a ROS 2 name such as /SHER (got {name!r})")
+    ns = "/" + name.strip("/")
+    topic_name(ns)  # validates the tokens
+    return ns
+
+
+#: The domains this process has created, with how many nodes use each: a domain (and its
+#: configuration) must exist before a participant joins it, and exists once per process.
+_DOMAINS: dict[int, list] = {}
+_LOCK = threading.Lock()
+
+
+def _join(domain: int, config: str | None) -> Domain:
+    with _LOCK:
+        entry = _DOMAINS.get(domain)
+        if entry is None:
+            entry = _DOMAINS[domain] = [Domain(domain, config), 0]
+        entry[1] += 1
+        return entry[0]
+
+
+def _leave(domain: int) -> None:
+    with _LOCK:
+        entry = _DOMAINS[domain]
+        entry[1] -= 1
+        if entry[1] == 0:
+            del _DOMAINS[domain]
+            entry[0].__del__()
+
+
+class Node:
+    """A DDS participant speaking ROS 2: ``publisher(topic, type)``, ``subscribe(topic, type,
+    callback)``; ``close()`` deletes everything (also on ``with``)."""
+
+    def __init__(self, domain: int | None = None, *, network: bool = False):
+        self.domain = domain_id() if domain is None else int(domain)
+        if not 0 <= self.domain <= MAX_DOMAIN_ID:
+            raise ValueError(f"domain: expected an integer in [0, {MAX_DOMAIN_ID}] "
+                             f"(got {domain!r})")
+        self.network = bool(network)
+        config = None if network or os.environ.get("CYCLONEDDS_URI") else \
+            localhost_config(self.domain)
+        self._domain = _join(self.domain, config)
+        self.participant = DomainParticipant(self.domain)
+        self._topics: dict[str, Topic] = {}
+        self._entities: list = []
+
+    def _topic(self, name: str, cls) -> Topic:
+        dds = topic_name(name)
+        topic = self._topics.get(dds)
+        if topic is None:
+            topic = self._topics[dds] = Topic(self.participant, dds, cls)
+        elif topic.data_type is not cls:
+            raise ValueError(f"topic {name}: already used with type {topic.data_type.__name__}")
+        return topic
+
+    def publisher(self, name: str, cls, qos: Qos = DEFAULT) -> DataWriter:
+        writer = DataWriter(self.participant, self._topic(name, cls), qos=qos)
+        self._entities.append(writer)
+        return writer
+
+    def subscribe(self, name: str, cls, callback, qos: Qos = DEFAULT) -> DataReader:
+        """A reader calling ``callback(sample)`` for each valid sample received (in Cyclone's
+        thread)."""
+        def on_data(reader):
+            if reader is None:  # (called while the reader is being deleted)
+                return
+            for sample in reader.take(64):
+                if not isinstance(sample, InvalidSample):  # (a writer that went away)
+                    callback(sample)
+
+        reader = DataReader(self.participant, self._topic(name, cls), qos=qos,
+                            listener=Listener(on_data_available=on_data))
+        self._entities.append(reader)
+        return reader
+
+    def reader(self, name: str, cls, qos: Qos = DEFAULT) -> DataReader:
+        """A reader without a callback (poll it with ``take``)."""
+        reader = DataReader(self.participant, self._topic(name, cls), qos=qos)
+        self._entities.append(reader)
+        return reader
+
+    def close(self) -> None:
+        """Delete the participant and everything in it, then the domain (idempotent).
+        Cyclone's Python binding deletes entities in ``__del__``; it is called here so that
+        the deletion happens now, not whenever the objects are collected."""
+        self._entities.clear()
+        self._topics.clear()
+        participant, self.participant = getattr(self, "participant", None), None
+        if participant is not None:
+            participant.__del__()
+            _leave(self.domain)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
