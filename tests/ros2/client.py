@@ -109,8 +109,9 @@ class Client:
     def writer(self, name, cls, qos=dds.DEFAULT):
         key = (name, cls)
         if key not in self.writers:
-            self.writers[key] = self.node.publisher(self.topic(name), cls, qos)
-            time.sleep(0.3)  # let discovery match it before the first write
+            w = self.writers[key] = self.node.publisher(self.topic(name), cls, qos)
+            # a sample written before discovery matched the reader is lost: wait for it
+            self.wait(lambda: w.get_publication_matched_status().current_count > 0, 15.0)
         return self.writers[key]
 
     def send(self, name, sample, qos=dds.DEFAULT):

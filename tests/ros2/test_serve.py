@@ -113,12 +113,15 @@ def stream(client, topic, msg, duration, period=0.005):
         client.send(topic, msg)
         time.sleep(period)
     client.send(topic, m.JointState(velocity=[0.0] * 7))
-    length = time.perf_counter() - t0
+    t1 = time.perf_counter()
     q = client.settled()
-    return length, q, any("watchdog" in x for x in client.lines("status", t0))
+    status = client.recorders["status"]
+    with status.lock:  # a trip before the stream's end (after it, the watchdog is right)
+        tripped = any(t0 <= t <= t1 and "watchdog" in s.data for t, s in status.samples)
+    return t1 - t0, q, tripped
 
 
-def test_servo_jv_moves_the_joints_by_the_commanded_amount(robot, client):
+def test_servo_jv_moves_the_joints_by_the_commanded_amount(robot, client, server):
     v = 0.2  # rad/s on snake_yaw: on the RCM whatever the rest does
     for attempt in range(5):
         enabled(client)
@@ -129,7 +132,8 @@ def test_servo_jv_moves_the_joints_by_the_commanded_amount(robot, client):
         if not interrupted:
             break
     assert not interrupted, "the servo stream was interrupted by stalls five times"
-    assert dq[5] == pytest.approx(v * length, rel=0.1)
+    assert dq[5] == pytest.approx(v * length, rel=0.1), (server[1].lines[-20:], client.lines("error", 0),
+                                                        client.lines("status", 0))
     assert np.abs(np.delete(dq, 5)).max() < 0.02 * v * length + 2e-5
     # the names may come in any order, or not at all (the robot's order)
     order = [6, 5, 4, 3, 2, 1, 0]

@@ -45,6 +45,11 @@ class JointServo:
     def stop(self) -> None:
         self.velocity = np.zeros(7)
 
+    @property
+    def still(self) -> bool:
+        """True when the setpoint does not move."""
+        return not np.any(self.velocity)
+
     def target(self, t: float, tip_pose_in_base) -> TipTarget:
         r = self.robot
         if self._t is not None:
@@ -86,6 +91,10 @@ class CartesianServo:
 
     def stop(self) -> None:
         self.velocity, self.angular_velocity = np.zeros(3), np.zeros(3)
+
+    @property
+    def still(self) -> bool:
+        return not (np.any(self.velocity) or np.any(self.angular_velocity))
 
     def target(self, t: float, tip_pose_in_base) -> TipTarget:
         if self._t is not None:

@@ -336,10 +336,19 @@ class RobotNode:
             self.line("status", why)
 
     def _watchdog(self, wall, state) -> None:
+        """A servo stream silent for more than 50 ms: hold where the robot is. A stream that
+        ended on a zero velocity (or a position servo) has a still setpoint: hold that one."""
         silent = wall - self._servo_last
-        if getattr(self.mode, "servo", False) and silent > WATCHDOG:
-            self._hold(f"watchdog: no servo command for more than {WATCHDOG * 1e3:.0f} ms "
-                       f"({silent * 1e3:.0f} ms): holding")
+        mode = self.mode
+        if not getattr(mode, "servo", False) or silent <= WATCHDOG:
+            return
+        why = (f"watchdog: no servo command for more than {WATCHDOG * 1e3:.0f} ms "
+               f"({silent * 1e3:.0f} ms): holding")
+        if mode.still:
+            mode.servo = False  # a hold at its setpoint
+            self.line("status", why + " at the last setpoint")
+        else:
+            self._hold(why)
 
     def _fault(self, why: str) -> None:
         self.state = "FAULT"
