@@ -3,7 +3,7 @@
 - :class:`CrtkRobot`: the robot interface of :mod:`.robot` for a remote robot: its
   ``<ns>/measured_js`` in (positions and velocities of the 7 joints), ``<ns>/servo_jv`` out,
   ``<ns>/operating_state`` watched and ``<ns>/state_command`` used to enable it. A remote robot
-  whose measured_js stays silent for more than 50 ms, or that leaves ENABLED, is a fault.
+  whose measured_js stays silent for more than 250 ms, or that leaves ENABLED, is a fault.
 - :class:`DriverNode`: the other side, the bare simulation as such a robot (``sheris serve
   --driver``): no controller and no fixtures; it obeys ``servo_jv`` (each within the speed
   limits) while ENABLED, and stops when the stream is silent for more than 50 ms.
@@ -22,6 +22,9 @@ from . import messages as m
 from .dds import LATCHED, namespace
 
 WATCHDOG = 0.05
+#: A remote robot's measured_js silent this long (s) is a fault: 250 samples of a 1 kHz robot
+#: (longer than the servo watchdog: a stall of a shared host must not fault the robot).
+REMOTE_TIMEOUT = 0.25
 PERIOD = 1e-3
 
 
@@ -54,6 +57,7 @@ class CrtkRobot:
         self._lock = threading.Lock()
         self._latest = None  # (arrival, q, qd)
         self._remote_state = None
+        self._was_enabled = False  # (it starts DISABLED until our enable reaches it)
         self._t0 = time.perf_counter()
         self._fault = ""
         node.subscribe(f"{ns}/measured_js", m.JointState, self._on_js)
@@ -82,12 +86,13 @@ class CrtkRobot:
 
     def _on_state(self, msg):
         self._remote_state = msg.state
+        self._was_enabled = self._was_enabled or msg.state == "ENABLED"
 
     def state(self) -> RemoteState:
         with self._lock:
             arrival, q, qd = self._latest
         now = time.perf_counter()
-        if now - arrival > WATCHDOG and not self._fault:
+        if now - arrival > REMOTE_TIMEOUT and not self._fault:
             self._fault = (f"remote robot {self.ns}: measured_js silent for "
                            f"{(now - arrival) * 1e3:.0f} ms")
         pose = self.robot.forward(q)
@@ -96,7 +101,7 @@ class CrtkRobot:
 
     @property
     def fault(self) -> str:
-        if not self._fault and self._remote_state not in (None, "ENABLED"):
+        if not self._fault and self._was_enabled and self._remote_state != "ENABLED":
             return f"remote robot {self.ns}: {self._remote_state}"
         return self._fault
 
