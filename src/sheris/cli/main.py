@@ -23,6 +23,7 @@ AREAS = (
     "sim",
     "control",
     "fuzz",
+    "ros2",
 )
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as the shells report it).
