@@ -7,6 +7,7 @@ the node is up, and the loop's numbers at the end. See docs/ros2.md.
 
 from __future__ import annotations
 
+import json
 import signal
 import sys
 import threading
@@ -34,6 +35,8 @@ def register(sub) -> None:
                    "the CPU (default -10; needs the privilege, else it runs at normal "
                    "priority and says so)")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
+    p.add_argument("--json", action="store_true",
+                   help="print the final loop statistics as JSON (SI units: s)")
     p.add_argument("--config", metavar="TOML", default=None,
                    help="controller (and teleop) configuration ([control], [teleop] tables)")
     p.add_argument("--teleop", choices=("omni", "joy"), default=None,
@@ -110,7 +113,11 @@ def serve(args) -> int:
             if t_end is not None and time.monotonic() >= t_end:
                 break
         server.stop()
-        print(f"sheris serve: stopped cleanly ({server.summary()})", flush=True)
+        if args.json:
+            print(json.dumps({"stopped": "cleanly", **server.node.loop_stats()}, default=float),
+                  flush=True)
+        else:
+            print(f"sheris serve: stopped cleanly ({server.summary()})", flush=True)
     finally:
         node.close()
     return 0
