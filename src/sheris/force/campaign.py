@@ -278,7 +278,9 @@ class FaultOutcome:
 
     Attributes:
         latency: samples from the onset to the first sample flagged with the faulty grating
-            in ``bad_gratings`` (None: never).
+            in ``bad_gratings`` (None: never): the fault found and isolated.
+        flag_latency: samples from the onset to the first sample flagged at all (None:
+            never): the fault no longer silent, even where another grating was blamed.
         declared: the gratings the monitor declared faulty (with the samples).
         false_alarm: a fault declared before the onset (or at all in a healthy run).
         worst_after: the largest |error| / std of a tip or sclera component over the unflagged
@@ -296,6 +298,7 @@ class FaultOutcome:
     worst_before: float
     unflagged_after: int
     worst_kept: float = 0.0
+    flag_latency: int | None = None
 
 
 def normalised_errors(e, tip_true, sclera_true) -> np.ndarray:
@@ -324,10 +327,12 @@ def run_monitor(monitor, run: FaultRun, settle: int = 100) -> FaultOutcome:
     flagged = (status & FAULT_FLAGS) != 0
     errors = normalised_errors(e, run.tip_force_in_tip, run.sclera_force_in_base)
     onset = run.onset
-    latency = None
+    latency = flag_latency = None
     if run.kind != "none":
         hit = np.flatnonzero(flagged[onset:] & bad[onset:, run.grating])
         latency = int(hit[0]) if len(hit) else None
+        hit = np.flatnonzero(flagged[onset:])
+        flag_latency = int(hit[0]) if len(hit) else None
     declared = {k: f.sample for k, f in monitor.faults.items()}
     false_alarm = any(s < onset for s in declared.values()) if run.kind != "none" \
         else bool(declared)
@@ -340,7 +345,7 @@ def run_monitor(monitor, run: FaultRun, settle: int = 100) -> FaultOutcome:
         else np.zeros(len(run), dtype=bool)
     worst_kept = float(np.max(errors[isolated], initial=0.0))
     return FaultOutcome(latency, declared, false_alarm, worst_after, worst_before,
-                        int(ok[after].sum()), worst_kept)
+                        int(ok[after].sum()), worst_kept, flag_latency)
 
 
 def _stack(rows):
