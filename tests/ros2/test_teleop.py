@@ -39,12 +39,23 @@ def test_an_omni_stream_moves_the_tip_and_gets_force_feedback(served):
     start = tip(c)
     t0 = time.perf_counter()
     button = m.OmniButtonEvent(0, 0)
-    while time.perf_counter() - t0 < 1.5:
-        s = min(time.perf_counter() - t0, 1.0)
+    # Ramp the stylus 5 mm in 1 s, then hold it there until the tip settles: a loaded CI host
+    # runs the server slower than real time, so the tip may still be on its way at 1.5 s.
+    settled, last, last_change = False, None, t0
+    while time.perf_counter() - t0 < 8.0:
+        now = time.perf_counter()
+        s = min(now - t0, 1.0)
         c.send("/phantom/button", button)
         c.send("/phantom/pose", m.PoseStamped(m.Header(frame_id="phantom"),
                                               m.Pose(m.Point(0.005 * s, 0.0, 0.0))))
         time.sleep(0.002)
+        x = tip(c)[0]
+        if last is None or abs(x - last) > 2e-6:
+            last, last_change = x, now
+        elif s >= 1.0 and now - last_change > 0.3:
+            settled = True
+            break
+    assert settled, "the tip did not settle within 8 s"
     moved = tip(c) - start
     # device x -> eye x, 1:10: 5 mm of stylus -> 0.5 mm of tip
     assert moved[0] == pytest.approx(5e-4, abs=1.5e-4), moved
