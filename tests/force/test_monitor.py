@@ -6,6 +6,8 @@ property, and an oracle for the parity (the sensor's own linear map, probed)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, example, given, settings
@@ -71,22 +73,43 @@ def test_averaged_stream(sensor, estimator):
         assert o.worst_after <= 5.0, o
 
 
+JUMP_FLOOR = 5.0  # noise std: jumps from here up are flagged within LATENCY (docs/force.md)
+
+
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), grating=st.integers(0, 8),
-       kind=st.sampled_from(FAULT_KINDS), onset=st.integers(30, 120))
-@example(seed=0, grating=0, kind="jump", onset=30)  # found by hypothesis: grating 6 blamed
-@example(seed=1097, grating=0, kind="jump", onset=73)  # found by hypothesis: never flagged
-def test_property_any_fault_any_onset(sensor, estimator, seed, grating, kind, onset):
-    """For any fault, no false alarm and no unflagged sample after the settle beyond 5 std
-    (never a silent wrong number). Not promised here, because hypothesis found both failing:
-    that every fault is flagged within LATENCY samples (a small jump on grating 0, seed 1097,
-    stays unflagged while its errors stay under 5 std) and that the right grating is blamed
-    (seed 0: grating 6). Both are open work of issue 9 (docs/force.md, known limits)."""
+       kind=st.sampled_from(FAULT_KINDS), onset=st.integers(30, 120),
+       jump=st.floats(math.log(JUMP_FLOOR), math.log(1000.0)), negative=st.booleans())
+# found by hypothesis: a jump at the first sample the baseline trusts, blamed on grating 6
+# alone (of the same segment) until the one-sample memory was added
+@example(seed=0, grating=0, kind="jump", onset=30, jump=math.log(97.83366349270293),
+         negative=True)
+def test_property_any_fault_any_onset(sensor, estimator, seed, grating, kind, onset, jump,
+                                      negative):
+    """For any fault (a jump of 5-1000 std, a drift of 0.1-3 std per sample, stuck, dead) at
+    any onset: flagged on the faulty grating within LATENCY samples, no false alarm, and no
+    unflagged sample after that beyond 5 std (never a silent wrong number)."""
     monitor = ForceMonitor(estimator)
+    size = None
+    if kind == "jump":
+        size = (-1.0 if negative else 1.0) * math.exp(jump) * sensor.params.noise_std
     run = fault_run(sensor, np.random.default_rng(seed), kind, grating, samples=onset + 130,
-                    onset=onset)
+                    onset=onset, size=size)
     o = run_monitor(monitor, run)
     assert not o.false_alarm, o
+    assert o.latency is not None and o.latency <= LATENCY and grating in o.declared, o
+    assert o.worst_after <= 5.0, o
+
+
+def test_a_jump_below_the_floor_raises_no_alarm_and_no_silent_error(sensor, estimator):
+    """Below JUMP_FLOOR a jump can stay unflagged: found by hypothesis, a 3.06 std jump on
+    grating 0 (seed 1097) that the common-mode baseline absorbs and the parity barely sees.
+    What it leaves stays within the noise (4.84 std here); no alarm is raised. The measured
+    miss rate below the floor is in docs/force.md."""
+    run = fault_run(sensor, np.random.default_rng(1097), "jump", 0, samples=203, onset=73)
+    assert abs(run.size) / sensor.params.noise_std < JUMP_FLOOR
+    o = run_monitor(ForceMonitor(estimator), run)
+    assert not o.false_alarm
     assert o.worst_after <= 5.0, o
 
 

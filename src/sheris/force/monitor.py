@@ -19,9 +19,13 @@ not learnt before it is declared). A bias ``b``
 (in noise std) on grating k adds ``b s_k`` with a known signature ``s_k`` (its column of the
 parity and of the common-mode estimate). For every grating a generalised likelihood ratio with
 exponential forgetting, ``G_k = (Σ λ^i s_kᵀ z)² / Σ λ^{2i} |s_k|²`` (χ²(1) without a fault),
-tests a constant bias on it over the last ~``window`` samples; when one passes ``threshold``
-the gratings whose ``sqrt(G)`` is within ``isolation`` of the largest are declared faulty (a
-leave-one-out isolation: how well each grating's signature alone explains the evidence). A faulty
+tests a constant bias on it over the last ~W samples, for two memories W side by side: the
+last ``window`` samples (a small persistent bias, which needs many samples to stand out of
+the noise) and this sample alone (a step: the fault-free past would dilute it, and favour a
+grating whose signature was small in the past samples). When one passes ``threshold`` the
+gratings whose ``sqrt(G)`` in that memory is within ``isolation`` of the largest are declared
+faulty (a leave-one-out isolation: how well each grating's signature alone explains the
+evidence; by Cauchy-Schwarz the faulty grating's own signature explains it best). A faulty
 grating is latched (until :meth:`ForceMonitor.reset`) and from then on treated as dead: the
 outputs that depend on its segment are NaN and the status carries ``GRATING_FAULT``.
 
@@ -113,6 +117,8 @@ class ForceMonitor:
                 raise ValueError(f"{name}: expected an integer >= 2 (got {value!r})")
         self.estimator = estimator
         self.forgetting = 1.0 - 1.0 / window
+        #: forgetting of each memory of the likelihood ratios: the window, this sample alone
+        self._lam = np.array([self.forgetting, 0.0])[:, None]
         self.threshold = float(threshold)
         self.isolation = float(isolation)
         self.discount = 1.0 - 1.0 / baseline
@@ -144,8 +150,8 @@ class ForceMonitor:
         self._reset_statistics()
 
     def _reset_statistics(self) -> None:
-        self._A = np.zeros(GRATINGS)
-        self._C = np.zeros(GRATINGS)
+        self._A = np.zeros((2, GRATINGS))  # per memory (the window, this sample)
+        self._C = np.zeros((2, GRATINGS))
 
     @property
     def faulty_gratings(self) -> np.ndarray:
@@ -154,13 +160,15 @@ class ForceMonitor:
 
     @property
     def statistics(self) -> np.ndarray:
-        """(9,) the current likelihood ratio of a bias on each grating (0 where faulty)."""
-        return self._ratio()
+        """(9,) the current likelihood ratio of a bias on each grating, the larger of the
+        two memories (0 where faulty)."""
+        return self._ratio().max(axis=0)
 
     def _ratio(self) -> np.ndarray:
+        """(2, 9) the likelihood ratios per memory (the window, this sample) and grating."""
         with np.errstate(invalid="ignore", divide="ignore"):
             g = np.where(self._C > 0.0, self._A * self._A / self._C, 0.0)
-        g[self._faulty] = 0.0
+        g[:, self._faulty] = 0.0
         return g
 
     # ---- one step --------------------------------------------------------------------------
@@ -261,21 +269,27 @@ class ForceMonitor:
             sig_parts.append(np.linalg.solve(L, G[ready]).T)
         z = np.concatenate(z_parts)
         signatures = np.hstack(sig_parts)        # (good, dims)
-        lam = self.forgetting
+        lam = self._lam
         idx = np.flatnonzero(good)
-        self._A[idx] = lam * self._A[idx] + signatures @ z
-        self._C[idx] = lam * lam * self._C[idx] + np.einsum("ij,ij->i", signatures, signatures)
-        ratio = self._ratio()
-        # a segment whose gratings look suspect holds its baseline (level and trend go on
-        # as predicted): learning from a fault would absorb it before it is declared
+        self._A[:, idx] = lam * self._A[:, idx] + signatures @ z
+        self._C[:, idx] = lam * lam * self._C[:, idx] \
+            + np.einsum("ij,ij->i", signatures, signatures)
+        ratios = self._ratio()
+        # a segment whose gratings look suspect in the window's memory holds its baseline
+        # (level and trend go on as predicted): learning from a fault would absorb it before
+        # it is declared
+        ratio = ratios[0]
         suspect = [bool(ratio[list(SEGMENT_GRATINGS[j])].max() > self.threshold / 2.0)
                    for j in range(3)]
         self._follow(c, usable, suspect)
-        top = float(ratio.max())
+        memory, k = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
+        top = float(ratios[memory, k])
         if top > self.threshold:
             # sqrt(G_k) is the evidence's projection on grating k's signature in noise std:
-            # the gratings within ``isolation`` std of the best could all explain it
-            candidates = np.flatnonzero(np.sqrt(ratio) >= math.sqrt(top) - self.isolation)
+            # the gratings within ``isolation`` std of the best, in the memory that passed,
+            # could all explain it
+            candidates = np.flatnonzero(np.sqrt(ratios[memory])
+                                        >= math.sqrt(top) - self.isolation)
             self._declare(candidates.tolist(), "inconsistent", top)
 
     def _follow(self, c: np.ndarray, usable: list, suspect: list) -> None:
