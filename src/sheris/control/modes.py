@@ -34,6 +34,12 @@ _NO_CLEARANCES = Clearances(*[float("nan")] * len(Clearances._fields))
 JUMP_MARGIN = 1.5
 #: A measurement off for longer than this (s) latches a fault.
 JUMP_TIMEOUT = 0.02
+#: While a measurement is not believed the loop commands zero, so the robot only coasts: its
+#: velocity loops stop it within this time (s; the simulation's actuator lag is 5 ms). The
+#: reach then stops growing with the time (an offset that lasts would otherwise come within
+#: reach after a few cycles and be believed): one cycle at the speed limit, plus the coast
+#: from the last believed speed, JUMP_MARGIN times it over this time.
+STOPPING_TIME = 0.01
 
 
 class HoldMode:
@@ -127,7 +133,9 @@ class ControlLoop:
     encoder glitch would make the controller "correct" an error the robot does not have, and
     move the real tool off the RCM. Such a cycle is a ``safe_stop`` naming the joint and the
     jump (counted in :attr:`measurement_jumps`); when the measurement comes back within reach
-    of the last accepted one the loop goes on, and if it stays off for longer than
+    of the last accepted one (while it is not believed the reach no longer grows with the time:
+    the robot was told to stop, see :data:`STOPPING_TIME`) the loop goes on, and if it stays
+    off for longer than
     :data:`JUMP_TIMEOUT` the controller latches a fault (a jump that persists is a real one:
     re-home, then :meth:`reset`).
     """
@@ -145,7 +153,9 @@ class ControlLoop:
         self.last_cpu_seconds = 0.0
         self.measurement_jumps = 0
         self._last_target: TipTarget | None = None
-        self._accepted: tuple[float, np.ndarray] | None = None  # (t, q) last believed
+        # (t, q, |qd|) last believed; the speed bounds the coast while one is not believed
+        self._accepted: tuple[float, np.ndarray, np.ndarray] | None = None
+        self._rejecting = False
         self._reach = JUMP_MARGIN * np.asarray(controller.robot.velocity_limit, dtype=float)
 
     def set_mode(self, mode) -> None:
@@ -155,6 +165,7 @@ class ControlLoop:
         """Clear a latched fault and the warm start, and believe the next measurement."""
         self.data.reset()
         self._accepted = None
+        self._rejecting = False
 
     def __call__(self, state) -> np.ndarray:
         where = "mode " + getattr(self.mode, "name", type(self.mode).__name__)
@@ -187,22 +198,36 @@ class ControlLoop:
         t = float(state.t)
         if self._accepted is None or q.shape != (7,) or not np.all(np.isfinite(q)):
             if q.shape == (7,) and np.all(np.isfinite(q)):
-                self._accepted = (t, q.copy())
+                self._accept(t, q, state)
             return ""  # the controller refuses a bad q itself (a safe stop with its message)
-        t0, q0 = self._accepted
-        dt = max(t - t0, self.controller.config.timestep)
-        off = np.abs(q - q0) - self._reach * dt
+        t0, q0, speed0 = self._accepted
+        step = self.controller.config.timestep
+        dt = max(t - t0, step)
+        reach = self._reach * dt
+        if self._rejecting:  # told to stop since: one cycle, then the coast
+            reach = np.minimum(reach, self._reach * step + JUMP_MARGIN * speed0 * STOPPING_TIME)
+        off = np.abs(q - q0) - reach
         if np.all(off <= 1e-12):
-            self._accepted = (t, q.copy())
+            self._accept(t, q, state)
             return ""
         j = int(np.argmax(off))
         name = self.controller.robot.joint_names[j]
         return (f"measurement jump: {name} moved {float(q[j] - q0[j])!r} in {dt:.3g} s, beyond "
-                f"its speed limit's reach {float(self._reach[j] * dt)!r}")
+                f"its reach {float(reach[j])!r}")
+
+    def _accept(self, t: float, q: np.ndarray, state) -> None:
+        qd = np.asarray(getattr(state, "qd", None) if getattr(state, "qd", None) is not None
+                        else np.full(7, np.nan), dtype=float)
+        # an unknown or implausible speed: the limit's (the bound the reach had before)
+        limit = self._reach / JUMP_MARGIN
+        speed = np.abs(qd) if qd.shape == (7,) and np.all(np.isfinite(qd)) else limit
+        self._accepted = (t, q.copy(), np.minimum(speed, limit))
+        self._rejecting = False
 
     def _untrusted(self, state, why: str) -> ControlOutput:
         """Zero velocity for a cycle whose measurement is not believed; a fault if it lasts."""
         self.measurement_jumps += 1
+        self._rejecting = True
         data = self.data
         if not data.fault and state.t - self._accepted[0] > JUMP_TIMEOUT:
             data.fault = f"{why}; off for more than {JUMP_TIMEOUT} s"

@@ -1,0 +1,90 @@
+"""ControlLoop's measurement check: a joint measurement beyond its reach is not believed, and
+an offset that lasts is not believed later either (its reach stops growing once the loop has
+told the robot to stop), so it latches a fault instead of steering the real tool off the RCM."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from sheris import Robot
+from sheris.control import Controller, ControllerConfig
+from sheris.control.modes import (JUMP_MARGIN, JUMP_TIMEOUT, STOPPING_TIME, ControlLoop,
+                                  HoldMode)
+from sheris.evaluation import fuzz
+from sheris.evaluation.fuzz import CampaignOptions, StreamRunner
+
+TILT = 4
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return Robot.reference()
+
+
+@pytest.fixture(scope="module")
+def q0(robot):
+    return fuzz.valid_starts(robot, ControllerConfig(), np.random.default_rng(3), 1)[0]
+
+
+def state(robot, t, q, qd=None):
+    q = np.asarray(q, dtype=float)
+    return SimpleNamespace(t=t, q=q, qd=np.zeros(7) if qd is None else qd,
+                           tip_pose=robot.forward(q))
+
+
+def loop_for(robot, q0):
+    controller = Controller(robot, ControllerConfig(cycle_budget=1.0))
+    loop = ControlLoop(controller, HoldMode(robot.eye), keep_log=False)
+    return loop, controller.config.timestep
+
+
+def test_a_lasting_offset_is_never_believed_and_latches_a_fault(robot, q0):
+    loop, dt = loop_for(robot, q0)
+    reach = JUMP_MARGIN * robot.velocity_limit[TILT]
+    loop(state(robot, 0.0, q0))
+    assert loop.last.status == "ok"
+    # 4 cycles' reach at the speed limit: the old check believed it from the 4th cycle on
+    offset = np.zeros(7)
+    offset[TILT] = 4.0 * reach * dt
+    statuses = []
+    for k in range(1, 40):
+        loop(state(robot, k * dt, q0 + offset))
+        statuses.append(loop.last.status)
+        assert not np.any(loop.last.qd), (k, loop.last)  # never acts on it
+    first_fault = statuses.index("fault") + 1
+    assert set(statuses[:first_fault - 1]) == {"safe_stop"}
+    assert first_fault * dt == pytest.approx(JUMP_TIMEOUT + dt, abs=1.5 * dt)
+    assert "sher_tilt" in loop.last.message
+
+
+def test_a_glitch_that_ends_is_forgotten_and_the_coast_is_believed(robot, q0):
+    loop, dt = loop_for(robot, q0)
+    speed = np.zeros(7)
+    speed[TILT] = 0.5 * robot.velocity_limit[TILT]
+    loop(state(robot, 0.0, q0, speed))
+    glitch = np.zeros(7)
+    glitch[TILT] = 5e-3
+    for k in (1, 2, 3):
+        loop(state(robot, k * dt, q0 + glitch))
+        assert loop.last.status == "safe_stop"
+    # the glitch ends: the robot coasted (the simulation's lag, 5 ms, at that speed) and is
+    # within one cycle plus the coast bound of where it was believed
+    coast = np.zeros(7)
+    coast[TILT] = speed[TILT] * 0.005
+    assert coast[TILT] < JUMP_MARGIN * speed[TILT] * STOPPING_TIME
+    loop(state(robot, 4 * dt, q0 + coast))
+    assert loop.last.status == "ok", loop.last.message
+    assert loop.measurement_jumps == 3
+
+
+def test_the_campaign_stream_that_left_the_rcm_now_keeps_it(robot):
+    """Found by `sheris fuzz --streams 50 --seed 0`: stream 22's 7-cycle measurement glitch
+    came within the grown reach after 6 cycles, was believed, and its RCM "correction" moved
+    the real tool 37 µm off the RCM (24 violating cycles)."""
+    runner = StreamRunner(robot, CampaignOptions(streams=50, seed=0))
+    report = runner.run(22, fuzz.stream_seeds(0, 50)[22])
+    assert report.statuses.get("safe_stop", 0) > 0  # the glitch was there
+    assert sum(report.violations.values()) == 0, report.violations
