@@ -16,6 +16,7 @@
 #include <utility>
 
 #include "sheris/control.hpp"
+#include "sheris/fbg.hpp"
 #include "sheris/ik.hpp"
 #include "sheris/kinematics.hpp"
 #include "sheris/sim.hpp"
@@ -782,6 +783,152 @@ void bind_sim(nb::module_& m) {
         },
         "points"_a, "centre"_a, "radius"_a);
 }
+
+// ---- the FBG instrument's one-sample path (sheris/fbg.hpp) -------------------------------------
+// sheris.force validates the inputs (and builds these models once); the calls here check only
+// finiteness and report it, so the Python layer names the bad field with its own checks. Outputs
+// go into arrays the caller made: cheaper than handing new arrays out.
+
+template <int N>
+using FbgOut = nb::ndarray<double, nb::numpy, nb::shape<N>, nb::c_contig, nb::device::cpu>;
+using FbgFlags = nb::ndarray<bool, nb::numpy, nb::shape<1 + fbg::kGratings>, nb::c_contig, nb::device::cpu>;
+
+struct FbgSensorCore {
+  const Model* model;
+  fbg::SensorModel s;
+};
+struct FbgEstimatorCore {
+  const Model* model;
+  fbg::EstimatorModel e;
+};
+
+void shaft_of(fbg::Shaft& k, const Model& model, const Eigen::Matrix3d& R0_t,
+              const Eigen::Vector3d& p0, const Eigen::Vector3d& trocar) {
+  k.snake_base_zero = fbg::snake_base_at_zero(model);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) k.R0_t[i][j] = R0_t(i, j);
+    k.p0[i] = p0[i];
+    k.trocar[i] = trocar[i];
+  }
+}
+
+using FbgMatrices = std::vector<Eigen::Matrix<double, 3, 2>>;
+
+void bind_fbg(nb::module_& m) {
+  nb::class_<FbgSensorCore>(m, "FbgSensorCore",
+                            "The FBG forward model's numbers (sheris.force.sensor), immutable.")
+      .def("__init__",
+           [](FbgSensorCore* self, const Model& model, const Eigen::Matrix3d& R0_t,
+              const Eigen::Vector3d& p0, const Eigen::Vector3d& trocar, const Eigen::Vector3d& a,
+              double lever_I, const FbgMatrices& K, const Eigen::Matrix<double, 9, 1>& bias,
+              double c_T, double saturation) {
+             if (K.size() != 3) throw std::invalid_argument("K: expected 3 matrices (3 x 2)");
+             FbgSensorCore c{&model, {}};
+             shaft_of(c.s.shaft, model, R0_t, p0, trocar);
+             for (int j = 0; j < 3; ++j) {
+               c.s.a[j] = a[j];
+               for (int r = 0; r < 3; ++r)
+                 for (int k = 0; k < 2; ++k) c.s.K[j][r][k] = K[j](r, k);
+             }
+             for (int k = 0; k < fbg::kGratings; ++k) c.s.bias[k] = bias[k];
+             c.s.lever_I = lever_I, c.s.c_T = c_T, c.s.saturation = saturation;
+             new (self) FbgSensorCore(c);
+           },
+           "model"_a, "R0_t"_a, "p0"_a, "trocar"_a, "segment_positions"_a, "lever_I"_a, "K"_a,
+           "bias"_a, "temperature_coefficient"_a, "saturation"_a, nb::keep_alive<1, 2>());
+
+  m.def("fbg_shifts",
+        [](const FbgSensorCore& c, FbgOut<fbg::kGratings> out, VecIn<7> q, VecIn<3> f_tip,
+           VecIn<3> f_sclera, double t0, double t1, double t2, bool clamp) {
+          if (!finite(q.data(), 7) || !finite(f_tip.data(), 3) || !finite(f_sclera.data(), 3))
+            return false;
+          const double dT[3] = {t0, t1, t2};
+          const fbg::ShaftColumns g =
+              fbg::shaft_columns(*c.model, c.s.shaft, Eigen::Map<const Vector7d>(q.data()));
+          fbg::wavelength_shifts(c.s, g, f_tip.data(), f_sclera.data(), dT, out.data());
+          if (clamp) fbg::clamp_to_band(c.s.saturation, out.data());
+          return true;
+        },
+        "sensor"_a, "out"_a, "q"_a, "tip_force_in_tip"_a, "sclera_force_in_base"_a, "t0"_a,
+        "t1"_a, "t2"_a, "clamp"_a,
+        "The 9 shifts (m) of one sample into out (9,): False (out untouched) unless q, the tip "
+        "force (T) and the sclera force (B) are finite; clamp: to the band edge (else the "
+        "caller adds its noise first).");
+
+  nb::class_<FbgEstimatorCore>(m, "FbgEstimatorCore",
+                               "The FBG estimator's numbers (sheris.force.closed_form), immutable.")
+      .def("__init__",
+           [](FbgEstimatorCore* self, const Model& model, const Eigen::Matrix3d& R0_t,
+              const Eigen::Vector3d& p0, const Eigen::Vector3d& trocar, const FbgMatrices& W,
+              const Eigen::Matrix3d& cov, const Eigen::Matrix<double, 9, 1>& bias,
+              const Eigen::Vector3d& a, double saturation, bool zero_is_dead,
+              const Eigen::Matrix<double, 9, 1>& lever_constants, const Eigen::Matrix<double, 5, 1>& settings,
+              const Vector7d& lower, const Vector7d& upper) {
+             if (W.size() != 3) throw std::invalid_argument("W: expected 3 blocks (3 x 2)");
+             FbgEstimatorCore c{&model, {}};
+             fbg::EstimatorModel& e = c.e;
+             shaft_of(e.shaft, model, R0_t, p0, trocar);
+             for (int j = 0; j < 3; ++j) {
+               e.a[j] = a[j];
+               for (int r = 0; r < 3; ++r) {
+                 for (int k = 0; k < 2; ++k) e.W[j][r][k] = W[j](r, k);
+                 e.cov[j][r] = cov(j, r);
+               }
+             }
+             for (int k = 0; k < fbg::kGratings; ++k) e.bias[k] = bias[k], e.lever_constants[k] = lever_constants[k];
+             e.saturation = saturation, e.zero_is_dead = zero_is_dead;
+             e.axial_std_limit = settings[0], e.depth_force_threshold = settings[1];
+             e.axial_force_bound = settings[2], e.drift_limit = settings[3];
+             e.mismatch_sigma = settings[4];
+             for (int i = 0; i < kJoints; ++i) e.lower[i] = lower[i], e.upper[i] = upper[i];
+             new (self) FbgEstimatorCore(c);
+           },
+           "model"_a, "R0_t"_a, "p0"_a, "trocar"_a, "W"_a, "cov"_a, "bias"_a,
+           "segment_positions"_a, "saturation"_a, "zero_is_dead"_a, "lever_constants"_a,
+           "settings"_a, "lower"_a, "upper"_a, nb::keep_alive<1, 2>());
+
+  m.def("fbg_estimate",
+        [](const FbgEstimatorCore& c, FbgOut<fbg::kEstimateValues> values, FbgFlags flags,
+           VecIn<fbg::kGratings> shifts, VecIn<7> q, double variance, int dead) -> std::int64_t {
+          const Eigen::Map<const Vector7d> qv(q.data());
+          if (!finite(q.data(), 7)) return -1;
+          bool dead_mask[fbg::kGratings];
+          for (int k = 0; k < fbg::kGratings; ++k) dead_mask[k] = (dead >> k) & 1;
+          const fbg::ShaftColumns g = fbg::shaft_columns(*c.model, c.e.shaft, qv);
+          fbg::Estimate e;
+          fbg::solve(c.e, shifts.data(), g, variance, dead_mask, e);
+          if (!fbg::within_limits(c.e, qv)) fbg::mark_out_of_limits(e);
+          std::copy(e.values, e.values + fbg::kEstimateValues, values.data());
+          bool* f = flags.data();
+          f[0] = e.observable;
+          std::copy(e.bad, e.bad + fbg::kGratings, f + 1);
+          return e.status;
+        },
+        "estimator"_a, "values"_a, "flags"_a, "shifts"_a, "q"_a, "variance"_a, "dead"_a,
+        "One estimate: its 23 numbers into values (tip, tip std, lever, sclera, sclera std, "
+        "contact (3 each), axial std, depth, depth std, locating force, kinematic dist), "
+        "axial_observable and the 9 bad gratings into flags (10,); returns the status, or -1 "
+        "(outputs untouched) unless q is finite. dead: bit k for grating k known dead; variance: "
+        "the grating noise's (m^2).");
+
+  m.def("fbg_shaft_columns",
+        [](const FbgEstimatorCore& c, FbgOut<25> out, VecIn<7> q) {
+          if (!finite(q.data(), 7)) return false;
+          const fbg::ShaftColumns g =
+              fbg::shaft_columns(*c.model, c.e.shaft, Eigen::Map<const Vector7d>(q.data()));
+          double* o = out.data();
+          std::copy(g.p, g.p + 3, o);
+          for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) o[3 + 3 * i + j] = g.R_st[i][j], o[12 + 3 * i + j] = g.R_bs[i][j];
+          std::copy(g.s, g.s + 3, o + 21);
+          o[24] = g.dist;
+          return true;
+        },
+        "estimator"_a, "out"_a, "q"_a,
+        "The shaft geometry at q into out (25,): tip in S (3), R_ST (9, rows), R_BS (9), S in B "
+        "(3), dist; False unless q is finite.");
+}
+// ---- end of the FBG block ----------------------------------------------------------------------
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -791,4 +938,5 @@ NB_MODULE(_core, m) {
   bind_ik(m);
   bind_control(m);
   bind_sim(m);
+  bind_fbg(m);
 }

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _core
 from ..kinematics import checks
 from .closed_form import FIELDS, UNKNOWN_WHEN, ReadoutModel, solve
 from .geometry import Columns, ShaftGeometry, ShaftKinematics
@@ -112,8 +113,17 @@ class ForceEstimator:
                                   else bool(zero_is_dead))
         self.kinematics = ShaftKinematics(robot)
         # joint limits as floats (a check of one configuration costs ~1 µs)
-        self._limits = list(zip((robot.lower - LIMIT_TOLERANCE).tolist(),
-                                (robot.upper + LIMIT_TOLERANCE).tolist()))
+        lower, upper = robot.lower - LIMIT_TOLERANCE, robot.upper + LIMIT_TOLERANCE
+        self._limits = list(zip(lower.tolist(), upper.tolist()))
+        # the one-sample path in the C++ core: the same numbers
+        m, k, s = self.model, self.kinematics, params.estimator
+        self._core = _core.FbgEstimatorCore(
+            robot.model, np.array(k._R0_t), np.array(k._p0), np.array(k._trocar),
+            [np.array(W) for W in m.W_blocks], np.array(m.cov_entries), np.array(m.bias),
+            np.array(m.a_floats), m.saturation, m.zero_is_dead, np.array(m.lever_constants),
+            np.array([s.axial_std_limit, s.depth_force_threshold, s.axial_force_bound,
+                      s.drift_limit, s.mismatch_sigma]), lower, upper)
+        self._variances: dict[int, float] = {}  # n_averaged -> the grating noise variance
 
     @classmethod
     def from_robot(cls, robot, calibration: Calibration | None = None, *,
@@ -133,8 +143,16 @@ class ForceEstimator:
         (the measured q of a robot past its limits) gives ``OUT_OF_LIMITS`` and NaN forces
         and depth: the kinematic model the estimate rests on does not hold there.
 
-        One sample at one configuration runs on Python floats (~28 µs a call, against ~0.44 ms
-        on one-element arrays), with the numbers that sample gets in a batch, bit for bit."""
+        One sample at one configuration is one call into the C++ core (~1 µs, against ~28 µs
+        on Python floats and ~0.44 ms on one-element arrays), with the numbers that sample gets
+        in a batch, bit for bit."""
+        if dead_gratings is None and type(n_averaged) is int:
+            variance = self._variances.get(n_averaged)  # an n_averaged checked before
+            if variance is not None:  # (9,) shifts and a finite q (7,) straight to the core
+                e = self.estimate_one(shifts, q, variance)
+                if e is not None:
+                    return e
+        # the checks (in this order) name the bad field
         x = _shifts(shifts)
         q = np.asarray(q, dtype=float)
         q = checks.vector("q", q, 7) if q.ndim == 1 else checks.batch("q", q, 7)
@@ -144,11 +162,11 @@ class ForceEstimator:
             q1 = q if q.ndim == 1 else q[0]
             outside = self._outside_limits(q1.tolist())
             geometry = self.kinematics.columns_one(q1)
-            if len(x) == 1:
-                e = self._one(x[0], geometry, sigma, dead)
-            else:
-                geometry = geometry.arrays()
-                e = self._run(x, lambda lo, hi: geometry, sigma, dead)
+            if len(x) == 1:  # checked: the core cannot refuse them
+                return self.estimate_one(x[0], q1, self._variance(n_averaged, sigma),
+                                         dead_bits(dead))
+            geometry = geometry.arrays()
+            e = self._run(x, lambda lo, hi: geometry, sigma, dead)
             return mark_out_of_limits(e, slice(None)) if outside else e
         if len(q) != len(x):
             raise ValueError(f"q: expected one configuration, (7,) or (1, 7), or one per "
@@ -159,6 +177,41 @@ class ForceEstimator:
         outside = np.any((q < self.robot.lower - LIMIT_TOLERANCE)
                          | (q > self.robot.upper + LIMIT_TOLERANCE), axis=1)
         return mark_out_of_limits(e, outside) if outside.any() else e
+
+    def _variance(self, n_averaged: int, sigma: float) -> float:
+        """The noise variance for a checked ``n_averaged`` and its sigma, remembered."""
+        variance = self._variances[int(n_averaged)] = sigma ** 2
+        return variance
+
+    def estimate_one(self, shifts, q, variance: float, dead: int = 0) -> ForceEstimate | None:
+        """One sample in the C++ core: shifts and q arrays of 9 and 7 numbers (q finite), the
+        grating noise ``variance`` (m², ``max(averaged_noise_std, SIGMA_FLOOR) ** 2``), bit k
+        of ``dead`` for grating k known dead. None (nothing computed) if the inputs are not
+        such arrays; :meth:`estimate` then names the bad field. Out of the joint limits:
+        ``OUT_OF_LIMITS`` as for :meth:`estimate`."""
+        values = np.empty(VALUES)
+        flags = np.empty(1 + GRATINGS, dtype=bool)
+        try:
+            status = _core.fbg_estimate(self._core, values, flags, shifts, q, variance, dead)
+        except TypeError:  # not arrays of 9 and 7 numbers
+            return None
+        if status < 0:  # q not finite
+            return None
+        e = object.__new__(OneSampleEstimate)
+        e.__dict__.update(_values=values, _flags=flags, _status=status)
+        return e
+
+    def estimate_floats(self, shifts, q, *, n_averaged: int = 1,
+                        dead_gratings=None) -> ForceEstimate:
+        """:meth:`estimate` of one sample (9,) at one configuration (7,) on Python floats (the
+        path before the C++ core): the same numbers; an oracle and the benchmark's baseline."""
+        x = _shifts(shifts)
+        if len(x) != 1:
+            raise ValueError(f"shifts: expected one sample, (9,) (got {len(x)} rows)")
+        q = checks.vector("q", q, 7)
+        sigma = self._sigma(n_averaged)
+        e = self._one(x[0], self.kinematics.columns_one(q), sigma, _dead(dead_gratings))
+        return mark_out_of_limits(e, slice(None)) if self._outside_limits(q.tolist()) else e
 
     def _outside_limits(self, q: list) -> bool:
         return any(not lo <= v <= hi for v, (lo, hi) in zip(q, self._limits))
@@ -265,6 +318,47 @@ def pack_one(solved) -> ForceEstimate:
         locating_force=b[s3], contact_point_in_base=b[v5], kinematic_insertion_depth=b[s4],
         status=np.array((status,), dtype=np.int64), bad_gratings=flags[_BAD])
     return e
+
+
+#: The numbers of one estimate in the C++ core's buffer (pack_one's order)
+VALUES = 23
+#: Where each field of a one-sample estimate lies: (buffer, index) in the float values (23)
+#: or the flags (axial_observable, then the 9 bad gratings)
+_LAYOUT = {"tip_force_in_tip": ("_values", (None, slice(0, 3))),
+           "tip_force_std_in_tip": ("_values", (None, slice(3, 6))),
+           "lever_direction_in_tip": ("_values", (None, slice(6, 9))),
+           "sclera_force_in_base": ("_values", (None, slice(9, 12))),
+           "sclera_force_std_in_base": ("_values", (None, slice(12, 15))),
+           "contact_point_in_base": ("_values", (None, slice(15, 18))),
+           "axial_std": ("_values", slice(18, 19)), "insertion_depth": ("_values", slice(19, 20)),
+           "insertion_depth_std": ("_values", slice(20, 21)),
+           "locating_force": ("_values", slice(21, 22)),
+           "kinematic_insertion_depth": ("_values", slice(22, 23)),
+           "axial_observable": ("_flags", slice(0, 1)),
+           "bad_gratings": ("_flags", (None, slice(1, None)))}
+
+
+class OneSampleEstimate(ForceEstimate):
+    """A :class:`ForceEstimate` (N = 1) of the C++ one-sample path. Its fields are the same
+    arrays (views of one float and one flag buffer, ``status`` its own int64 array), made when
+    first read and kept: making all fourteen costs more than the estimate itself, and a 1 kHz
+    loop reads two or three."""
+
+    def __getattr__(self, name):  # only for fields not made yet
+        d = self.__dict__
+        where = _LAYOUT.get(name)
+        if where is not None and "_values" in d:
+            a = d[name] = d[where[0]][where[1]]
+        elif name == "status" and "_status" in d:
+            a = d[name] = np.array((d["_status"],), dtype=np.int64)
+        else:
+            raise AttributeError(name)
+        return a
+
+
+def dead_bits(dead) -> int:
+    """The 9 known-dead flags as the core's bit mask (bit k: grating k)."""
+    return sum(1 << k for k, b in enumerate(dead) if b)
 
 
 #: What a sample outside the joint limits gets: the flags, and its estimated fields as NaN

@@ -21,10 +21,11 @@ import math
 
 import numpy as np
 
+from .. import _core
 from ..kinematics import checks
 from .geometry import Columns, ShaftGeometry, ShaftKinematics
 from .ops import columns, cross3, matmul3, matTvec3, matvec3
-from .params import SEGMENT_GRATINGS, Calibration, SensorParams, from_robot_params
+from .params import GRATINGS, SEGMENT_GRATINGS, Calibration, SensorParams, from_robot_params
 
 
 def _rows(name: str, value, n: int, width: int) -> np.ndarray:
@@ -154,6 +155,11 @@ class FbgSensor:
         self._K = [K.tolist() for K in self.calibration.matrices]
         self._bias = self.calibration.bias.tolist()
         self._c_T = float(params.temperature_coefficient)
+        k = self.kinematics  # the same numbers for the C++ core's one-sample path
+        self._core = _core.FbgSensorCore(
+            robot.model, np.array(k._R0_t), np.array(k._p0), np.array(k._trocar),
+            np.array(self._a), self.lever_I, [np.array(K) for K in self._K],
+            np.array(self._bias), self._c_T, float(params.saturation))
 
     @classmethod
     def from_robot(cls, robot, calibration: Calibration | None = None) -> FbgSensor:
@@ -171,7 +177,34 @@ class FbgSensor:
         (K): a number or one per segment (3,). ``noise``: add white noise of ``noise_std``
         (divided by ``sqrt(n_averaged)``, for the mean of that many samples) from ``rng``.
 
-        The same numbers as a row of :meth:`wavelength_shifts_batch`, computed on floats."""
+        One call into the C++ core (~1 µs); the same numbers as a row of
+        :meth:`wavelength_shifts_batch`, bit for bit."""
+        out = np.empty(GRATINGS)
+        t = temperature_change
+        if type(t) is float and t - t == 0.0 and type(n_averaged) is int and n_averaged >= 1:
+            try:  # arrays of 7, 3 and 3 finite numbers straight to the core
+                done = _core.fbg_shifts(self._core, out, q, tip_force_in_tip,
+                                        sclera_force_in_base, t, t, t, not noise)
+            except TypeError:  # not such arrays: the checks below name the field
+                done = False
+            if done:
+                if noise:
+                    self._finish(out, noise, rng, self.params.averaged_noise_std(n_averaged))
+                return out
+        # the checks (in this order) name the bad field; then the same call on checked arrays
+        q = checks.vector("q", q, 7)
+        f_tip = checks.vector("tip_force_in_tip", tip_force_in_tip, 3)
+        f_sclera = checks.vector("sclera_force_in_base", sclera_force_in_base, 3)
+        dT = _one_per_segment("temperature_change", temperature_change)
+        sigma = self.params.averaged_noise_std(n_averaged)
+        _core.fbg_shifts(self._core, out, q, f_tip, f_sclera, *dT, not noise)
+        return self._finish(out, noise, rng, sigma) if noise else out
+
+    def wavelength_shifts_floats(self, q, tip_force_in_tip, sclera_force_in_base, *,
+                                 temperature_change=0.0, noise=False, rng=None,
+                                 n_averaged: int = 1) -> np.ndarray:
+        """:meth:`wavelength_shifts` on Python floats (:mod:`.ops`), the path before the C++
+        core: the same numbers; kept as an oracle and as the benchmark's baseline."""
         q = checks.vector("q", q, 7)
         f_tip = checks.vector("tip_force_in_tip", tip_force_in_tip, 3).tolist()
         f_sclera = checks.vector("sclera_force_in_base", sclera_force_in_base, 3).tolist()

@@ -1,0 +1,111 @@
+// The FBG instrument's one-sample path: shaft geometry, forward model (forces -> 9 wavelength
+// shifts) and the estimator's closed form (9 shifts -> forces, depth, their std, status).
+//
+// The same arithmetic as sheris.force (geometry.py, sensor.py, closed_form.py), operation for
+// operation in the same order, so a sample gives the numbers numpy gives it in a batch, bit for
+// bit: plain IEEE double arithmetic (no FMA contraction, see fbg.cpp), libm's hypot and sqrt.
+// Units: m, rad, N, K; shifts in m, interrogator order (grating k of segment j is 3k + j).
+#pragma once
+
+#include <cstdint>
+
+#include "sheris/model.hpp"
+
+namespace sheris {
+namespace fbg {
+
+constexpr int kGratings = 9;
+
+// Where the forces act relative to the sensing segments (geometry.py's Columns, one row): the
+// tip in S, T's orientation in S, S's orientation and origin in B, dist (trocar to S along the
+// shaft, m).
+struct ShaftColumns {
+  double p[3];
+  double R_st[3][3];
+  double R_bs[3][3];
+  double s[3];
+  double dist;
+};
+
+// The constants of ShaftKinematics: the snake base at q = 0 (its rotation transposed, its
+// origin) and the instrument trocar, all in B; snake_base_zero: the same pose as
+// snake_base_at_zero computes it (the start of the tip's pose with SHER's joints at zero).
+struct Shaft {
+  double R0_t[3][3];
+  double p0[3];
+  double trocar[3];
+  Eigen::Isometry3d snake_base_zero;
+};
+
+// The snake base with every joint at zero, as forward() computes it on the way to the tip.
+Eigen::Isometry3d snake_base_at_zero(const Model& model);
+
+// The geometry at joints q: two forward-kinematics passes (q, and q with SHER's joints at 0).
+ShaftColumns shaft_columns(const Model& model, const Shaft& shaft, const Vector7d& q);
+
+// The forward model's numbers (sensor.py): segment positions a (m proximal of S), segment I's
+// nominal lever arm, the three 3x2 matrices (fibre rows), bias (9), temperature coefficient
+// (m/K), the band edge (m).
+struct SensorModel {
+  Shaft shaft;
+  double a[3];
+  double lever_I;
+  double K[3][3][2];
+  double bias[kGratings];
+  double c_T;
+  double saturation;
+};
+
+// The 9 noise-free shifts before the band edge, for the tip force in T (N), the sclera force in
+// B (N) and the temperature change per segment (K).
+void wavelength_shifts(const SensorModel& s, const ShaftColumns& c, const double f_tip[3],
+                       const double f_sclera[3], const double dT[3], double out[kGratings]);
+// The band edge, in place: min(max(x, -saturation), saturation) as numpy (NaN stays NaN).
+void clamp_to_band(double saturation, double x[kGratings]);
+
+// The estimator's numbers (closed_form.py's ReadoutModel and EstimatorSettings), and the joint
+// limits widened by LIMIT_TOLERANCE.
+struct EstimatorModel {
+  Shaft shaft;
+  double W[3][3][2];       // segment j's gratings (fibre order) x 2: the readings y_j
+  double cov[3][3];        // per segment (C00, C01, C11) of the unit noise covariance
+  double bias[kGratings];
+  double a[3];
+  double saturation;
+  bool zero_is_dead;
+  double lever_constants[9];
+  double axial_std_limit, depth_force_threshold, axial_force_bound, drift_limit, mismatch_sigma;
+  double lower[kJoints], upper[kJoints];
+};
+
+// One estimate in the order of pack_one's buffer: tip (3), tip std (3), lever (3), sclera (3),
+// sclera std (3), contact (3), axial std, depth, depth std, locating force, kinematic dist.
+constexpr int kEstimateValues = 23;
+struct Estimate {
+  double values[kEstimateValues];
+  bool observable;
+  bool bad[kGratings];
+  std::int64_t status;
+};
+
+// The closed form for one sample: shifts x (9, NaN/inf allowed, flagged), the geometry, the
+// grating noise variance (sigma^2, m^2) and the known-dead gratings; unknown outputs are NaN.
+void solve(const EstimatorModel& m, const double x[kGratings], const ShaftColumns& g,
+           double variance, const bool dead[kGratings], Estimate& out);
+
+// Whether q lies inside the (widened) joint limits.
+bool within_limits(const EstimatorModel& m, const Vector7d& q);
+// An estimate outside the joint limits: OUT_OF_LIMITS and the flags it implies, every
+// estimated field NaN (estimator.py's mark_out_of_limits).
+void mark_out_of_limits(Estimate& e);
+
+// Status bits (sheris.force.status.Status).
+enum StatusBit : std::int64_t {
+  kNonfinite = 1, kSaturated = 2, kDeadGrating = 4, kDrift = 8, kAxialUnobservable = 16,
+  kDepthUnknown = 32, kSegmentIOutside = 64, kSegmentIIInside = 128, kContactMismatch = 256,
+  kTipUnknown = 512, kScleraUnknown = 1024, kInconsistent = 2048, kGratingFault = 4096,
+  kOutOfLimits = 8192,
+};
+
+}  // namespace fbg
+}  // namespace sheris
