@@ -28,6 +28,12 @@ call it (sheris.force uses no BLAS), and after their LAPACK calls its idle threa
 2 cores, which measured the single-sample loops up to 2x slower; the batched baseline is no
 slower single-threaded (its matrices are 5x5).
 
+The C++ core's one-sample path against the Python float path it replaced
+(``wavelength_shifts_floats``, ``estimate_floats``), side by side in this process: sensor,
+estimate, and both (the target: <= 3 µs together, >= 10x faster), median of interleaved
+repeats of a loop of single calls, and the p99 of single calls timed one by one; the core's
+estimate also with the fields a loop reads (tip and sclera force, status) and all 14.
+
 ForceMonitor: ``ForceMonitor.step`` per sample (a stream at one configuration, as a 1 kHz
 loop calls it) beside the one-sample ``estimate`` of the same samples, interleaved; and with
 ``--faults R`` the fault campaign of docs/force.md: R runs of 300 samples for each grating and
@@ -59,7 +65,8 @@ from sheris.force.campaign import (FAULT_KINDS, fault_run, random_configurations
                                    random_loads, run_monitor)
 
 AVERAGED = 200
-TARGETS = {"tip_mN": 0.3, "sclera_mN": 2.0, "depth_mm": 0.5, "time_us": 2.0, "one_call_us": 30.0}
+TARGETS = {"tip_mN": 0.3, "sclera_mN": 2.0, "depth_mm": 0.5, "time_us": 2.0, "one_call_us": 30.0,
+           "core_pair_us": 3.0, "core_ratio": 10.0}
 
 
 def rms(a) -> float:
@@ -265,6 +272,62 @@ def speed(robot, sensor, estimator, n, repeats, rng) -> dict:
     return out
 
 
+def core_speed(robot, sensor, estimator, repeats, rng, n=2000) -> dict:
+    """µs per call, one sample a call at a new configuration each: the C++ core's path and the
+    Python float path, interleaved repeats (median) and single calls (p99)."""
+    q = random_configurations(robot, rng, n)
+    tip, sclera = random_loads(rng, n)
+    shifts = sensor.wavelength_shifts_batch(q, tip, sclera, noise=True, rng=rng)
+    fields = [f.name for f in dataclasses.fields(estimator.estimate(shifts[0], q[0]))]
+
+    def read3(e):
+        return e.tip_force_in_tip, e.sclera_force_in_base, e.status
+
+    def read_all(e):
+        return [getattr(e, name) for name in fields]
+
+    paths = {}
+    for name, shifts_of, estimate_of in (
+            ("core", sensor.wavelength_shifts, estimator.estimate),
+            ("python", sensor.wavelength_shifts_floats, estimator.estimate_floats)):
+        paths[f"{name}_sensor"] = lambda i, f=shifts_of: f(q[i], tip[i], sclera[i])
+        paths[f"{name}_estimate"] = lambda i, f=estimate_of: f(shifts[i], q[i])
+        paths[f"{name}_pair"] = lambda i, f=shifts_of, g=estimate_of: g(
+            f(q[i], tip[i], sclera[i]), q[i])
+    paths["core_estimate_read3"] = lambda i: read3(estimator.estimate(shifts[i], q[i]))
+    paths["core_estimate_read_all"] = lambda i: read_all(estimator.estimate(shifts[i], q[i]))
+    paths["python_estimate_read3"] = lambda i: read3(estimator.estimate_floats(shifts[i], q[i]))
+    loops = {k: [] for k in paths}
+    for _ in range(repeats):
+        for k, f in paths.items():
+            t0 = time.perf_counter()
+            for i in range(n):
+                f(i)
+            loops[k].append((time.perf_counter() - t0) / n * 1e6)
+    out = {}
+    for k, f in paths.items():
+        single = []
+        for i in range(n):
+            t0 = time.perf_counter_ns()
+            f(i)
+            single.append((time.perf_counter_ns() - t0) * 1e-3)
+        out[k] = statistics.median(loops[k])
+        out[k + "_p99"] = float(np.percentile(single, 99))
+    for k in ("sensor", "estimate", "pair"):
+        out[f"ratio_{k}"] = out[f"python_{k}"] / out[f"core_{k}"]
+    out["ratio_estimate_read3"] = out["python_estimate_read3"] / out["core_estimate_read3"]
+    out["calls"] = n
+    return out
+
+
+class NumpyEvidenceMonitor(ForceMonitor):
+    """The monitor with its evidence on numpy (the path before the core's): the baseline."""
+
+    def _evidence(self, x, q, sigma, bad):
+        self._update(~bad, *self.evidence_numpy(x, self.estimator.kinematics.columns_one(q),
+                                                sigma, bad))
+
+
 def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
     """µs per sample: ForceMonitor.step against ForceEstimator.estimate, one sample a call,
     the same healthy stream (one configuration, moving loads), interleaved repeats."""
@@ -280,12 +343,20 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
         for i in range(n):
             estimator.estimate(run.shifts[i], run.q)
 
+    numpy_monitor = NumpyEvidenceMonitor(estimator)
+
+    def numpy_steps():
+        numpy_monitor.reset()
+        for i in range(n):
+            numpy_monitor.step(run.shifts[i], run.q)
+
     per = {"monitor_step": [], "estimate_one_call": [], "monitor_step_cpu": [],
-           "estimate_one_call_cpu": []}
+           "estimate_one_call_cpu": [], "numpy_evidence_monitor_step": []}
     single = []
     for _ in range(repeats):
         per["monitor_step"].append(timed(steps, 1) / n * 1e6)
         per["estimate_one_call"].append(timed(estimates, 1) / n * 1e6)
+        per["numpy_evidence_monitor_step"].append(timed(numpy_steps, 1) / n * 1e6)
         # thread CPU time too: on the shared machine it moves less with the load
         for key, f in (("monitor_step_cpu", steps), ("estimate_one_call_cpu", estimates)):
             t0 = time.thread_time()
@@ -300,6 +371,8 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
     out["monitor_step_p99"] = float(np.percentile(single, 99))
     out["monitor_step_max"] = float(np.max(single))
     out["ratio_monitor_over_estimate"] = out["monitor_step"] / out["estimate_one_call"]
+    out["ratio_numpy_evidence_over_core"] = out["numpy_evidence_monitor_step"] / out[
+        "monitor_step"]
     out["ratio_monitor_over_estimate_cpu"] = out["monitor_step_cpu"] / out[
         "estimate_one_call_cpu"]
     return out
@@ -365,12 +438,14 @@ def main() -> None:
     load_start = os.getloadavg()
     acc = accuracy(robot, sensor, estimator, args.samples, rng)
     spd = speed(robot, sensor, estimator, args.speed, args.repeats, rng)
+    core = core_speed(robot, sensor, estimator, args.repeats, rng)
     mon = monitor_speed(sensor, estimator, args.repeats, rng)
     faults = fault_table(sensor, estimator, args.faults, args.healthy, args.seed) \
         if args.faults else None
     load = {"start": load_start, "end": os.getloadavg()}
     if args.json:
-        print(json.dumps({"accuracy": acc, "speed_us_per_sample": spd, "monitor_us": mon,
+        print(json.dumps({"accuracy": acc, "speed_us_per_sample": spd, "core_us": core,
+                          "monitor_us": mon,
                           "faults": faults, "targets": TARGETS, "load_average": load},
                          indent=2))
         return
@@ -420,6 +495,25 @@ def main() -> None:
               f"ratio {spd[one] / spd[batched]:5.1f}x  {ok}")
     print(f"  {'simulation FBG read':<28} {spd['sim_fbg_read_one_call']:9.2f}  (geometry of "
           f"one row + shifts_from_geometry, with noise)")
+    print(f"one sample per call, the C++ core against the Python float path it replaced "
+          f"(same process, interleaved; {core['calls']} calls, median of {args.repeats} / p99 "
+          f"of single calls, µs)")
+    print(f"  {'':<28} {'core':>9} {'p99':>7}   {'python':>8} {'p99':>7}   ratio")
+    for name, key in (("sensor, wavelength_shifts", "sensor"), ("estimator, estimate", "estimate"),
+                      ("sensor + estimate", "pair"),
+                      ("estimate + read 3 fields", "estimate_read3")):
+        print(f"  {name:<28} {core['core_' + key]:9.2f} {core['core_' + key + '_p99']:7.2f}   "
+              f"{core['python_' + key]:8.2f} {core['python_' + key + '_p99']:7.2f}   "
+              f"{core['ratio_' + key]:5.1f}x")
+    print(f"  {'estimate + read all 14':<28} {core['core_estimate_read_all']:9.2f} "
+          f"{core['core_estimate_read_all_p99']:7.2f}")
+    ok = core["core_pair"] <= TARGETS["core_pair_us"] and core["ratio_pair"] >= TARGETS[
+        "core_ratio"]
+    print(f"  target: sensor + estimate <= {TARGETS['core_pair_us']} µs and >= "
+          f"{TARGETS['core_ratio']:.0f}x the Python path: {'ok' if ok else 'MISSED'}")
+    print(f"  {'monitor, ForceMonitor.step':<28} {mon['monitor_step']:9.2f}  numpy evidence "
+          f"{mon['numpy_evidence_monitor_step']:6.1f}  ratio "
+          f"{mon['ratio_numpy_evidence_over_core']:5.1f}x")
     print(f"  {'monitor, ForceMonitor.step':<28} {mon['monitor_step']:9.2f}  estimate "
           f"{mon['estimate_one_call']:6.2f}  ratio {mon['ratio_monitor_over_estimate']:5.2f}x  "
           f"p99 {mon['monitor_step_p99']:.1f}, max {mon['monitor_step_max']:.0f} µs a call")

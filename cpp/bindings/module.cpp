@@ -855,6 +855,33 @@ void bind_fbg(nb::module_& m) {
         "force (T) and the sclera force (B) are finite; clamp: to the band edge (else the "
         "caller adds its noise first).");
 
+  m.def("fbg_sim_shifts",
+        [](const FbgSensorCore& c, FbgOut<fbg::kGratings> out, VecIn<7> q, VecIn<16> tip_pose,
+           VecIn<3> f_tip_in_base, VecIn<3> f_sclera, double t0, double t1, double t2, bool clamp) {
+          if (!finite(q.data(), 7) || !finite(tip_pose.data(), 16) || !finite(f_tip_in_base.data(), 3))
+            return false;
+          const double dT[3] = {t0, t1, t2};
+          const fbg::ShaftColumns g =
+              fbg::shaft_columns(*c.model, c.s.shaft, Eigen::Map<const Vector7d>(q.data()));
+          if (!(g.dist < 0.0) && !finite(f_sclera.data(), 3)) return false;
+          // the tip force into T by the sample's own tip pose (rows of the 4x4, row-major)
+          const double* T = tip_pose.data();
+          const double* f = f_tip_in_base.data();
+          double f_tip[3];
+          for (int i = 0; i < 3; ++i) f_tip[i] = T[i] * f[0] + T[4 + i] * f[1] + T[8 + i] * f[2];
+          // the trocar seen beyond the snake base: no shaft to carry a sclera force
+          const double zero[3] = {0.0, 0.0, 0.0};
+          fbg::wavelength_shifts(c.s, g, f_tip, g.dist < 0.0 ? zero : f_sclera.data(), dT,
+                                 out.data());
+          if (clamp) fbg::clamp_to_band(c.s.saturation, out.data());
+          return true;
+        },
+        "sensor"_a, "out"_a, "q"_a, "tip_pose"_a, "tip_force_in_base"_a,
+        "sclera_force_in_base"_a, "t0"_a, "t1"_a, "t2"_a, "clamp"_a,
+        "fbg_shifts for a simulation sample: the tip force in B turned into T by the sample's "
+        "tip pose (16, row-major 4x4), no sclera force where dist < 0 (sheris.sim.sensors); "
+        "False (out untouched) if an input it uses is not finite.");
+
   nb::class_<FbgEstimatorCore>(m, "FbgEstimatorCore",
                                "The FBG estimator's numbers (sheris.force.closed_form), immutable.")
       .def("__init__",
@@ -927,6 +954,51 @@ void bind_fbg(nb::module_& m) {
         "estimator"_a, "out"_a, "q"_a,
         "The shaft geometry at q into out (25,): tip in S (3), R_ST (9, rows), R_BS (9), S in B "
         "(3), dist; False unless q is finite.");
+
+  nb::class_<fbg::MonitorModel>(m, "FbgMonitorCore",
+                                "ForceMonitor's model numbers (sheris.force.monitor), immutable.")
+      .def("__init__",
+           [](fbg::MonitorModel* self, const FbgMatrices& K, const Eigen::Vector3d& a,
+              double lever_I, const Eigen::Matrix<double, 9, 1>& bias) {
+             if (K.size() != 3) throw std::invalid_argument("K: expected 3 matrices (3 x 2)");
+             fbg::MonitorModel mm;
+             for (int j = 0; j < 3; ++j) {
+               mm.a[j] = a[j];
+               for (int r = 0; r < 3; ++r)
+                 for (int k = 0; k < 2; ++k) mm.K[j][r][k] = K[j](r, k);
+             }
+             for (int k = 0; k < fbg::kGratings; ++k) mm.bias[k] = bias[k];
+             mm.lever_I = lever_I;
+             new (self) fbg::MonitorModel(mm);
+           },
+           "K"_a, "segment_positions"_a, "lever_I"_a, "bias"_a);
+
+  m.def("fbg_monitor_evidence",
+        [](const FbgEstimatorCore& c, const fbg::MonitorModel& mm, FbgOut<24> out,
+           VecIn<fbg::kGratings> x, VecIn<7> q, double sigma, int bad, int warm, double pred0,
+           double pred1, double pred2, double n0, double n1, double n2) {
+          if (!finite(q.data(), 7)) return false;
+          const fbg::ShaftColumns g =
+              fbg::shaft_columns(*c.model, c.e.shaft, Eigen::Map<const Vector7d>(q.data()));
+          bool bad_mask[fbg::kGratings], warm_mask[3], usable[3];
+          for (int k = 0; k < fbg::kGratings; ++k) bad_mask[k] = (bad >> k) & 1;
+          for (int j = 0; j < 3; ++j) warm_mask[j] = (warm >> j) & 1;
+          const double pred[3] = {pred0, pred1, pred2}, n_eff[3] = {n0, n1, n2};
+          double* o = out.data();
+          if (!fbg::monitor_evidence(mm, x.data(), g.p, g.dist, sigma, bad_mask, warm_mask, pred,
+                                     n_eff, o, o + 9, o + 18, usable))
+            return false;
+          for (int j = 0; j < 3; ++j) o[21 + j] = usable[j] ? 1.0 : 0.0;
+          return true;
+        },
+        "estimator"_a, "monitor"_a, "out"_a, "shifts"_a, "q"_a, "sigma"_a, "bad"_a, "warm"_a,
+        "pred0"_a, "pred1"_a, "pred2"_a, "n_eff0"_a, "n_eff1"_a, "n_eff2"_a,
+        "ForceMonitor's evidence of one sample into out (24,): per grating the increments of "
+        "the likelihood ratio's sums (9 signature . evidence, 9 |signature|^2; 0 for bad "
+        "gratings), the 3 common modes (m), 3 usable flags (1.0/0.0). bad: bit k for grating k; "
+        "warm: bit j when segment j's baseline is trusted; pred, n_eff: its prediction (m) and "
+        "sample count. False if q is not finite, every grating is bad, or the common modes' "
+        "covariance is not positive definite.");
 }
 // ---- end of the FBG block ----------------------------------------------------------------------
 }  // namespace

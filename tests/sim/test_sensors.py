@@ -213,3 +213,48 @@ def test_a_state_read_later_keeps_its_own_fbg_sample(robot, q_start):
     np.testing.assert_array_equal(early.fbg_shifts, rec.fbg[5])
     np.testing.assert_array_equal(late.fbg_shifts, rec.fbg[-1])
     assert early.t == rec.t[5] and not np.array_equal(early.fbg_shifts, late.fbg_shifts)
+
+
+
+def _read_in_blocks(robot, q, blocks, seed, noise=True, read=True):
+    """A run read (the latest state's FBG) after each block of steps if ``read``; its
+    recording."""
+    sim = Simulation(robot, SimOptions(seed=seed, fbg_noise=noise))
+    sim.reset(q)
+    sim.start_recording()
+    for k, n in enumerate(blocks):
+        sim.command_velocity(0.2 * robot.velocity_limit * np.sin(0.7 * k + np.arange(7)))
+        sim.step(n)
+        if read:
+            sim.state().fbg_shifts
+    return sim.stop_recording()
+
+
+@pytest.mark.parametrize("noise", [True, False])
+def test_small_blocks_take_the_core_and_give_the_batch_numbers(robot, monkeypatch, noise):
+    """Reads after a few samples compute them one by one in the C++ core (a batch costs a fixed
+    ~0.1 ms): the same shifts, noise included, as one batch over the run; blocks above
+    SMALL_BLOCK still take the batch."""
+    from sheris.sim import sensors
+
+    q = _loaded_configuration(robot)  # tip and sclera forces on
+    blocks = [1, 2, 3, 5, 8, 13, sensors.SMALL_BLOCK, sensors.SMALL_BLOCK + 1, 40, 1, 1]
+    calls = []
+    real = sensors._core.fbg_sim_shifts
+    monkeypatch.setattr(sensors._core, "fbg_sim_shifts",
+                        lambda *a: calls.append(1) or real(*a))
+    read = _read_in_blocks(robot, q, blocks, seed=9, noise=noise)
+    monkeypatch.undo()
+    # the first read computes the reset's sample too; blocks above SMALL_BLOCK take the batch
+    assert len(calls) == 1 + sum(n for n in blocks if n <= sensors.SMALL_BLOCK)
+    once = _read_in_blocks(robot, q, blocks, seed=9, noise=noise, read=False)
+    assert len(read) == len(once) == 1 + sum(blocks)
+    np.testing.assert_array_equal(read.q, once.q)
+    np.testing.assert_array_equal(read.fbg, once.fbg)
+    assert np.abs(read.fbg).max() > 1e-11
+    if not noise:  # and the sensor model's own numbers
+        sensor = FbgSensor.from_robot(robot)
+        R = read.tip_pose[:, :3, :3]
+        tip = np.einsum("nji,nj->ni", R, read.tip_force_in_base)
+        expected = sensor.wavelength_shifts_batch(read.q, tip, read.sclera_force_in_base)
+        np.testing.assert_array_equal(read.fbg, expected)

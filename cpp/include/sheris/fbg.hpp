@@ -109,3 +109,30 @@ enum StatusBit : std::int64_t {
 
 }  // namespace fbg
 }  // namespace sheris
+
+namespace sheris {
+namespace fbg {
+
+// ForceMonitor's evidence of one sample (sheris/force/monitor.py, _evidence): the model H (9 x 8)
+// of the shifts from the tip force in S, the lateral sclera force and the three common modes,
+// whitened; its parity (left null space) and common-mode estimate over the good gratings.
+struct MonitorModel {
+  double K[3][3][2];
+  double a[3];
+  double lever_I;
+  double bias[kGratings];
+};
+
+// Inputs: shifts x (9), the tip in S p and dist d of the sample, the noise std sigma, the bad
+// gratings, per segment whether its baseline is warm (seen >= warmup), its prediction
+// (level + trend, m) and its n_eff. Outputs: per grating the increments of the likelihood
+// ratio's sums (dA: signature . evidence, dC: |signature|^2; 0 for bad gratings), the common
+// modes c (m) and which segments are usable. False if the common modes' covariance is not
+// positive definite (nothing else is meaningful then).
+bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const double p[3],
+                      double d, double sigma, const bool bad[kGratings], const bool warm[3],
+                      const double pred[3], const double n_eff[3], double dA[kGratings],
+                      double dC[kGratings], double c[3], bool usable[3]);
+
+}  // namespace fbg
+}  // namespace sheris

@@ -35,12 +35,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import _core
 from ..kinematics import checks
-from .estimator import SIGMA_FLOOR, ForceEstimate, ForceEstimator, _shifts, mark_out_of_limits
+from .estimator import SIGMA_FLOOR, ForceEstimate, ForceEstimator, _shifts, dead_bits
 from .params import GRATINGS, SEGMENT_GRATINGS
 from .status import Status, dead_mask
 
 _GRATING_FAULT = int(Status.GRATING_FAULT)
+_OUT_OF_LIMITS = int(Status.OUT_OF_LIMITS)
+#: A grating's signature (in noise std) with a squared norm below this is round-off: a real
+#: one is O(0.1-1), and one of 1e-6 would need a bias of 1e6 std to show
+SIGNATURE_FLOOR = 1e-12
 #: segment of each grating, and its row in the segment's matrix
 _SEGMENT = [next(j for j, g in enumerate(SEGMENT_GRATINGS) if k in g) for k in range(GRATINGS)]
 _ROW = [SEGMENT_GRATINGS[_SEGMENT[k]].index(k) for k in range(GRATINGS)]
@@ -128,6 +133,9 @@ class ForceMonitor:
         self._lever_I = m.lever_I
         self._bias = np.asarray(estimator.calibration.bias, dtype=float)
         self._limits = estimator._limits
+        self._core = _core.FbgMonitorCore(self._K, np.array(self._a), self._lever_I,
+                                          self._bias)
+        self._out = np.empty(24)  # the core's evidence of one sample
         self.reset()
 
     def reset(self) -> None:
@@ -174,18 +182,16 @@ class ForceMonitor:
         q = checks.vector("q", np.asarray(q, dtype=float), 7)
         est = self.estimator
         sigma = max(est.params.averaged_noise_std(n_averaged), SIGMA_FLOOR)
-        columns = est.kinematics.columns_one(q)
+        variance = est._variance(n_averaged, sigma)
         self._time_checks(x.tolist())
         known = len(self.faults)
-        e = est._one(x, columns, sigma, self._faulty.tolist())
-        if any(not lo <= v <= hi for v, (lo, hi) in zip(q.tolist(), self._limits)):
-            mark_out_of_limits(e, slice(None))  # the model does not hold: no evidence either
-        else:
+        e = est.estimate_one(x, q, variance, dead_bits(self._faulty))
+        if not e._status & _OUT_OF_LIMITS:  # outside the model does not hold: no evidence
             bad = e.bad_gratings[0] | self._faulty
             if not bad.all():
-                self._evidence(x, columns, sigma, bad)
+                self._evidence(x, q, sigma, bad)
             if len(self.faults) > known:  # found in this sample: its outputs go too
-                e = est._one(x, columns, sigma, self._faulty.tolist())
+                e = est.estimate_one(x, q, variance, dead_bits(self._faulty))
         self.samples += 1
         self._mark(e)
         return e
@@ -228,8 +234,29 @@ class ForceMonitor:
             H[rows, 5 + j] = 1.0
         return H
 
-    def _evidence(self, x, columns, sigma: float, bad: np.ndarray) -> None:
-        """Update the likelihood ratios with this sample and declare a fault if one passes."""
+    def _evidence(self, x, q, sigma: float, bad: np.ndarray) -> None:
+        """Update the likelihood ratios with this sample and declare a fault if one passes.
+        The evidence in the C++ core (~10 µs, numpy's :meth:`evidence_numpy` ~0.4 ms: the
+        same numbers to round-off, see tests/force/test_monitor_core.py)."""
+        seen = self._seen
+        warm = sum(1 << j for j in range(3) if seen[j] >= self.warmup)
+        pred = (self._level + self._trend).tolist()
+        n_eff = np.minimum(seen, self.baseline).tolist()
+        out = self._out
+        if _core.fbg_monitor_evidence(self.estimator._core, self._core, out, x, q, sigma,
+                                      dead_bits(bad), warm, *pred, *n_eff):
+            good = ~bad
+            self._update(good, out[:9][good], out[9:18][good], out[18:21],
+                         [j for j in range(3) if out[21 + j]])
+        else:  # the common modes' covariance not positive definite: numpy says so
+            self._update(~bad, *self.evidence_numpy(
+                x, self.estimator.kinematics.columns_one(q), sigma, bad))
+
+    def evidence_numpy(self, x, columns, sigma: float, bad: np.ndarray):
+        """The evidence of one sample on numpy, given its geometry ``columns``: per good
+        grating the increments of the likelihood ratio's sums (its signature's product with
+        the evidence, its squared norm), the common modes c (3,) m, the usable segments. The
+        oracle of the core's."""
         good = ~bad
         H = self._model(columns)
         H[:, :5] /= sigma             # whitened: readings in noise std, common modes too
@@ -261,10 +288,20 @@ class ForceMonitor:
             sig_parts.append(np.linalg.solve(L, G[ready]).T)
         z = np.concatenate(z_parts)
         signatures = np.hstack(sig_parts)        # (good, dims)
+        return signatures @ z, np.einsum("ij,ij->i", signatures, signatures), c, usable
+
+    def _update(self, good, dA, dC, c, usable: list) -> None:
+        """The likelihood ratios' sums forget and take this sample's increments; the
+        baselines follow; a ratio past the threshold declares its gratings."""
+        # a grating the model cannot test here (no redundancy: its signature is zero but for
+        # round-off, e.g. the last two of a segment with a dead one) gains no evidence; else
+        # the ratio of two round-off numbers would be its statistic
+        untestable = dC < SIGNATURE_FLOOR
+        if untestable.any():
+            dA, dC = np.where(untestable, 0.0, dA), np.where(untestable, 0.0, dC)
         lam = self.forgetting
-        idx = np.flatnonzero(good)
-        self._A[idx] = lam * self._A[idx] + signatures @ z
-        self._C[idx] = lam * lam * self._C[idx] + np.einsum("ij,ij->i", signatures, signatures)
+        self._A[good] = lam * self._A[good] + dA
+        self._C[good] = lam * lam * self._C[good] + dC
         ratio = self._ratio()
         # a segment whose gratings look suspect holds its baseline (level and trend go on
         # as predicted): learning from a fault would absorb it before it is declared

@@ -8,7 +8,7 @@ component, an unknown depth) keep the outputs that remain valid and say what is 
 from __future__ import annotations
 
 from enum import IntFlag
-from functools import reduce
+from functools import lru_cache, reduce
 from itertools import repeat
 from operator import and_, eq, ge, or_, xor
 
@@ -49,13 +49,24 @@ _NONFINITE, _SATURATED, _DEAD = (int(Status.NONFINITE), int(Status.SATURATED),
 
 def status_names(code: int) -> tuple[str, ...]:
     """Names of the bits set in a status code, lowest bit first (empty for 0)."""
-    code = int(code)
-    return tuple(flag.name for flag in Status if code & flag)
+    return _names(int(code))
 
 
 def format_status(code: int) -> str:
     """``"OK"`` or the bit names joined by ``|``."""
-    return "|".join(status_names(code)) or "OK"
+    return _text(int(code))
+
+
+# A 1 kHz loop formats every sample's status: remembered per code (the enum's ``&`` costs ~1 µs
+# a flag, and a few hundred codes occur)
+@lru_cache(maxsize=1 << 15)
+def _names(code: int) -> tuple[str, ...]:
+    return tuple(flag.name for flag in Status if code & flag)
+
+
+@lru_cache(maxsize=1 << 15)
+def _text(code: int) -> str:
+    return "|".join(_names(code)) or "OK"
 
 
 def dead_mask(dead_gratings) -> np.ndarray:

@@ -5,10 +5,12 @@ straight into the current block); the log owns the blocks, computes their FBG co
 keeps them while recording.
 
 The FBG wavelengths are a pure function of a sample (joints, forces, temperature) plus noise,
-and nothing in the physics depends on them, so they are computed for many samples at once
-(``FbgSensor.wavelength_shifts_batch``: ~1 µs a sample, against ~28 µs for one call)
-when one is read, and at the latest every ``CHUNK`` samples. The noise comes from one
-generator, drawn sample after sample, so the values do not depend on when the batches are cut.
+and nothing in the physics depends on them, so they are computed when one is read, for every
+sample since the last read, and at the latest every ``CHUNK`` samples: up to ``SMALL_BLOCK``
+samples one by one in the C++ core (~1 µs each; a loop that reads every sample or two), more
+as a batch (``FbgSensor.shifts_from_geometry``, ~1 µs a sample plus ~0.1 ms a call). Both give
+the same numbers. The noise comes from one generator, drawn sample after sample, so the values
+do not depend on when the batches are cut.
 
 Samples live in chunks of ``CHUNK`` rows; a full chunk is never reused (a new one is
 allocated, :meth:`SensorLog.retire`), so a reading handed out earlier still finds its row.
@@ -18,9 +20,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _core
 from .recording import CHANNELS, Recording
 
 CHUNK = 2048
+#: Blocks of up to this many samples take the one-sample path (its cost grows with the samples,
+#: the batch's has a fixed ~0.1 ms).
+SMALL_BLOCK = 32
 
 # Column layout of a sample row.
 _WIDTHS = {name: int(np.prod(shape)) for name, shape in CHANNELS.items()}
@@ -85,6 +91,10 @@ class SensorLog:
         rows = self._chunk[self._done:n]
         if not len(rows):
             return
+        t = self._temperature
+        if len(rows) <= SMALL_BLOCK and type(t) is float and self._compute_small(rows, t):
+            self._done = n
+            return
         q = rows[:, _COLUMNS["q"]]
         R_base_tip = rows[:, _COLUMNS["tip_pose"]].reshape(-1, 4, 4)[:, :3, :3]
         tip_force_in_tip = np.einsum("nji,nj->ni", R_base_tip,
@@ -99,6 +109,21 @@ class SensorLog:
             geometry, tip_force_in_tip, sclera,
             temperature_change=self._temperature, noise=self._noise, rng=self._rng)
         self._done = n
+
+    def _compute_small(self, rows: np.ndarray, t: float) -> bool:
+        """``_compute_fbg``'s numbers for a few rows, one core call each, written into their
+        FBG columns; False if a row is not finite (the batch path then says where)."""
+        core, sensor = self._sensor._core, self._sensor
+        q, pose, tip, sclera = (_COLUMNS[k] for k in ("q", "tip_pose", "tip_force_in_base",
+                                                      "sclera_force_in_base"))
+        clamp = not self._noise
+        for row in rows:
+            if not _core.fbg_sim_shifts(core, row[FBG], row[q], row[pose], row[tip],
+                                        row[sclera], t, t, t, clamp):
+                return False
+        if self._noise:  # the draws of a batch: one (n, 9) block is the same numbers
+            sensor._finish(rows[:, FBG], True, self._rng, sensor.params.noise_std)
+        return True
 
     def retire(self) -> None:
         """The current chunk is full: compute its FBG, keep it while recording, start a new

@@ -1,0 +1,98 @@
+// ForceMonitor's per-sample evidence (sheris/fbg.hpp): monitor.py's _evidence on Eigen. The
+// quantities it returns do not depend on the basis the SVD picks (the parity's projector, the
+// common modes' pseudo-inverse and covariance), so they agree with numpy's to round-off.
+#include <Eigen/Cholesky>
+#include <Eigen/SVD>
+
+#include "sheris/fbg.hpp"
+
+namespace sheris {
+namespace fbg {
+namespace {
+constexpr int kSegmentGratings[3][3] = {{0, 3, 6}, {1, 4, 7}, {2, 5, 8}};
+constexpr int kUnknowns = 8;  // tip force in S (3), lateral sclera force (2), 3 common modes
+}  // namespace
+
+bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const double p[3],
+                      double d, double sigma, const bool bad[kGratings], const bool warm[3],
+                      const double pred[3], const double n_eff[3], double dA[kGratings],
+                      double dC[kGratings], double c[3], bool usable[3]) {
+  // H: dM/dθ per segment (rows M_x, M_y), through its matrix into its three shifts
+  Eigen::Matrix<double, kGratings, kUnknowns> H = Eigen::Matrix<double, kGratings, kUnknowns>::Zero();
+  for (int j = 0; j < 3; ++j) {
+    const double a = m.a[j], P2 = p[2] + a;
+    double Mx[5] = {0.0, -P2, p[1], 0.0, 0.0};
+    double My[5] = {P2, 0.0, -p[0], 0.0, 0.0};
+    if (a > d) {
+      Mx[4] = -(a - d);
+      My[3] = a - d;
+    }
+    double load[2][5];
+    for (int k = 0; k < 5; ++k) {
+      load[0][k] = j == 0 ? My[k] / m.lever_I : Mx[k];
+      load[1][k] = j == 0 ? -Mx[k] / m.lever_I : My[k];
+    }
+    for (int r = 0; r < 3; ++r) {
+      const int row = kSegmentGratings[j][r];
+      for (int k = 0; k < 5; ++k)
+        H(row, k) = (m.K[j][r][0] * load[0][k] + m.K[j][r][1] * load[1][k]) / sigma;
+      H(row, 5 + j) = 1.0;
+    }
+  }
+  int good[kGratings], n = 0;
+  for (int k = 0; k < kGratings; ++k)
+    if (!bad[k]) good[n++] = k;
+  if (n == 0) return false;
+  Eigen::MatrixXd Hg(n, kUnknowns);
+  Eigen::VectorXd xg(n);
+  for (int i = 0; i < n; ++i) {
+    Hg.row(i) = H.row(good[i]);
+    xg[i] = (x[good[i]] - m.bias[good[i]]) / sigma;
+  }
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(Hg, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::VectorXd& S = svd.singularValues();
+  int rank = 0;
+  for (int i = 0; i < S.size(); ++i) rank += S[i] > S[0] * 1e-9;
+  const Eigen::MatrixXd& U = svd.matrixU();
+  const Eigen::MatrixXd& V = svd.matrixV();
+  // parity: the left null space N = U[:, rank:] (noise only if the model holds)
+  const Eigen::MatrixXd N = U.rightCols(n - rank);
+  const Eigen::VectorXd z_parity = N.transpose() * xg;
+  // common modes: c = (H⁺ x)[5:] and its covariance
+  const Eigen::MatrixXd Vs = V.leftCols(rank) * S.head(rank).cwiseInverse().asDiagonal();
+  const Eigen::MatrixXd G = Vs.bottomRows(3) * U.leftCols(rank).transpose();  // (3, n)
+  const Eigen::Matrix3d cov = Vs.bottomRows(3) * Vs.bottomRows(3).transpose();
+  const Eigen::Vector3d cm = G * xg * sigma;
+  int ready[3], r = 0;
+  for (int j = 0; j < 3; ++j) {
+    const auto& g = kSegmentGratings[j];
+    usable[j] = !(bad[g[0]] || bad[g[1]] || bad[g[2]]) && cov(j, j) > 0.0;
+    c[j] = cm[j];
+    if (usable[j] && warm[j]) ready[r++] = j;
+  }
+  Eigen::VectorXd A = N * z_parity;
+  Eigen::VectorXd C = N.rowwise().squaredNorm();
+  if (r > 0) {
+    // against the baseline, whose own uncertainty (a line through n_eff samples) adds 4/n_eff
+    Eigen::MatrixXd Cr(r, r), Gr(r, n);
+    Eigen::VectorXd innovation(r);
+    for (int i = 0; i < r; ++i) {
+      for (int k = 0; k < r; ++k) Cr(i, k) = cov(ready[i], ready[k]);
+      Cr(i, i) *= 1.0 + 4.0 / n_eff[ready[i]];
+      Gr.row(i) = G.row(ready[i]);
+      innovation[i] = (cm[ready[i]] - pred[ready[i]]) / sigma;
+    }
+    const Eigen::LLT<Eigen::MatrixXd> llt(Cr);
+    if (llt.info() != Eigen::Success) return false;
+    const Eigen::VectorXd z = llt.matrixL().solve(innovation);
+    const Eigen::MatrixXd signatures = llt.matrixL().solve(Gr).transpose();  // (n, r)
+    A += signatures * z;
+    C += signatures.rowwise().squaredNorm();
+  }
+  for (int k = 0; k < kGratings; ++k) dA[k] = dC[k] = 0.0;
+  for (int i = 0; i < n; ++i) dA[good[i]] = A[i], dC[good[i]] = C[i];
+  return true;
+}
+
+}  // namespace fbg
+}  // namespace sheris
