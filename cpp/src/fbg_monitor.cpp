@@ -11,6 +11,10 @@ namespace fbg {
 namespace {
 constexpr int kSegmentGratings[3][3] = {{0, 3, 6}, {1, 4, 7}, {2, 5, 8}};
 constexpr int kUnknowns = 8;  // tip force in S (3), lateral sclera force (2), 3 common modes
+// At most 9 rows, 8 columns: fixed-capacity storage, no heap allocation per sample
+template <int Rows, int Cols>
+using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, Rows, Cols>;
+using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kGratings, 1>;
 }  // namespace
 
 bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const double p[3],
@@ -43,24 +47,24 @@ bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const do
   for (int k = 0; k < kGratings; ++k)
     if (!bad[k]) good[n++] = k;
   if (n == 0) return false;
-  Eigen::MatrixXd Hg(n, kUnknowns);
-  Eigen::VectorXd xg(n);
+  Small<kGratings, kUnknowns> Hg(n, kUnknowns);
+  Column xg(n);
   for (int i = 0; i < n; ++i) {
     Hg.row(i) = H.row(good[i]);
     xg[i] = (x[good[i]] - m.bias[good[i]]) / sigma;
   }
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(Hg, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::VectorXd& S = svd.singularValues();
+  Eigen::JacobiSVD<Small<kGratings, kUnknowns>> svd(Hg, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const auto& S = svd.singularValues();
   int rank = 0;
   for (int i = 0; i < S.size(); ++i) rank += S[i] > S[0] * 1e-9;
-  const Eigen::MatrixXd& U = svd.matrixU();
-  const Eigen::MatrixXd& V = svd.matrixV();
+  const auto& U = svd.matrixU();
+  const auto& V = svd.matrixV();
   // parity: the left null space N = U[:, rank:] (noise only if the model holds)
-  const Eigen::MatrixXd N = U.rightCols(n - rank);
-  const Eigen::VectorXd z_parity = N.transpose() * xg;
+  const Small<kGratings, kGratings> N = U.rightCols(n - rank);
+  const Column z_parity = N.transpose() * xg;
   // common modes: c = (H⁺ x)[5:] and its covariance
-  const Eigen::MatrixXd Vs = V.leftCols(rank) * S.head(rank).cwiseInverse().asDiagonal();
-  const Eigen::MatrixXd G = Vs.bottomRows(3) * U.leftCols(rank).transpose();  // (3, n)
+  const Small<kUnknowns, kUnknowns> Vs = V.leftCols(rank) * S.head(rank).cwiseInverse().asDiagonal();
+  const Small<3, kGratings> G = Vs.bottomRows(3) * U.leftCols(rank).transpose();  // (3, n)
   const Eigen::Matrix3d cov = Vs.bottomRows(3) * Vs.bottomRows(3).transpose();
   const Eigen::Vector3d cm = G * xg * sigma;
   int ready[3], r = 0;
@@ -70,22 +74,23 @@ bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const do
     c[j] = cm[j];
     if (usable[j] && warm[j]) ready[r++] = j;
   }
-  Eigen::VectorXd A = N * z_parity;
-  Eigen::VectorXd C = N.rowwise().squaredNorm();
+  Column A = N * z_parity;
+  Column C = N.rowwise().squaredNorm();
   if (r > 0) {
     // against the baseline, whose own uncertainty (a line through n_eff samples) adds 4/n_eff
-    Eigen::MatrixXd Cr(r, r), Gr(r, n);
-    Eigen::VectorXd innovation(r);
+    Small<3, 3> Cr(r, r);
+    Small<3, kGratings> Gr(r, n);
+    Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> innovation(r);
     for (int i = 0; i < r; ++i) {
       for (int k = 0; k < r; ++k) Cr(i, k) = cov(ready[i], ready[k]);
       Cr(i, i) *= 1.0 + 4.0 / n_eff[ready[i]];
       Gr.row(i) = G.row(ready[i]);
       innovation[i] = (cm[ready[i]] - pred[ready[i]]) / sigma;
     }
-    const Eigen::LLT<Eigen::MatrixXd> llt(Cr);
+    const Eigen::LLT<Small<3, 3>> llt(Cr);
     if (llt.info() != Eigen::Success) return false;
-    const Eigen::VectorXd z = llt.matrixL().solve(innovation);
-    const Eigen::MatrixXd signatures = llt.matrixL().solve(Gr).transpose();  // (n, r)
+    const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> z = llt.matrixL().solve(innovation);
+    const Small<kGratings, 3> signatures = llt.matrixL().solve(Gr).transpose();  // (n, r)
     A += signatures * z;
     C += signatures.rowwise().squaredNorm();
   }

@@ -357,8 +357,14 @@ class OneSampleEstimate(ForceEstimate):
 
 
 def dead_bits(dead) -> int:
-    """The 9 known-dead flags as the core's bit mask (bit k: grating k)."""
+    """The 9 known-dead flags (a sequence, or a (9,) bool array) as the core's bit mask (bit
+    k: grating k)."""
+    if isinstance(dead, np.ndarray):
+        return int(_BITS @ dead)
     return sum(1 << k for k, b in enumerate(dead) if b)
+
+
+_BITS = 1 << np.arange(GRATINGS)
 
 
 #: What a sample outside the joint limits gets: the flags, and its estimated fields as NaN

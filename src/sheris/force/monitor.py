@@ -305,8 +305,8 @@ class ForceMonitor:
         ratio = self._ratio()
         # a segment whose gratings look suspect holds its baseline (level and trend go on
         # as predicted): learning from a fault would absorb it before it is declared
-        suspect = [bool(ratio[list(SEGMENT_GRATINGS[j])].max() > self.threshold / 2.0)
-                   for j in range(3)]
+        # (segment j's gratings are j, 3 + j, 6 + j: column j of the 3 x 3)
+        suspect = (ratio.reshape(3, 3).max(axis=0) > self.threshold / 2.0).tolist()
         self._follow(c, usable, suspect)
         top = float(ratio.max())
         if top > self.threshold:
