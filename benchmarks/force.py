@@ -298,12 +298,14 @@ def core_speed(robot, sensor, estimator, repeats, rng, n=2000) -> dict:
     paths["core_estimate_read_all"] = lambda i: read_all(estimator.estimate(shifts[i], q[i]))
     paths["python_estimate_read3"] = lambda i: read3(estimator.estimate_floats(shifts[i], q[i]))
     loops = {k: [] for k in paths}
+    cpu = {k: [] for k in paths}
     for _ in range(repeats):
         for k, f in paths.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             for i in range(n):
                 f(i)
             loops[k].append((time.perf_counter() - t0) / n * 1e6)
+            cpu[k].append((time.thread_time() - c0) / n * 1e6)
     out = {}
     for k, f in paths.items():
         single = []
@@ -312,9 +314,11 @@ def core_speed(robot, sensor, estimator, repeats, rng, n=2000) -> dict:
             f(i)
             single.append((time.perf_counter_ns() - t0) * 1e-3)
         out[k] = statistics.median(loops[k])
+        out[k + "_cpu"] = statistics.median(cpu[k])
         out[k + "_p99"] = float(np.percentile(single, 99))
     for k in ("sensor", "estimate", "pair"):
         out[f"ratio_{k}"] = out[f"python_{k}"] / out[f"core_{k}"]
+        out[f"ratio_{k}_cpu"] = out[f"python_{k}_cpu"] / out[f"core_{k}_cpu"]
     out["ratio_estimate_read3"] = out["python_estimate_read3"] / out["core_estimate_read3"]
     out["calls"] = n
     return out
@@ -498,13 +502,16 @@ def main() -> None:
     print(f"one sample per call, the C++ core against the Python float path it replaced "
           f"(same process, interleaved; {core['calls']} calls, median of {args.repeats} / p99 "
           f"of single calls, µs)")
-    print(f"  {'':<28} {'core':>9} {'p99':>7}   {'python':>8} {'p99':>7}   ratio")
+    print(f"  {'':<28} {'core':>9} {'p99':>7}   {'python':>8} {'p99':>7}   ratio   "
+          f"thread CPU: core, python, ratio")
     for name, key in (("sensor, wavelength_shifts", "sensor"), ("estimator, estimate", "estimate"),
                       ("sensor + estimate", "pair"),
                       ("estimate + read 3 fields", "estimate_read3")):
+        cpu = (f"   {core['core_' + key + '_cpu']:6.2f} {core['python_' + key + '_cpu']:7.2f} "
+               f"{core['ratio_' + key + '_cpu']:5.1f}x" if key != "estimate_read3" else "")
         print(f"  {name:<28} {core['core_' + key]:9.2f} {core['core_' + key + '_p99']:7.2f}   "
               f"{core['python_' + key]:8.2f} {core['python_' + key + '_p99']:7.2f}   "
-              f"{core['ratio_' + key]:5.1f}x")
+              f"{core['ratio_' + key]:5.1f}x{cpu}")
     print(f"  {'estimate + read all 14':<28} {core['core_estimate_read_all']:9.2f} "
           f"{core['core_estimate_read_all_p99']:7.2f}")
     ok = core["core_pair"] <= TARGETS["core_pair_us"] and core["ratio_pair"] >= TARGETS[

@@ -166,8 +166,8 @@ class ForceMonitor:
         return self._ratio()
 
     def _ratio(self) -> np.ndarray:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            g = np.where(self._C > 0.0, self._A * self._A / self._C, 0.0)
+        C = self._C  # A² / C where C > 0, else 0 (no errstate: the division skips C = 0)
+        g = np.divide(self._A * self._A, C, out=np.zeros(GRATINGS), where=C > 0.0)
         g[self._faulty] = 0.0
         return g
 
