@@ -63,6 +63,7 @@ from sheris import Robot  # noqa: E402
 from sheris.force import FbgSensor, ForceEstimator, ForceMonitor  # noqa: E402
 from sheris.force.campaign import (FAULT_KINDS, fault_run, random_configurations,  # noqa: E402
                                    random_loads, run_monitor)
+from sheris.sim.sensors import SMALL_BLOCK  # noqa: E402
 
 AVERAGED = 200
 TARGETS = {"tip_mN": 0.3, "sclera_mN": 2.0, "depth_mm": 0.5, "time_us": 2.0, "one_call_us": 30.0,
@@ -497,8 +498,9 @@ def main() -> None:
         ok = "ok" if spd[one] <= limit else "MISSED"
         print(f"  {name:<28} {spd[one]:9.2f}  batched {spd[batched]:6.3f}  "
               f"ratio {spd[one] / spd[batched]:5.1f}x  {ok}")
-    print(f"  {'simulation FBG read':<28} {spd['sim_fbg_read_one_call']:9.2f}  (geometry of "
-          f"one row + shifts_from_geometry, with noise)")
+    print(f"  {'simulation FBG read, batch':<28} {spd['sim_fbg_read_one_call']:9.2f}  (geometry "
+          f"of one row + shifts_from_geometry, with noise: the batch path, which the simulation "
+          f"now takes for blocks over {SMALL_BLOCK} samples only)")
     print(f"one sample per call, the C++ core against the Python float path it replaced "
           f"(same process, interleaved; {core['calls']} calls, median of {args.repeats} / p99 "
           f"of single calls, µs)")

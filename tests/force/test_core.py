@@ -121,8 +121,8 @@ def test_estimate_core_equals_the_float_path(estimator, noise_free_input_estimat
                 same(getattr(one, name), getattr(floats, name), name)
 
 
-def test_zero_forces_and_exact_shifts(sensor, estimator, noise_free_input_estimator, exact_estimator,
-                                      cases):
+def test_zero_forces_and_exact_shifts(sensor, estimator, noise_free_input_estimator,
+                                      exact_estimator, cases):
     """Noise-free shifts of no load read the bias: with zero_is_dead, gratings reading an
     exact 0.0 are dead unless their whole segment does; without, all estimated as zero."""
     q = cases[0]

@@ -4,7 +4,8 @@
 applies the closed form of :mod:`sheris.force.closed_form` chunk by chunk on arrays, or to one
 sample on Python floats (the same code, the same numbers: :mod:`sheris.force.ops`); the
 derivation, the observability rule and the depth weighting are documented there and in
-docs/force.md.
+docs/force.md. One sample at one configuration runs in the C++ core (cpp/src/fbg.cpp: the same
+arithmetic in the same order, so the same numbers bit for bit; tests/force/test_core.py).
 """
 
 from __future__ import annotations
@@ -143,9 +144,9 @@ class ForceEstimator:
         (the measured q of a robot past its limits) gives ``OUT_OF_LIMITS`` and NaN forces
         and depth: the kinematic model the estimate rests on does not hold there.
 
-        One sample at one configuration is one call into the C++ core (~1 µs, against ~28 µs
-        on Python floats and ~0.44 ms on one-element arrays), with the numbers that sample gets
-        in a batch, bit for bit."""
+        One sample at one configuration is one call into the C++ core (~15x faster than on
+        Python floats, ~0.44 ms on one-element arrays), with the numbers that sample gets in a
+        batch, bit for bit."""
         if dead_gratings is None and type(n_averaged) is int:
             variance = self._variances.get(n_averaged)  # an n_averaged checked before
             if variance is not None:  # (9,) shifts and a finite q (7,) straight to the core

@@ -177,7 +177,7 @@ class FbgSensor:
         (K): a number or one per segment (3,). ``noise``: add white noise of ``noise_std``
         (divided by ``sqrt(n_averaged)``, for the mean of that many samples) from ``rng``.
 
-        One call into the C++ core (~1 µs); the same numbers as a row of
+        One call into the C++ core (~15x faster than on Python floats); the same numbers as a row of
         :meth:`wavelength_shifts_batch`, bit for bit."""
         out = np.empty(GRATINGS)
         t = temperature_change
