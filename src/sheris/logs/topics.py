@@ -49,8 +49,10 @@ TOPICS = {
     "sim/measured_cf": WRENCH,  # the simulation's true tip force, eye frame
     "sim/sclera/measured_cf": WRENCH,  # the true sclera force
     "sim/eye_rotation": VECTOR,  # the eyeball's rotation, axis * angle (rad), base frame
+    "sim/tip_pose": ARRAY,  # the recorded tip pose in B, its 3 x 4 upper rows (full precision)
     "clearances": ARRAY,  # CLEARANCE_COLUMNS, m
     "reference_cp": POSE,  # an evaluated run's reference, eye frame (z axis: direction)
+    "reference": ARRAY,  # the same, full precision: position (m, eye), direction (unit)
     "controller/cycle": ARRAY,  # CYCLE_COLUMNS, one message per controller cycle
     "controller/status": STRING,  # ok, relaxed, safe_stop, fault, deadline per cycle
     "status": STRING,  # a line when the controller's status changes
@@ -62,6 +64,33 @@ TOPICS = {
 LATCHED = ("/tf_static", "/robot_description", "operating_state")
 #: sheris serve's GAZEBO /joint_states is the same JointState as measured_js.
 SERVE_ONLY = {"/joint_states": JOINT_STATE}
+
+
+#: Fixed-shape topic -> its packer in :func:`packers`.
+PACKED = {"measured_js": "js", "setpoint_js": "js", "measured_cp": "pose", "measured_cv": "eye6",
+          "measured_cf": "eye6", "sclera/measured_cf": "eye6", "/tool/wrench": "tool",
+          "sim/measured_cf": "eye6", "sim/sclera/measured_cf": "eye6",
+          "sim/eye_rotation": "base3", "fbg/measured": "fbg", "clearances": "gaps",
+          "sim/tip_pose": "pose12", "reference_cp": "pose", "reference": "ref6",
+          "controller/cycle": "cycle"}
+#: The packed topics without a header (Float64MultiArray): their values carry no stamp.
+UNSTAMPED = ("fbg/measured", "clearances", "sim/tip_pose", "reference", "controller/cycle")
+
+
+def packers(joint_names) -> dict:
+    """The fixed-shape CDR packers of :data:`PACKED` (the stamped ones take sec, nanosec
+    first)."""
+    n = len(CYCLE_COLUMNS)
+    return {"js": encode.joint_state(list(joint_names)),
+            "pose": encode.stamped_doubles(EYE_FRAME, 7),
+            "eye6": encode.stamped_doubles(EYE_FRAME, 6),
+            "base3": encode.stamped_doubles(BASE_FRAME, 3),
+            "tool": encode.stamped_doubles(TOOL_FRAME, 6),
+            "fbg": encode.float64_array([("gratings", 9, 9)], 9),
+            "gaps": encode.float64_array([(",".join(CLEARANCE_COLUMNS), 4, 4)], 4),
+            "pose12": encode.float64_array([("row", 3, 12), ("column", 4, 4)], 12),
+            "ref6": encode.float64_array([("position,direction", 6, 6)], 6),
+            "cycle": encode.float64_array([(",".join(CYCLE_COLUMNS), n, n)], n)}
 
 
 def topic_name(namespace: str, name: str) -> str:
@@ -145,7 +174,7 @@ def write_recording(log, robot, recording, *, control=None, reference=None,
     centre = np.asarray(robot.eye.centre_in_base, dtype=float)
     t = lambda name: topic_name(namespace, name)  # noqa: E731
     ch = {name: log.channel(t(name), TOPICS[name], latched=name in LATCHED)
-          for name in TOPICS if name not in ("reference_cp", "controller/cycle",
+          for name in TOPICS if name not in ("reference_cp", "reference", "controller/cycle",
                                              "controller/status", "status", "operating_state",
                                              "error", "warning")}
     log.metadata({"namespace": namespace, "joint_names": names,
@@ -167,38 +196,37 @@ def write_recording(log, robot, recording, *, control=None, reference=None,
                         axis=1)
     gaps = clearances(robot, rec)
     zeros3 = np.zeros((n, 3))
-    packers = {"js": encode.joint_state(names), "pose": encode.stamped_doubles(EYE_FRAME, 7),
-               "eye6": encode.stamped_doubles(EYE_FRAME, 6),
-               "base3": encode.stamped_doubles(BASE_FRAME, 3),
-               "tool": encode.stamped_doubles(TOOL_FRAME, 6),
-               "fbg": encode.float64_array([("gratings", 9, 9)], 9),
-               "gaps": encode.float64_array([(",".join(CLEARANCE_COLUMNS), 4, 4)], 4)}
-    rows = {  # name -> (packer, per-sample values)
-        "measured_js": ("js", np.concatenate((rec.q, rec.qd), axis=1)),
-        "setpoint_js": ("js", np.concatenate((rec.q + rec.q_cmd * 1e-3, rec.q_cmd), axis=1)),
-        "measured_cp": ("pose", cp),
-        "measured_cv": ("eye6", twist),
-        "measured_cf": ("eye6", np.concatenate((tip_est, zeros3), axis=1)),
-        "sclera/measured_cf": ("eye6", np.concatenate((sclera_est, zeros3), axis=1)),
-        "/tool/wrench": ("tool", wrench),
-        "sim/measured_cf": ("eye6", np.concatenate((rec.tip_force_in_base, zeros3), axis=1)),
-        "sim/sclera/measured_cf": ("eye6", np.concatenate((rec.sclera_force_in_base, zeros3),
-                                                          axis=1)),
-        "sim/eye_rotation": ("base3", rec.eye_rotation),
+    pk = packers(names)
+    rows = {  # name -> per-sample values (after the stamp, for the stamped ones)
+        "measured_js": np.concatenate((rec.q, rec.qd), axis=1),
+        "setpoint_js": np.concatenate((rec.q + rec.q_cmd * 1e-3, rec.q_cmd), axis=1),
+        "measured_cp": cp,
+        "measured_cv": twist,
+        "measured_cf": np.concatenate((tip_est, zeros3), axis=1),
+        "sclera/measured_cf": np.concatenate((sclera_est, zeros3), axis=1),
+        "/tool/wrench": wrench,
+        "sim/measured_cf": np.concatenate((rec.tip_force_in_base, zeros3), axis=1),
+        "sim/sclera/measured_cf": np.concatenate((rec.sclera_force_in_base, zeros3), axis=1),
+        "sim/eye_rotation": rec.eye_rotation,
+        "fbg/measured": rec.fbg,
+        "clearances": gaps,
+        "sim/tip_pose": rec.tip_pose[:, :3, :].reshape(n, 12),
     }
-    stamped = [(ch[name], packers[p].pack, values.tolist(),
-                name in ("measured_cf", "sclera/measured_cf")) for name, (p, values) in rows.items()]
-    unstamped = [(ch["fbg/measured"], packers["fbg"].pack, rec.fbg.tolist()),
-                 (ch["clearances"], packers["gaps"].pack, gaps.tolist())]
     if reference is not None:
         ref_p, ref_d = (np.asarray(a, dtype=float) for a in reference)
-        ref = np.concatenate((ref_p, quaternions(_frames_of(ref_d))), axis=1)
-        stamped.append((log.channel(t("reference_cp"), POSE), packers["pose"].pack,
-                        ref.tolist(), False))
+        rows["reference_cp"] = np.concatenate((ref_p, quaternions(_frames_of(ref_d))), axis=1)
+        rows["reference"] = np.concatenate((ref_p, ref_d), axis=1)
+        for name in ("reference_cp", "reference"):
+            ch[name] = log.channel(t(name), TOPICS[name])
+    stamped = [(ch[name], pk[PACKED[name]].pack, values.tolist(),
+                name in ("measured_cf", "sclera/measured_cf"))
+               for name, values in rows.items() if name not in UNSTAMPED]
+    unstamped = [(ch[name], pk[PACKED[name]].pack, values.tolist())
+                 for name, values in rows.items() if name in UNSTAMPED]
     tf_packer = encode.Transforms(BASE_FRAME, [*link_names(robot), EYEBALL_FRAME])
     tf_rows = _tf_rows(frames, centre, rec.eye_rotation)
     tf_every = max(1, int(round(1.0 / (TF_RATE * max(_sample_period(rec.t), 1e-9)))))
-    cycles = _CycleWriter(log, t, control) if control is not None else None
+    cycles = _CycleWriter(log, t, control, pk["cycle"]) if control is not None else None
     ns_list = ns.tolist()
     valid = valid.tolist()
     write = log.write
@@ -248,13 +276,12 @@ class _CycleWriter:
     """The controller's cycles, written in time order among the samples: ``controller/cycle``
     and ``controller/status`` each cycle, a ``status`` line when the status changes."""
 
-    def __init__(self, log, t, control):
+    def __init__(self, log, t, control, packer):
         self.log = log
         self.cycle = log.channel(t("controller/cycle"), ARRAY)
         self.status = log.channel(t("controller/status"), STRING)
         self.lines = log.channel(t("status"), STRING)
-        self.pack = encode.float64_array([(",".join(CYCLE_COLUMNS), len(CYCLE_COLUMNS),
-                                           len(CYCLE_COLUMNS))], len(CYCLE_COLUMNS)).pack
+        self.pack = packer.pack
         c = control
         self.ns = nanoseconds(c.t).tolist()
         self.values = np.column_stack((c.qd, c.seconds, c.iterations.astype(float),
