@@ -24,6 +24,7 @@ from rich.table import Table
 
 from ..evaluation.report import GOALS
 from .longrun import check_recording_fits, progress_bar
+from .mcaplog import add_mcap_option, mcap_path, write_mcap
 from .outputs import output_directory, output_file
 
 
@@ -41,13 +42,15 @@ def register(sub) -> None:
     p.add_argument("--reference", metavar="FILE", default=None,
                    help="also evaluate a trajectory written by `sheris plan -o FILE` (.csv or "
                    ".npz); alone unless --trajectories names standard ones too")
+    add_mcap_option(p, directory=True)
     _report_options(p, "evaluation.html")
     p.set_defaults(func=evaluate)
 
     r = sub.add_parser("report", help="rebuild the summary table and the HTML report from "
                        "saved run files (no simulation)")
     r.add_argument("runs", nargs="+", metavar="RUN",
-                   help="run files (.npz, from `evaluate --save-runs`) or directories of them")
+                   help="run files (.npz from `evaluate --save-runs`, .mcap from `evaluate "
+                   "--mcap`) or directories of them")
     _report_options(r, "report.html")
     r.set_defaults(func=report)
 
@@ -69,6 +72,7 @@ def register(sub) -> None:
     t.add_argument("--config", metavar="TOML", default=None,
                    help="controller and mapping configuration ([control], [teleop] tables)")
     t.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    add_mcap_option(t)
     t.set_defaults(func=teleop)
 
 
@@ -116,6 +120,7 @@ def evaluate(args) -> int:
 
         planned = load_reference(args.reference, robot)
     runs_dir = output_directory("--save-runs", args.save_runs)
+    mcap_dir = mcap_path(args, directory=True)
     console = Console(highlight=False, stderr=args.json)
     runs, all_series, metrics = [], [], []
     wall0 = time.perf_counter()
@@ -133,6 +138,11 @@ def evaluate(args) -> int:
                 if runs_dir is not None:
                     progress.update(task, description=f"{name}: saving")
                     run.save(runs_dir / f"{name}.npz")
+                if mcap_dir is not None:
+                    from ..logs import write_run
+
+                    progress.update(task, description=f"{name}: writing the log")
+                    write_run(mcap_dir / f"{name}.mcap", robot, run, option="--mcap")
                 progress.update(task, description=f"{name}: metrics")
                 s = series(robot, run)
                 runs.append(run)
@@ -177,17 +187,19 @@ def _interrupted(args, console, names, metrics, runs_dir, wall: float) -> int:
 
 
 def _run_files(paths) -> list[Path]:
-    """The run files named on the command line, a directory standing for its ``*.npz`` (the
-    standard trajectories' files first, in the order ``evaluate`` runs them)."""
+    """The run files named on the command line, a directory standing for its ``*.npz`` and
+    ``*.mcap`` (the standard trajectories' files first, in the order ``evaluate`` runs them)."""
     from ..trajectories import STANDARD
 
     order = {name: i for i, name in enumerate(STANDARD)}
     files = []
     for p in map(Path, paths):
         if p.is_dir():
-            found = sorted(p.glob("*.npz"), key=lambda f: (order.get(f.stem, len(order)), f.name))
+            found = sorted([*p.glob("*.npz"), *p.glob("*.mcap")],
+                           key=lambda f: (order.get(f.stem, len(order)), f.name))
             if not found:
-                raise ValueError(f"RUN: no .npz run files in the directory (got {str(p)!r})")
+                raise ValueError(f"RUN: no .npz or .mcap run files in the directory "
+                                 f"(got {str(p)!r})")
             files += found
         else:
             files.append(p)
@@ -206,7 +218,12 @@ def report(args) -> int:
     with _progress(console) as progress:
         for path in files:
             task = progress.add_task(f"{path.name}: loading", total=1.0)
-            run = EvaluationRun.load(path)
+            if path.suffix == ".mcap":
+                from ..logs import read_run
+
+                run = read_run(path)
+            else:
+                run = EvaluationRun.load(path)
             robot = run.robot(given)
             progress.update(task, description=f"{run.trajectory.name}: metrics", completed=0.5)
             s = series(robot, run)
@@ -306,10 +323,12 @@ def teleop(args) -> int:
         raise ValueError("--gap: only with --script")
     keyboard = args.keyboard or (args.stream is None and args.script is None)
     if keyboard:
-        for option, value in (("--record", args.record), ("--write-stream", args.write_stream)):
+        for option, value in (("--record", args.record), ("--write-stream", args.write_stream),
+                              ("--mcap", args.mcap)):
             if value:
                 raise ValueError(f"{option}: only with --stream or --script")
     record = output_file("--record", args.record, suffix=".npz")
+    mcap = mcap_path(args)
     stream_out = output_file("--write-stream", args.write_stream)
     session = TeleopSession(robot, controller_config=control, teleop_config=mapping)
     if keyboard:
@@ -327,14 +346,15 @@ def teleop(args) -> int:
                scripted_stream(args.script, gap=tuple(args.gap) if args.gap else None))
     player = StreamPlayer(samples)
     duration = args.duration if args.duration is not None else player.end_time + 0.5
-    if record:
+    if record or mcap:
         check_recording_fits("--duration" if args.duration is not None else "--stream",
                              duration, session.sim.options.sensor_rate)
     if stream_out:
         write_stream(stream_out, samples)
     steps = int(round(duration / session.sim.options.timestep))
-    if record:
+    if record or mcap:
         session.sim.start_recording()
+        session.loop.keep_log = bool(mcap)  # the controller's cycles, for the log
     interrupted = False
     try:
         with progress_bar() as progress:
@@ -347,8 +367,14 @@ def teleop(args) -> int:
     except KeyboardInterrupt:
         interrupted = True
     saved = None
-    if record:
-        saved = session.sim.stop_recording().save(record)
+    if record or mcap:
+        rec = session.sim.stop_recording()
+        saved = rec.save(record) if record else None
+        if mcap:
+            from ..evaluation import ControlLog
+
+            control = ControlLog.from_loop(session.loop) if session.loop.log else None
+            print(f"MCAP log: {write_mcap(mcap, robot, rec, control)}", file=sys.stderr)
     if args.json:
         print(json.dumps(_teleop_summary(session, duration, interrupted, saved), indent=2))
     else:

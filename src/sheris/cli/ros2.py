@@ -13,6 +13,7 @@ import sys
 import threading
 import time
 
+from .mcaplog import add_mcap_option, mcap_path, record_live
 
 def register(sub) -> None:
     p = sub.add_parser("serve", help="run the robot as a ROS 2 node (CRTK topics over DDS)")
@@ -56,6 +57,7 @@ def register(sub) -> None:
     mode.add_argument("--driver", action="store_true",
                       help="run the bare simulation as a joint-level CRTK robot (no "
                       "controller, no fixtures: it obeys servo_jv)")
+    add_mcap_option(p)
     p.set_defaults(func=serve)
 
 
@@ -91,6 +93,7 @@ def serve(args) -> int:
         raise ValueError(f"--duration: expected a positive number of seconds "
                          f"(got {args.duration!r})")
     rates = _rates(args.rate)
+    mcap = mcap_path(args)
     robot = load_robot(args)
     from ..ros2 import dds
     from ..ros2.server import build
@@ -99,8 +102,10 @@ def serve(args) -> int:
     sys.setswitchinterval(2e-4)  # the control thread must get the GIL back within its cycle
     _claim_cpu(args.nice)  # before any thread starts: Linux threads inherit it, Cyclone's too
     node = dds.Node(network=args.network)
+    recorder = None
     try:
         server = build(robot, node, args, namespace, rates)
+        recorder = record_live(mcap, server.node)
         stop = threading.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
@@ -113,11 +118,16 @@ def serve(args) -> int:
             if t_end is not None and time.monotonic() >= t_end:
                 break
         server.stop()
+        if recorder is not None:
+            print(f"sheris serve: MCAP log {recorder.close()} ({recorder.log.messages} messages)",
+                  file=sys.stderr if args.json else sys.stdout, flush=True)
         if args.json:
             print(json.dumps({"stopped": "cleanly", **server.node.loop_stats()}, default=float),
                   flush=True)
         else:
             print(f"sheris serve: stopped cleanly ({server.summary()})", flush=True)
     finally:
+        if recorder is not None:
+            recorder.close()
         node.close()
     return 0

@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from .longrun import check_recording_fits, progress_bar
+from .mcaplog import add_mcap_option, mcap_path, write_mcap
 from .outputs import output_directory, output_file
 
 MM, MN, PM = 1e3, 1e3, 1e12
@@ -51,6 +52,7 @@ def register(subparsers) -> None:
                    help="play a timed trajectory written by `sheris plan -o FILE` (.csv or .npz) "
                         "instead of the circle, for its duration plus 0.5 s")
     p.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    add_mcap_option(p)
     p.set_defaults(func=_sim)
 
 
@@ -118,6 +120,7 @@ def _sim(args) -> int:
 
         controller = JointPlayer(robot, planned)
     record = output_file("--record", args.record, suffix=".npz")
+    mcap = mcap_path(args)
     output_file("--video", args.video)
     output_directory("--frames", args.frames)
     sim.reset(q0)
@@ -180,6 +183,8 @@ def _sim(args) -> int:
     if record:
         with _writing("--record", args.record):
             summary["record"] = str(rec.save(record))
+    if mcap:
+        summary["mcap"] = write_mcap(mcap, robot, rec)
     _print(args, summary)
     return INTERRUPTED if interrupted else 0
 
@@ -222,6 +227,8 @@ def _print(args, data: dict) -> None:
         rows.append(("frames", data["frames"]))
     if data.get("record"):
         rows.append(("recording", data["record"]))
+    if data.get("mcap"):
+        rows.append(("MCAP log", data["mcap"]))
     for row in rows:
         table.add_row(*row)
     console.print(table)
