@@ -15,7 +15,6 @@ some 1e6 messages/s; the test suite decodes them with rosbags and mcap-ros2-supp
 from __future__ import annotations
 
 import json
-import struct
 from pathlib import Path
 
 import numpy as np
@@ -74,7 +73,11 @@ def _collect(path: Path):
                 datas.append(message.data)
         except McapError as exc:
             raise ValueError(f"damaged MCAP ({type(exc).__name__}: {exc})") from None
-        except (EOFError, OSError, struct.error) as exc:
+        except ValueError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the mcap, lz4 and zstd layers on damaged
+            # bytes raise nearly anything (RuntimeError, struct.error, EOFError, KeyError...):
+            # for a file, every one of them means "truncated or damaged", never a traceback
             raise ValueError(f"truncated or damaged ({type(exc).__name__}: {exc})") from None
     ordered = {}
     for name, (times, datas) in got.items():
