@@ -107,9 +107,6 @@ class LiveRecorder:
 
     def _on_snapshot(self, s) -> None:
         """One loop snapshot (the publisher thread): each topic whose turn it is."""
-        from ..ros2 import commands as cmd
-        from ..ros2 import messages as m
-
         time_ns = s.cycle * self._period_ns
         with self._lock:
             if self.log.closed:
@@ -118,8 +115,8 @@ class LiveRecorder:
                 self._started = True
                 self._write_static(time_ns)
             self._last_ns = time_ns
-            stamp = m.stamp(s.wall)
-            stamp = (stamp.sec, stamp.nanosec)
+            sec = int(s.wall)  # as messages.stamp, without building a Time (~0.1 ms)
+            stamp = (sec, min(int(round((s.wall - sec) * 1e9)), 999_999_999))
             pk, write, ch = self._pk, self.log.write, self._ch
             last = self._last
             for name, every in self._every.items():
@@ -133,7 +130,7 @@ class LiveRecorder:
                                           *s.qd_cmd.tolist()))
                 elif name == "measured_cp":
                     data = pk["pose"].pack((*stamp, *(s.tip_pose[:3, 3] - self._centre).tolist(),
-                                            *cmd.pose_quaternion(s.tip_pose[:3, :3])))
+                                            *quaternions(s.tip_pose[:3, :3]).tolist()))
                 elif name == "measured_cv":
                     data = pk["eye6"].pack((*stamp, *(self.robot.jacobian(s.q) @ s.qd).tolist()))
                 elif name in ("measured_cf", "sclera/measured_cf"):
