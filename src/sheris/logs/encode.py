@@ -7,6 +7,7 @@ a ``std_msgs/String``.
 from __future__ import annotations
 
 import operator
+import re
 import struct
 
 import numpy as np
@@ -34,6 +35,15 @@ class Transforms:
             lay.var("d", 8, 7)
         self._packer = lay.packer()
         self.children = tuple(children)
+
+    def pack_rows(self, values) -> list[bytes]:
+        """:meth:`pack` of each row of an (n, 2 + 7 * children) array, vectorised."""
+        values = np.asarray(values, dtype=float)
+        stamp = values[:, :2]
+        per_child = values[:, 2:].reshape(len(values), len(self.children), 7)
+        full = np.concatenate((np.repeat(stamp[:, None, :], len(self.children), axis=1),
+                               per_child), axis=2).reshape(len(values), -1)
+        return pack_rows(self._packer, full)
 
     def pack(self, values) -> bytes:
         stamp = tuple(values[:2])  # repeated in every transform's header
@@ -79,3 +89,33 @@ def read_string(data: bytes) -> str:
     if length < 1 or 8 + length > len(data) or data[7 + length] != 0:
         raise ValueError(f"a string of {length} bytes does not fit its message")
     return data[8:7 + length].decode("utf-8")
+
+
+_ITEM = re.compile(r"(\d*)([a-zA-Z?])")
+_DTYPES = {"d": "<f8", "i": "<i4", "I": "<u4"}
+
+
+def pack_rows(packer: fastcdr.Packer, values) -> list[bytes]:
+    """``[packer.pack(row) for row in values]`` for an (n, nvalues) array, vectorised: the
+    constant bytes laid down once, each value column written into its place (the same bytes
+    as ``pack``, tested against it; some ten times faster for a run's thousands of rows)."""
+    values = np.asarray(values)
+    st, slots = packer._struct, packer._slots
+    n = len(values)
+    if values.shape != (n, len(slots)):
+        raise ValueError(f"values: expected shape (n, {len(slots)}) (got {values.shape})")
+    offsets, codes, at = [], [], 0
+    for count, code in _ITEM.findall(st.format.lstrip("<")):
+        offsets.append(at)
+        codes.append(code)
+        at += int(count or 1) if code == "s" else struct.calcsize("<" + code)
+    base = np.frombuffer(packer.pack([0] * len(slots)), dtype=np.uint8)
+    size = len(base)
+    buf = np.tile(base, (n, 1))
+    for column, index in enumerate(slots):
+        code, start = codes[index], offsets[index]
+        dtype = np.dtype(_DTYPES[code])
+        field = buf[:, start:start + dtype.itemsize].view(dtype)[:, 0]
+        field[:] = values[:, column]
+    data = buf.tobytes()
+    return [data[i:i + size] for i in range(0, n * size, size)]

@@ -138,9 +138,10 @@ def read_recording(path: str | Path):
 
 
 def _run_extras(got, n: int, pk) -> dict:
-    """An evaluated run's extras (as :meth:`EvaluationRun.to_recording` names them)."""
+    """The controller's log as extras (as :meth:`EvaluationRun.to_recording` names them), and
+    an evaluated run's reference (teleoperation has none)."""
     ref = _values("reference", got["reference"][1], pk)
-    if len(ref) != n:
+    if len(ref) not in (0, n):
         raise ValueError(f"reference: expected one message per sample ({n}) (got {len(ref)})")
     times, datas = got["controller/cycle"]
     values = _values("controller/cycle", datas, pk)
@@ -154,9 +155,10 @@ def _run_extras(got, n: int, pk) -> dict:
         i = col[first]
         return values[:, i:i + k] if k > 1 else values[:, i]
 
+    reference = {"reference_position": ref[:, :3], "reference_direction": ref[:, 3:]} \
+        if len(ref) else {}
     return {
-        "reference_position": ref[:, :3], "reference_direction": ref[:, 3:],
-        "control_t": times * 1e-9, "control_qd": span("qd0", 7),
+        **reference, "control_t": times * 1e-9, "control_qd": span("qd0", 7),
         "control_status": np.array(statuses, dtype=str), "control_seconds": span("seconds"),
         "control_iterations": span("iterations").astype(np.int64),
         "control_clearances": span("clearance_rcm_error", 4),

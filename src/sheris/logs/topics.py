@@ -148,13 +148,31 @@ def estimated_forces(robot, recording):
     return np.where(valid[:, None], tip, 0.0), np.where(valid[:, None], sclera, 0.0), valid
 
 
-def clearances(robot, recording) -> np.ndarray:
-    """(N, 4) :data:`CLEARANCE_COLUMNS` of each sample: the recorded RCM error, and the
-    evaluation's keep-out distances of the recorded joints (m)."""
-    from ..evaluation.metrics import keepout_series
+def clearances(robot, recording, frames=None) -> np.ndarray:
+    """(N, 4) :data:`CLEARANCE_COLUMNS` of each sample (m): the recorded RCM error, then the
+    retina depth, lens and light-pipe gaps of the recorded joints by the controller's own
+    measure (its C++ constraint model, as ``sheris serve --mcap`` logs them live; the
+    evaluation's report measures them over every rigid piece instead)."""
+    from ..control import ControllerConfig
+    from ..control.constraints import ConstraintModel
 
-    retina, lens, pipe = keepout_series(robot, recording.q)
-    return np.column_stack((recording.rcm_error, retina, lens, pipe))
+    model = ConstraintModel(robot, ControllerConfig())
+    frames = robot.link_frames_batch(recording.q) if frames is None else frames
+    out = np.empty((len(recording), 4))
+    out[:, 0] = recording.rcm_error
+    for i, (f, e) in enumerate(zip(frames, rcm_error_vectors(robot, frames))):
+        out[i, 1:] = tuple(model.clearances(f, e))[1:]
+    return out
+
+
+def rcm_error_vectors(robot, frames) -> np.ndarray:
+    """(N, 3) from the instrument trocar to the nearest point of the shaft's line (m), from
+    link frames (N, F, 4, 4) (the controller's rule)."""
+    tool = frames[:, robot.frame_names.index(TOOL_FRAME)]
+    o, u = tool[:, :3, 3], tool[:, :3, 2]
+    trocar = np.asarray(robot.eye.instrument_trocar_in_base, dtype=float)
+    foot = o + np.einsum("ij,ij->i", trocar - o, u)[:, None] * u
+    return foot - trocar
 
 
 def write_recording(log, robot, recording, *, control=None, reference=None,
@@ -169,7 +187,7 @@ def write_recording(log, robot, recording, *, control=None, reference=None,
     if n == 0:
         raise ValueError("recording: expected at least one sample (got 0)")
     ns = nanoseconds(rec.t)
-    st = stamps(ns)
+    st = stamps(ns[:1])
     names = list(robot.joint_names)
     centre = np.asarray(robot.eye.centre_in_base, dtype=float)
     t = lambda name: topic_name(namespace, name)  # noqa: E731
@@ -194,7 +212,7 @@ def write_recording(log, robot, recording, *, control=None, reference=None,
                          rec.sclera_force_in_base)
     cp = np.concatenate((rec.tip_pose[:, :3, 3] - centre, quaternions(rec.tip_pose[:, :3, :3])),
                         axis=1)
-    gaps = clearances(robot, rec)
+    gaps = clearances(robot, rec, frames)
     zeros3 = np.zeros((n, 3))
     pk = packers(names)
     rows = {  # name -> per-sample values (after the stamp, for the stamped ones)
@@ -218,30 +236,32 @@ def write_recording(log, robot, recording, *, control=None, reference=None,
         rows["reference"] = np.concatenate((ref_p, ref_d), axis=1)
         for name in ("reference_cp", "reference"):
             ch[name] = log.channel(t(name), TOPICS[name])
-    stamped = [(ch[name], pk[PACKED[name]].pack, values.tolist(),
-                name in ("measured_cf", "sclera/measured_cf"))
-               for name, values in rows.items() if name not in UNSTAMPED]
-    unstamped = [(ch[name], pk[PACKED[name]].pack, values.tolist())
-                 for name, values in rows.items() if name in UNSTAMPED]
-    tf_packer = encode.Transforms(BASE_FRAME, [*link_names(robot), EYEBALL_FRAME])
-    tf_rows = _tf_rows(frames, centre, rec.eye_rotation)
+    # every message of a topic packed at once (encode.pack_rows), then written in time order
+    stamp_columns = np.column_stack((ns // 1_000_000_000, ns % 1_000_000_000))
+    invalid = np.zeros_like(stamp_columns)
+    packed = []
+    for name, values in rows.items():
+        if name not in UNSTAMPED:
+            stamp = stamp_columns if name not in ("measured_cf", "sclera/measured_cf") else \
+                np.where(valid[:, None], stamp_columns, invalid)  # CRTK: invalid, stamp 0
+            values = np.concatenate((stamp, values), axis=1)
+        packed.append((ch[name], encode.pack_rows(pk[PACKED[name]], values)))
     tf_every = max(1, int(round(1.0 / (TF_RATE * max(_sample_period(rec.t), 1e-9)))))
+    tf_packer = encode.Transforms(BASE_FRAME, [*link_names(robot), EYEBALL_FRAME])
+    tf_at = np.arange(0, n, tf_every)
+    tf_messages = dict(zip(tf_at.tolist(), tf_packer.pack_rows(np.concatenate(
+        (stamp_columns[tf_at], _tf_rows(frames[tf_at], centre, rec.eye_rotation[tf_at])),
+        axis=1))))
     cycles = _CycleWriter(log, t, control, pk["cycle"]) if control is not None else None
-    ns_list = ns.tolist()
-    valid = valid.tolist()
+    tf = ch["/tf"]
     write = log.write
-    for i in range(n):
-        time_ns = ns_list[i]
+    for i, time_ns in enumerate(ns.tolist()):
         if cycles is not None:
             cycles.until(time_ns)
-        s = st[i]
-        for cid, pack, values, checked in stamped:
-            write(cid, time_ns, pack((*(s if not checked or valid[i] else (0, 0)),
-                                      *values[i])))
-        for cid, pack, values in unstamped:
-            write(cid, time_ns, pack(values[i]))
-        if i % tf_every == 0:
-            write(ch["/tf"], time_ns, tf_packer.pack((*s, *tf_rows[i])))
+        for cid, messages in packed:
+            write(cid, time_ns, messages[i])
+        if i in tf_messages:
+            write(tf, time_ns, tf_messages[i])
     if cycles is not None:
         cycles.until(None)
 
@@ -269,7 +289,7 @@ def _tf_rows(frames, centre, eye_rotation) -> list:
     links = np.concatenate((frames[:, :, :3, 3], q), axis=2).reshape(len(frames), -1)
     eyeball = np.concatenate((np.broadcast_to(centre, (len(frames), 3)),
                               Rotation.from_rotvec(np.array(eye_rotation)).as_quat()), axis=1)
-    return np.concatenate((links, eyeball), axis=1).tolist()
+    return np.concatenate((links, eyeball), axis=1)
 
 
 class _CycleWriter:
@@ -281,13 +301,13 @@ class _CycleWriter:
         self.cycle = log.channel(t("controller/cycle"), ARRAY)
         self.status = log.channel(t("controller/status"), STRING)
         self.lines = log.channel(t("status"), STRING)
-        self.pack = packer.pack
         c = control
         self.ns = nanoseconds(c.t).tolist()
-        self.values = np.column_stack((c.qd, c.seconds, c.iterations.astype(float),
-                                       c.clearances, c.position_error, c.direction_error,
-                                       c.target_position, c.target_direction)).tolist()
+        self.messages = encode.pack_rows(packer, np.column_stack((
+            c.qd, c.seconds, c.iterations.astype(float), c.clearances, c.position_error,
+            c.direction_error, c.target_position, c.target_direction)))
         self.statuses = [str(s) for s in c.status]
+        self.texts = {s: encode.string(s) for s in set(self.statuses)}
         self.next = 0
         self.last = None
 
@@ -295,9 +315,9 @@ class _CycleWriter:
         """Write the cycles up to ``time_ns`` (inclusive; None: all the rest)."""
         while self.next < len(self.ns) and (time_ns is None or self.ns[self.next] <= time_ns):
             i, at = self.next, self.ns[self.next]
-            self.log.write(self.cycle, at, self.pack(self.values[i]))
+            self.log.write(self.cycle, at, self.messages[i])
             status = self.statuses[i]
-            self.log.write(self.status, at, encode.string(status))
+            self.log.write(self.status, at, self.texts[status])
             if status != self.last:
                 self.log.write(self.lines, at, encode.string(f"controller: {status}"))
                 self.last = status
