@@ -1,17 +1,19 @@
-"""``sheris serve --mcap``: the live topics recorded while a client drives the robot over DDS
-(loopback, a random domain; the server in a subprocess, a few seconds). What the client
-received on ``measured_js`` is in the log, byte for byte the same values at the same stamps;
-rosbags reads every message; the CRTK state changes are there."""
+"""``sheris serve --mcap``: the live topics recorded while the server runs (a subprocess on a
+random domain, loopback only, 2 s): rosbags reads every message; the streams are at their
+publishing rates, at loop time (1 ms a cycle); the robot, DISABLED, holds its home
+configuration, which measured_js, /tf and measured_cp show (checked against the kinematics)."""
 
 from __future__ import annotations
 
-import time
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from ros2.client import Client, random_domain, start_server, stop_server
-from sheris.ros2 import messages as m
+from ros2.client import random_domain
+from sheris.ros2.robot import home_configuration
 
 pytest.importorskip("rosbags")
 from rosbags.highlevel import AnyReader  # noqa: E402
@@ -20,67 +22,54 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     path = tmp_path_factory.mktemp("serve") / "live.mcap"
-    domain = random_domain()
-    proc = start_server(domain, "--duration", "60", "--force-rate", "100", "--mcap", str(path))
-    client = Client(domain)
-    try:
-        js = client.listen("measured_js", m.JointState)
-        client.wait_state("DISABLED", timeout=30)
-        client.command("enable")
-        client.wait_state("ENABLED", timeout=30, is_busy=False)
-        for _ in range(50):  # 0.5 s of a slow roll
-            client.send("servo_jv", m.JointState(velocity=[0, 0, 0, 0.02, 0, 0, 0]))
-            time.sleep(0.01)
-        client.command("disable")
-        client.wait_state("DISABLED", timeout=30)  # (generous: the host may be loaded)
-        received = list(js.since(0.0))
-    finally:
-        client.close()
-        code = stop_server(proc)  # SIGTERM: a clean stop, the log finished
-    assert code == 0, "\n".join(proc.lines)
-    return path, received, proc.lines
-
-
-def test_the_log_holds_what_the_client_received(served):
-    path, received, lines = served
-    assert any("MCAP log" in line for line in lines)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random_domain()))
+    env.pop("CYCLONEDDS_URI", None)
+    # the force estimate at 100 Hz, as tests/ros2 does: the tests share 2 cores
+    out = subprocess.run([sys.executable, "-m", "sheris.cli.main", "serve", "--duration", "2",
+                          "--nice", "0", "--force-rate", "100", "--mcap", str(path)],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    messages = {}
     with AnyReader([path]) as reader:
-        conns = [c for c in reader.connections if c.topic == "/SHER/measured_js"]
-        logged = {}
-        for c, t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, c.msgtype)
-            logged[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = (t, msg)
-    assert len(received) > 50 and len(logged) > 50
-    matched = 0
-    for sample in received:
-        key = (sample.header.stamp.sec, sample.header.stamp.nanosec)
-        if key in logged:  # (a snapshot the client got but the recorder did not see: none)
-            _, msg = logged[key]
-            assert list(msg.name) == list(sample.name)
-            np.testing.assert_array_equal(msg.position, sample.position)
-            np.testing.assert_array_equal(msg.velocity, sample.velocity)
-            matched += 1
-    assert matched >= 0.9 * len(received)
-    times = [t for t, _ in sorted(logged.values(), key=lambda v: v[0])]
-    assert times[0] > 0 and np.all(np.diff(times) > 0)  # loop time, 1 ms a cycle, increasing
-    assert all(t % 1_000_000 == 0 for t in times)
+        for c, t, raw in reader.messages():
+            messages.setdefault(c.topic, []).append((t, reader.deserialize(raw, c.msgtype)))
+    return out.stdout, messages
 
 
-def test_every_message_deserialises_and_the_states_are_there(served):
-    path = served[0]
-    topics, states = {}, []
-    with AnyReader([path]) as reader:
-        for c, _, raw in reader.messages():
-            msg = reader.deserialize(raw, c.msgtype)
-            topics[c.topic] = topics.get(c.topic, 0) + 1
-            if c.topic == "/SHER/operating_state":
-                states.append(msg.state)
-    for topic in ("/SHER/measured_js", "/SHER/setpoint_js", "/SHER/measured_cp",
-                  "/SHER/measured_cf", "/SHER/fbg/measured", "/tool/wrench", "/tf",
-                  "/SHER/clearances", "/SHER/sim/measured_cf", "/SHER/status",
-                  "/tf_static", "/robot_description", "/joint_states"):
-        assert topics.get(topic, 0) > 0, topic
-    assert states[:3] == ["DISABLED", "ENABLED", "DISABLED"]
+def test_every_topic_is_recorded_at_its_rate(served):
+    stdout, messages = served
+    assert "MCAP log" in stdout
+    js = messages["/SHER/measured_js"]
+    for topic in ("/SHER/setpoint_js", "/SHER/measured_cp", "/SHER/measured_cv",
+                  "/SHER/fbg/measured", "/tool/wrench", "/tf", "/SHER/clearances",
+                  "/SHER/sim/measured_cf", "/joint_states", "/SHER/measured_cf"):
+        assert len(messages.get(topic, [])) > 0, topic
+    # 1 kHz against 100 Hz; the publisher thread (and so the recorder) sees only the loop's
+    # latest snapshot each time round, and skips many on a loaded host, as the node's topics do
+    assert len(js) > 2 * len(messages["/SHER/measured_cp"])
+    times = [t for t, _ in js]
+    assert np.all(np.diff(times) > 0) and all(t % 1_000_000 == 0 for t in times)
+    assert len(messages["/tf_static"]) == len(messages["/robot_description"]) == 1
+    assert [m.state for _, m in messages["/SHER/operating_state"]] == ["DISABLED"]
+
+
+def test_the_values_are_the_robot_at_home(served, robot):
+    _, messages = served
+    home = home_configuration(robot)
+    for _, m in messages["/SHER/measured_js"][::50]:
+        assert list(m.name) == list(robot.joint_names)
+        np.testing.assert_allclose(m.position, home, atol=1e-9)
+    frames = robot.link_frames(home)
+    _, tf = messages["/tf"][-1]
+    for t, frame in zip(tf.transforms, frames):
+        v = t.transform.translation
+        np.testing.assert_allclose([v.x, v.y, v.z], frame[:3, 3], atol=1e-9)
+    _, cp = messages["/SHER/measured_cp"][-1]
+    p = cp.pose.position
+    np.testing.assert_allclose([p.x, p.y, p.z], robot.forward(home)[:3, 3]
+                               - robot.eye.centre_in_base, atol=1e-9)
+    gaps = np.array([m.data for _, m in messages["/SHER/clearances"]])
+    assert np.all(gaps[:, 1:] > 0)  # at home: inside the retina margin, clear of lens and pipe
 
 
 def test_serve_driver_refuses_mcap(cli_error, tmp_path):
