@@ -79,8 +79,8 @@ class McapLog:
         return channel
 
     def write(self, channel, log_time: int, data: bytes) -> None:
-        """One message: CDR ``data`` on ``channel`` at ``log_time`` (ns)."""
-        channel.log(data, log_time=log_time)
+        """One message: CDR ``data`` (bytes) on ``channel`` at ``log_time`` (ns)."""
+        channel.base.log(data, log_time, None)  # Channel.log minus its checks for JSON/str
         self.messages += 1
 
     def metadata(self, values: dict) -> None:
