@@ -53,8 +53,8 @@ def recordings(draw, robot):
         eye_rotation=rng.normal(0, 0.05, (n, 3)), meta={"seed": seed, "note": "ünïcode"})
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                  HealthCheck.function_scoped_fixture])
+@settings(max_examples=12, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_random_recordings_read_back_exactly(robot, tmp_path, data):
     rec = data.draw(recordings(robot))
