@@ -62,3 +62,22 @@ def test_a_damaged_log_is_one_line(tmp_path, cli_error):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"\x89MCAP0\r\n" + bytes(100))
     assert "not a readable run log" in cli_error("report", str(bad), "--no-report")
+
+
+@pytest.mark.slow
+def test_evaluate_mcap_writes_one_log_per_trajectory(tmp_path, monkeypatch, capsys):
+    """``evaluate --mcap DIR`` beside ``--save-runs``: the log of the run reports as its .npz
+    (a planned reference, the cheapest evaluation; some 20 s of CPU)."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["plan", "--from-eye", "0.0005", "0.8911", "-0.7726", "-0.4954", "-0.6748",
+                 "--to-eye", "0.0079", "0.8224", "-0.0752", "-0.526", "-0.5826", "--nodes",
+                 "500", "-o", "plan.csv"]) == 0
+    assert main(["evaluate", "--reference", "plan.csv", "--mcap", "logs", "--save-runs", "runs",
+                 "--no-report", "--json"]) == 0
+    capsys.readouterr()
+    assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == ["plan.mcap"]
+    outputs = []
+    for f in ("runs/plan.npz", "logs/plan.mcap"):
+        assert main(["report", f, "--json", "--no-report"]) == 0
+        outputs.append(json.loads(capsys.readouterr().out))
+    assert outputs[0] == outputs[1]
