@@ -25,6 +25,7 @@ from rich.table import Table
 from ..evaluation.report import GOALS
 from .longrun import check_recording_fits, progress_bar
 from .outputs import output_directory, output_file
+from .view import add_view_option, open_view
 
 
 def register(sub) -> None:
@@ -42,6 +43,7 @@ def register(sub) -> None:
                    help="also evaluate a trajectory written by `sheris plan -o FILE` (.csv or "
                    ".npz); alone unless --trajectories names standard ones too")
     _report_options(p, "evaluation.html")
+    add_view_option(p)
     p.set_defaults(func=evaluate)
 
     r = sub.add_parser("report", help="rebuild the summary table and the HTML report from "
@@ -69,6 +71,8 @@ def register(sub) -> None:
     t.add_argument("--config", metavar="TOML", default=None,
                    help="controller and mapping configuration ([control], [teleop] tables)")
     t.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    add_view_option(t, extra="; without --stream, --script or --keyboard, the view's target "
+                    "gizmo drives the robot (press Enable in the panel)")
     t.set_defaults(func=teleop)
 
 
@@ -118,6 +122,7 @@ def evaluate(args) -> int:
     runs_dir = output_directory("--save-runs", args.save_runs)
     console = Console(highlight=False, stderr=args.json)
     runs, all_series, metrics = [], [], []
+    view = open_view(args, robot, controller_config=config)
     wall0 = time.perf_counter()
     jobs = [(n, None) for n in names] + ([(planned.name, planned)] if planned else [])
     try:
@@ -126,10 +131,12 @@ def evaluate(args) -> int:
                 task = progress.add_task(f"{name}: planning", total=1.0)
                 traj = build(robot, name, dt=config.timestep) if given is None else given
                 progress.update(task, description=f"{name}: simulating")
-                options = SimOptions(timestep=config.timestep, seed=args.seed)
+                options = SimOptions(timestep=config.timestep, seed=args.seed,
+                                     realtime=view is not None)
                 run = run_trajectory(robot, traj, config, sim_options=options,
                                      progress=lambda f, task=task: progress.update(task,
-                                                                                   completed=f))
+                                                                                   completed=f),
+                                     on_cycle=None if view is None else _observer(view))
                 if runs_dir is not None:
                     progress.update(task, description=f"{name}: saving")
                     run.save(runs_dir / f"{name}.npz")
@@ -142,6 +149,9 @@ def evaluate(args) -> int:
     except KeyboardInterrupt:
         names = tuple(name for name, _ in jobs)
         return _interrupted(args, console, names, metrics, runs_dir, time.perf_counter() - wall0)
+    finally:
+        if view is not None:
+            view.stop()
     notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
              f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "
              f"evaluation wall time {time.perf_counter() - wall0:.0f} s. Controller times "
@@ -149,6 +159,12 @@ def evaluate(args) -> int:
     if runs_dir is not None:
         console.print(f"runs: {runs_dir.resolve()} ({len(runs)} files)")
     return _conclude(args, console, [robot] * len(runs), runs, all_series, metrics, notes)
+
+
+def _observer(view):
+    from ..view.loops import observer
+
+    return observer(view)
 
 
 def _report_output(args) -> None:
@@ -295,8 +311,8 @@ def _teleop_configs(path):
 
 
 def teleop(args) -> int:
-    from ..teleop import StreamPlayer, TeleopSession, read_stream, scripted_stream, write_stream
-    from .main import INTERRUPTED, load_robot
+    from ..teleop import TeleopSession
+    from .main import load_robot
 
     robot = load_robot(args)
     control, mapping = _teleop_configs(args.config)
@@ -304,14 +320,43 @@ def teleop(args) -> int:
         raise ValueError(f"--duration: expected a finite time > 0 s (got {args.duration!r})")
     if args.gap is not None and args.script is None:
         raise ValueError("--gap: only with --script")
-    keyboard = args.keyboard or (args.stream is None and args.script is None)
-    if keyboard:
-        for option, value in (("--record", args.record), ("--write-stream", args.write_stream)):
-            if value:
-                raise ValueError(f"{option}: only with --stream or --script")
+    gizmo = args.view is not None and not (args.keyboard or args.stream or args.script)
+    keyboard = args.keyboard or (args.stream is None and args.script is None and not gizmo)
+    for option, value in (("--record", args.record if keyboard else None),
+                          ("--write-stream", args.write_stream if keyboard or gizmo else None)):
+        if value:
+            raise ValueError(f"{option}: only with --stream or --script")
     record = output_file("--record", args.record, suffix=".npz")
     stream_out = output_file("--write-stream", args.write_stream)
     session = TeleopSession(robot, controller_config=control, teleop_config=mapping)
+    view = _teleop_view(args, robot, session, control, mapping, gizmo)
+    try:
+        return _teleop_run(args, session, keyboard, gizmo and view.gizmo, record, stream_out)
+    finally:
+        if view is not None:
+            view.stop()
+
+
+def _teleop_view(args, robot, session, control, mapping, gizmo):
+    """``--view``: the live view on the session (its buttons; the gizmo as the source)."""
+    if args.view is None:
+        return None
+    from ..view import GizmoDevice
+    from ..view.loops import watch_session
+    from ..view.server import COMMANDS
+
+    device = GizmoDevice(mapping) if gizmo else None
+    view = open_view(args, robot, controls=COMMANDS, gizmo=device, controller_config=control)
+    watch_session(session, view, device)
+    return view
+
+
+def _teleop_run(args, session, keyboard, gizmo, record, stream_out) -> int:
+    from ..teleop import StreamPlayer, read_stream, scripted_stream, write_stream
+    from .main import INTERRUPTED
+
+    if gizmo:
+        return _gizmo_run(args, session, gizmo, record)
     if keyboard:
         if not sys.stdin.isatty():
             raise ValueError("--keyboard: needs an interactive terminal (or use --stream/--script)")
@@ -336,6 +381,7 @@ def teleop(args) -> int:
     if record:
         session.sim.start_recording()
     interrupted = False
+    wall0 = time.perf_counter()
     try:
         with progress_bar() as progress:
             task = progress.add_task("teleop: simulated time", total=duration)
@@ -344,11 +390,38 @@ def teleop(args) -> int:
                 session.play(player)
                 if i % chunk == 0:
                     progress.update(task, completed=session.sim.time)
+                if args.view is not None and i % 10 == 0:  # watched: paced to the wall clock
+                    time.sleep(max(0.0, session.sim.time - (time.perf_counter() - wall0)))
     except KeyboardInterrupt:
         interrupted = True
     saved = None
     if record:
         saved = session.sim.stop_recording().save(record)
+    if args.json:
+        print(json.dumps(_teleop_summary(session, duration, interrupted, saved), indent=2))
+    else:
+        _print_teleop_summary(Console(highlight=False), session, duration, interrupted, saved)
+    return INTERRUPTED if interrupted else 0
+
+
+def _gizmo_run(args, session, gizmo, record) -> int:
+    """Teleoperation from the view's gizmo, in real time, until Ctrl-C or ``--duration``."""
+    from ..view.loops import run_gizmo
+    from .main import INTERRUPTED
+
+    if record and args.duration is not None:
+        check_recording_fits("--duration", args.duration, session.sim.options.sensor_rate)
+    print("teleop: press Enable in the view's panel, then drag the gizmo (Ctrl-C to stop)",
+          file=sys.stderr, flush=True)
+    if record:
+        session.sim.start_recording()
+    interrupted = False
+    try:
+        run_gizmo(session, gizmo, args.duration)
+    except KeyboardInterrupt:
+        interrupted = True
+    saved = session.sim.stop_recording().save(record) if record else None
+    duration = args.duration if args.duration is not None else session.sim.time
     if args.json:
         print(json.dumps(_teleop_summary(session, duration, interrupted, saved), indent=2))
     else:

@@ -24,6 +24,7 @@ AREAS = (
     "control",
     "fuzz",
     "ros2",
+    "view",
 )
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as the shells report it).

@@ -13,6 +13,8 @@ import sys
 import threading
 import time
 
+from .view import add_view_option, open_view
+
 
 def register(sub) -> None:
     p = sub.add_parser("serve", help="run the robot as a ROS 2 node (CRTK topics over DDS)")
@@ -56,6 +58,8 @@ def register(sub) -> None:
     mode.add_argument("--driver", action="store_true",
                       help="run the bare simulation as a joint-level CRTK robot (no "
                       "controller, no fixtures: it obeys servo_jv)")
+    add_view_option(p, extra="; without --teleop, the view's target gizmo teleoperates "
+                    "the robot once enabled")
     p.set_defaults(func=serve)
 
 
@@ -84,6 +88,24 @@ def _claim_cpu(nice: int) -> None:
         print(f"sheris serve: note: running at normal priority ({exc.strerror})", flush=True)
 
 
+def _view(args, robot, server):
+    """``--view``: the live view on the robot node (read in the view's thread), its buttons as
+    state commands, and the gizmo as the teleoperation source unless ``--teleop`` is given."""
+    if args.view is None:
+        return None
+    from ..ros2.server import _controller_config
+    from ..view import GizmoDevice
+    from ..view.loops import watch_node
+    from ..view.server import COMMANDS
+
+    teleop_config = _controller_config(args)[1]
+    gizmo = None if args.teleop else GizmoDevice(teleop_config)
+    view = open_view(args, robot, controls=COMMANDS, gizmo=gizmo,
+                     controller_config=server.node.config)
+    watch_node(server.node, view, gizmo, teleop_config)
+    return view
+
+
 def serve(args) -> int:
     from .main import load_robot
 
@@ -91,6 +113,9 @@ def serve(args) -> int:
         raise ValueError(f"--duration: expected a positive number of seconds "
                          f"(got {args.duration!r})")
     rates = _rates(args.rate)
+    if args.view is not None and args.driver:
+        raise ValueError("--view: not with --driver (the bare driver has no tip or controller "
+                         "to show)")
     robot = load_robot(args)
     from ..ros2 import dds
     from ..ros2.server import build
@@ -101,6 +126,7 @@ def serve(args) -> int:
     node = dds.Node(network=args.network)
     try:
         server = build(robot, node, args, namespace, rates)
+        view = _view(args, robot, server)
         stop = threading.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
@@ -113,6 +139,8 @@ def serve(args) -> int:
             if t_end is not None and time.monotonic() >= t_end:
                 break
         server.stop()
+        if view is not None:
+            view.stop()
         if args.json:
             print(json.dumps({"stopped": "cleanly", **server.node.loop_stats()}, default=float),
                   flush=True)

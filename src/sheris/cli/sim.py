@@ -18,6 +18,7 @@ from rich.table import Table
 
 from .longrun import check_recording_fits, progress_bar
 from .outputs import output_directory, output_file
+from .view import add_view_option, open_view
 
 MM, MN, PM = 1e3, 1e3, 1e12
 
@@ -51,6 +52,7 @@ def register(subparsers) -> None:
                    help="play a timed trajectory written by `sheris plan -o FILE` (.csv or .npz) "
                         "instead of the circle, for its duration plus 0.5 s")
     p.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    add_view_option(p)
     p.set_defaults(func=_sim)
 
 
@@ -97,7 +99,7 @@ def _sim(args) -> int:
 
     options = SimOptions(seed=args.seed, control_rate=args.control_rate,
                          eye_rotation=args.eye_rotation, snake_model=args.snake_model,
-                         realtime=args.realtime)
+                         realtime=args.realtime or args.view is not None)
     sim = Simulation(robot, options)
     planned = None
     if args.reference:  # a planned trajectory instead of the circle, checked before the run
@@ -140,16 +142,24 @@ def _sim(args) -> int:
                     save_png(Path(args.frames) / f"frame_{count[0]:05d}.png", image)
             count[0] += 1
     interrupted = False
+    view = open_view(args, robot)
+    control = controller
+    if view is not None:
+        from ..view.loops import publishing
+
+        control = publishing(controller, view)
     wall0 = time.perf_counter()
     try:
         with progress_bar() as progress:
             task = progress.add_task("sim: simulated time", total=args.duration)
-            rec = sim.run(args.duration, _Progress(controller, progress, task), record=True,
+            rec = sim.run(args.duration, _Progress(control, progress, task), record=True,
                           on_frame=on_frame, frame_rate=args.fps)
     except KeyboardInterrupt:
         interrupted = True
         rec = sim.stop_recording()  # the samples up to the interruption
     finally:
+        if view is not None:
+            view.stop()
         if renderer:
             renderer.close()
         if writer:

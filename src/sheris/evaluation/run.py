@@ -17,9 +17,11 @@ from .runfile import ControlLog, EvaluationRun, RobotInfo, TrajectoryInfo
 
 
 def run_trajectory(robot, trajectory, config: ControllerConfig | None = None, *,
-                   sim_options=None, settle: float = 0.5, progress=None) -> EvaluationRun:
+                   sim_options=None, settle: float = 0.5, progress=None,
+                   on_cycle=None) -> EvaluationRun:
     """Simulate ``trajectory`` under the controller (``settle`` s of hold after its end);
-    ``progress(fraction)`` is called about every 0.1 s of simulated time."""
+    ``progress(fraction)`` is called about every 0.1 s of simulated time, ``on_cycle(state,
+    loop)`` after every control cycle (a live view)."""
     from ..sim import SimOptions, Simulation
 
     config = ControllerConfig() if config is None else config
@@ -30,11 +32,17 @@ def run_trajectory(robot, trajectory, config: ControllerConfig | None = None, *,
     steps = int(round((trajectory.duration + settle) / options.timestep))
     chunk = max(1, int(round(0.1 / options.timestep)))
     wall0 = time.perf_counter()
+    controller = loop
+    if on_cycle is not None:
+        def controller(state):
+            qd = loop(state)
+            on_cycle(state, loop)
+            return qd
     sim.start_recording()
     done = 0
     while done < steps:
         n = min(chunk, steps - done)
-        sim.run(n * options.timestep, controller=loop, record=False)
+        sim.run(n * options.timestep, controller=controller, record=False)
         done += n
         if progress is not None:
             progress(done / steps)

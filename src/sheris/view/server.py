@@ -1,0 +1,355 @@
+"""The live 3-D web view (viser): the eye and the tool in the eye frame (mm), a status panel, the
+target gizmo; a browser opens it at :attr:`LiveView.url`.
+
+The control loop only calls :meth:`LiveView.publish` (one assignment). The view's own thread
+wakes at ``rate`` Hz, and when a browser is connected and a new frame is there, it moves the
+scene's nodes, computes the clearances from the joints (its own controller instance, never
+the loop's) and rewrites the panel. Buttons (enable, hold, resume) land in
+:attr:`LiveView.commands` for the loop to apply in its own thread; camera presets act on the
+browsers directly.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import io
+import math
+import threading
+import time
+
+import numpy as np
+
+from .address import DEFAULT_HOST
+from .frame import ViewFrame
+from .scene import (MM, EyeScene, ToolPose, cylinder_between, force_arrow, quaternion_of,
+                    quaternion_z_to, sphere_cap)
+
+#: Colours (RGB 0-255), as the MJCF scene's materials.
+COLOURS = {"sclera": (242, 237, 224), "retina": (217, 89, 56), "lens": (153, 204, 255),
+           "light_pipe": (230, 230, 153), "cone": (255, 244, 170), "trocar": (51, 115, 230),
+           "shaft": (184, 184, 194), "snake": (217, 166, 51), "tip": (230, 26, 26),
+           "trail": (20, 120, 200), "target": (40, 180, 80), "rcm": (20, 200, 120),
+           "estimate": (40, 90, 230), "true": (220, 30, 30), "sclera_force": (150, 60, 200)}
+#: Buttons that become :attr:`LiveView.commands` entries.
+COMMANDS = ("enable", "hold", "resume")
+#: Tip positions kept in the trail, and the move (mm) that adds one.
+TRAIL_POINTS, TRAIL_STEP = 600, 0.005
+GOOD, WARN, BAD = "#1a7f37", "#b07d00", "#cf222e"
+
+
+def _quiet():
+    return contextlib.redirect_stdout(io.StringIO())
+
+
+def _html_colour(value: float, limit: float, *, below_is_bad: bool = True) -> str:
+    """Green, amber within twice the limit, red past it (NaN: grey)."""
+    if not math.isfinite(value):
+        return "#888"
+    if below_is_bad:
+        return BAD if value < limit else WARN if value < 2.0 * limit else GOOD
+    return BAD if value > limit else WARN if value > 0.5 * limit else GOOD
+
+
+class LiveView:
+    """A viser server showing one robot in its eye (mutable; :meth:`start`, :meth:`stop`, or
+    use it as a context manager).
+
+    ``controls``: the buttons of :data:`COMMANDS` the loop honours (none: a view only);
+    ``gizmo``: a :class:`~sheris.view.gizmo.GizmoDevice` the target gizmo drives (None: no
+    gizmo); ``controller_config``: the limits the clearances are coloured against; ``rate``:
+    updates per second (Hz)."""
+
+    def __init__(self, robot, host: str = DEFAULT_HOST, port: int = 8080, *, controls=(),
+                 gizmo=None, controller_config=None, rate: float = 30.0,
+                 title: str = "sheris live view"):
+        import viser
+
+        from ..control import Controller, ControllerConfig
+
+        if not 1.0 <= rate <= 240.0:
+            raise ValueError(f"rate: expected 1 to 240 Hz (got {rate!r})")
+        for c in controls:
+            if c not in COMMANDS:
+                raise ValueError(f"controls: expected some of {list(COMMANDS)} (got {c!r})")
+        self.robot = robot
+        self.config = ControllerConfig() if controller_config is None else controller_config
+        self._controller = Controller(robot, self.config)
+        self._data = self._controller.new_data()
+        self.eye = EyeScene.of(robot)
+        self.rate = float(rate)
+        self.gizmo = gizmo
+        self.commands: collections.deque = collections.deque()
+        self.updates = 0  # frames drawn
+        self._frame: ViewFrame | None = None
+        #: a callable -> ViewFrame | None polled by the view's thread in place of publish()
+        self.source = None
+        self._drawn: ViewFrame | None = None
+        self._trail: collections.deque = collections.deque(maxlen=TRAIL_POINTS)
+        self._snap = None  # a gizmo pose to show (set by the loop's thread, drawn here)
+        self._panel_text = ""
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        with _quiet():  # viser prints its own banner; the command prints the address
+            self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
+        self.host = host
+        self.port = self.server.get_port()
+        self._build_scene()
+        self._build_panel(controls, title)
+        if gizmo is not None:
+            self._build_gizmo()
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(lambda client: self._clients_changed())
+
+    # ---- life ----------------------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}"
+
+    def start(self) -> LiveView:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="sheris-view", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the update thread and the web server (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        if self.server is not None:
+            with _quiet():
+                self.server.stop()
+            self.server = None
+
+    def __enter__(self) -> LiveView:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def publish(self, frame: ViewFrame) -> None:
+        """The latest frame (called from the loop; never blocks)."""
+        self._frame = frame
+
+    def snap_gizmo(self, position_in_eye, R_in_eye) -> None:
+        """Show the gizmo at this pose (m, 3x3), e.g. on the tip when teleoperation engages."""
+        self._snap = (np.array(position_in_eye, dtype=float), np.array(R_in_eye, dtype=float))
+
+    def set_trail(self, points_in_eye_mm) -> None:
+        """Replace the tip's trail (points (N, 3) in E, mm), e.g. a replay's path so far."""
+        self._trail = collections.deque((np.asarray(p, dtype=float) for p in points_in_eye_mm),
+                                        maxlen=max(TRAIL_POINTS, len(points_in_eye_mm)))
+
+    def clients(self) -> int:
+        return 0 if self.server is None else len(self.server.get_clients())
+
+    # ---- the scene -----------------------------------------------------------------------------
+    def _build_scene(self) -> None:
+        s, e = self.server.scene, self.eye
+        s.set_up_direction("+z")
+        s.add_icosphere("/eye/sclera", e.radius, COLOURS["sclera"], subdivisions=4,
+                        opacity=0.18, side="double", cast_shadow=False, receive_shadow=False)
+        v, f = sphere_cap(0.997 * e.radius, e.retina_polar_from)
+        s.add_mesh_simple("/eye/retina", v, f, color=COLOURS["retina"], side="back")
+        v, f = sphere_cap(e.radius - e.retina_margin, e.retina_polar_from, rings=8, sectors=24)
+        s.add_mesh_simple("/eye/retina_margin", v, f, color=COLOURS["retina"], wireframe=True,
+                          opacity=0.35, side="double")
+        s.add_icosphere("/eye/lens", 1.0, COLOURS["lens"], subdivisions=4, opacity=0.35,
+                        scale=tuple(e.lens_semi_axes), position=tuple(e.lens_centre))
+        for name, point in (("instrument", e.instrument_trocar), ("light_pipe",
+                                                                  e.light_pipe_trocar)):
+            normal = point / np.linalg.norm(point)
+            s.add_cylinder(f"/eye/trocar_{name}", 1.1, 0.5, COLOURS["trocar"],
+                           position=tuple(point + 0.15 * normal), wxyz=quaternion_z_to(normal))
+        mid, quat, length = cylinder_between(e.light_pipe_start, e.light_pipe_tip)
+        s.add_cylinder("/eye/light_pipe", e.light_pipe_radius, length, COLOURS["light_pipe"],
+                       position=tuple(mid), wxyz=quat)
+        v, f = e.light_cone()
+        s.add_mesh_simple("/eye/light_cone", v, f, color=COLOURS["cone"], opacity=0.2,
+                          side="double", cast_shadow=False, receive_shadow=False)
+        s.add_icosphere("/eye/rcm", 0.2, COLOURS["rcm"], position=tuple(e.instrument_trocar))
+        p = self.robot.params
+        tool = ToolPose.of(self.robot, np.clip(np.zeros(7), self.robot.lower, self.robot.upper))
+        mid, quat, length = cylinder_between(tool.shaft_start, tool.shaft_end)
+        self._shaft = s.add_cylinder("/tool/shaft", p.tool.shaft_radius * MM, length,
+                                     COLOURS["shaft"], position=tuple(mid), wxyz=quat)
+        self._snake = s.add_line_segments("/tool/snake", tool.segments(), COLOURS["snake"],
+                                          thickness=2.0 * p.snake.radius * MM)
+        self._tip = s.add_icosphere("/tool/tip", p.snake.radius * MM, COLOURS["tip"],
+                                    position=tuple(tool.tip))
+        self._trail_node = s.add_line_segments("/tool/trail", np.zeros((1, 2, 3)),
+                                               COLOURS["trail"], thickness=2.0,
+                                               thickness_units="screen", visible=False)
+        self._target = s.add_frame("/target", axes_length=1.0, axes_radius=0.05,
+                                   origin_radius=0.15, origin_color=COLOURS["target"],
+                                   visible=False)
+        self._forces = {}
+        for name, colour in (("estimate", "estimate"), ("tip", "true"),
+                             ("sclera", "sclera_force")):
+            self._forces[name] = s.add_arrows(f"/forces/{name}", np.zeros((1, 2, 3)),
+                                              COLOURS[colour], shaft_radius=0.05,
+                                              head_radius=0.15, head_length=0.3, visible=False)
+        self.server.initial_camera.position = tuple(self._orbit_position())
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    def _orbit_position(self) -> np.ndarray:
+        r = self.eye.radius
+        return np.array([1.6 * r, -2.4 * r, 1.8 * r])
+
+    def set_camera(self, preset: str, client=None) -> None:
+        """``"microscope"``: down the eye's optical axis (-z of E), image x along E's x;
+        ``"orbit"``: from the front and above. On one client or all."""
+        if preset == "microscope":
+            position, up = self.eye.microscope_position, (0.0, 1.0, 0.0)
+        elif preset == "orbit":
+            position, up = self._orbit_position(), (0.0, 0.0, 1.0)
+        else:
+            raise ValueError(f"preset: expected 'microscope' or 'orbit' (got {preset!r})")
+        targets = [client] if client is not None else list(self.server.get_clients().values())
+        for c in targets:
+            with c.atomic():
+                c.camera.up_direction = up
+                c.camera.position = tuple(position)
+                c.camera.look_at = (0.0, 0.0, 0.0)
+
+    # ---- the panel -----------------------------------------------------------------------------
+    def _build_panel(self, controls, title: str) -> None:
+        gui = self.server.gui
+        gui.add_markdown(f"**{title}** (eye frame, mm)")
+        self._panel = gui.add_html("<i>waiting for the first cycle</i>")
+        if controls:
+            with gui.add_folder("Robot"):
+                for name in controls:
+                    button = gui.add_button(name.capitalize())
+                    button.on_click(lambda _, name=name: self.commands.append(name))
+        with gui.add_folder("Camera"):
+            for preset in ("microscope", "orbit"):
+                button = gui.add_button(preset.capitalize())
+                button.on_click(lambda event, preset=preset: self.set_camera(preset,
+                                                                             event.client))
+
+    def panel_html(self, frame: ViewFrame, clearances) -> str:
+        """The panel's text for a frame and its clearances (mm, um, ms)."""
+        cfg, eye = self.config, self.robot.eye
+        status = frame.status
+        colour = GOOD if status == "ok" else WARN if status in ("relaxed", "deadline", "-") \
+            else BAD
+        if status == "relaxed" and frame.relaxed:
+            status += ": " + ", ".join(frame.relaxed)
+        if status in ("safe_stop", "fault"):
+            status = "safe stop" if status == "safe_stop" else "FAULT"
+        rows = [("time", f"{frame.t:.3f} s"), ("state / mode", frame.state),
+                ("controller", f'<b style="color:{colour}">{status}</b>')]
+        if clearances is not None:
+            c = clearances  # value, limit (m); below the limit is bad but for the RCM error
+            for name, value, limit, low in (
+                    ("lens", c.lens, cfg.lens_clearance, True),
+                    ("light pipe", c.light_pipe, cfg.light_pipe_clearance, True),
+                    ("retina", c.retina, eye.retina_margin, True),
+                    ("RCM error", c.rcm_error, cfg.rcm_tolerance, False)):
+                text = f"{value * 1e6:.1f} um" if not low else f"{value * MM:.3f} mm"
+                colour = _html_colour(value, limit, below_is_bad=low)
+                rows.append((name, f'<b style="color:{colour}">{text}</b>'))
+        ms = frame.cycle_seconds * 1e3
+        rows.append(("cycle time", f"{ms:.3f} ms" if math.isfinite(ms) else "-"))
+        if frame.message:
+            rows.append(("message", frame.message[:160]))
+        body = "".join(f"<tr><td>{k}</td><td style='text-align:right'>{v}</td></tr>"
+                       for k, v in rows)
+        return f"<table style='width:100%;font-size:0.85em'>{body}</table>"
+
+    # ---- the gizmo -----------------------------------------------------------------------------
+    def _build_gizmo(self) -> None:
+        self._gizmo = self.server.scene.add_transform_controls(
+            "/gizmo", scale=3.0, line_width=2.0, depth_test=False, visible=False)
+
+        @self._gizmo.on_update
+        def _moved(event) -> None:
+            handle = event.target
+            self.gizmo.set_pose(np.asarray(handle.position, dtype=float) / MM, handle.wxyz)
+
+        self.gizmo.on_snap = self.snap_gizmo
+
+    def _on_connect(self, client) -> None:
+        self._clients_changed()
+        self._drawn = None  # draw the latest frame for the newcomer
+
+    def _clients_changed(self) -> None:
+        if self.gizmo is not None and self.server is not None:
+            self.gizmo.connected = len(self.server.get_clients()) > 0
+
+    # ---- the update thread ---------------------------------------------------------------------
+    def _run(self) -> None:
+        period = 1.0 / self.rate
+        next_t = time.perf_counter()
+        while not self._stop.wait(max(0.0, next_t - time.perf_counter())):
+            next_t = max(next_t + period, time.perf_counter() - period)
+            try:
+                self.draw_pending()
+            except Exception as exc:  # a view must never take the loop down: say it, go on
+                print(f"sheris view: update failed: {type(exc).__name__}: {exc}", flush=True)
+
+    def draw_pending(self) -> bool:
+        """Draw the latest frame if it is new and someone watches; True if drawn."""
+        snap, self._snap = self._snap, None
+        if snap is not None and self.gizmo is not None:
+            self._gizmo.position = tuple(snap[0] * MM)
+            self._gizmo.wxyz = tuple(quaternion_of(snap[1]))
+            self._gizmo.visible = True
+        frame = self._frame if self.source is None else self.source()
+        if frame is None or frame is self._drawn or not self.clients():
+            return False
+        self.draw(frame)
+        self._drawn = frame
+        self.updates += 1
+        return True
+
+    def clearances(self, frame: ViewFrame):
+        """The frame's clearances (:class:`~sheris.control.Clearances`, m) from its joints,
+        or None when they cannot be computed (joints outside what the model accepts)."""
+        from ..control.target import TipTarget
+
+        pose = frame.tip_pose_in_base
+        try:
+            hold = TipTarget.make(pose[:3, 3] - self.robot.eye.centre_in_base, pose[:3, 2])
+            return self._controller.build(self._data, frame.q, hold)[1]
+        except ValueError:
+            return None
+
+    def draw(self, frame: ViewFrame) -> None:
+        """Move every node to ``frame`` (the view's thread)."""
+        tool = ToolPose.of(self.robot, frame.q)
+        clearances = self.clearances(frame)
+        mid, quat, _ = cylinder_between(tool.shaft_start, tool.shaft_end)
+        if not self._trail or np.linalg.norm(self._trail[-1] - tool.tip) > TRAIL_STEP:
+            self._trail.append(tool.tip)
+        with self.server.atomic():
+            self._shaft.position, self._shaft.wxyz = tuple(mid), tuple(quat)
+            self._snake.points = tool.segments()
+            self._tip.position = tuple(tool.tip)
+            if len(self._trail) > 1:
+                trail = np.array(self._trail)
+                self._trail_node.points = np.stack([trail[:-1], trail[1:]], axis=1)
+                self._trail_node.visible = True
+            if frame.target_in_eye is not None:
+                self._target.position = tuple(np.asarray(frame.target_in_eye) * MM)
+                if frame.target_direction is not None:
+                    self._target.wxyz = tuple(quaternion_z_to(frame.target_direction))
+                self._target.visible = True
+            trocar = self.eye.instrument_trocar
+            for name, origin, force in (("estimate", tool.tip, frame.tip_force_estimate_in_base),
+                                        ("tip", tool.tip, frame.tip_force_in_base),
+                                        ("sclera", trocar, frame.sclera_force_in_base)):
+                node = self._forces[name]
+                shown = force is not None and float(np.linalg.norm(force)) > 1e-6
+                if shown:
+                    node.points = force_arrow(origin, force)[None]
+                node.visible = shown
+            text = self.panel_html(frame, clearances)
+            if text != self._panel_text:
+                self._panel.content = text
+                self._panel_text = text
