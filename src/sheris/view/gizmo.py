@@ -7,10 +7,12 @@ turns it into the virtual stylus pose that the mapping maps back onto it:
 
     p_stylus = R_ED^T p_gizmo / scale,        R_stylus = R_ED^T R_gizmo R_ED
 
-so that, anchored when the gizmo sits on the tip (:meth:`GizmoDevice.engage`), the mapping's
-target is the gizmo's pose (its position, its z axis as the tool direction). Samples are made
-only while engaged and a browser is connected: a closed tab is a device that stopped
-reporting, and the watchdog holds the robot. Thread-safe: the gizmo's callbacks run on the
+so that, anchored when the gizmo sits on the tip (:meth:`GizmoDevice.engage`: the first
+sample after it is the tip's pose), the mapping's target is the gizmo's pose (its position,
+its z axis as the tool direction). Samples are made only while engaged and a browser is
+connected: a closed tab is a device that stopped reporting, and the watchdog holds the robot;
+the view disengages the gizmo when its last browser leaves, so teleoperation resumes only by
+Enable (the gizmo back on the tip), never from a pose dragged out of sight. Thread-safe: the gizmo's callbacks run on the
 web server's threads, :meth:`sample` on the control loop's.
 """
 
@@ -35,6 +37,7 @@ class GizmoDevice:
         self._position_in_eye = np.zeros(3)
         self._rotation_in_eye = np.eye(3)
         self.engaged = False
+        self._anchor = None  # the engage pose, the first sample after engaging
         self.connected = True  # the view sets it from its clients
         self.moves = 0  # poses received from the browser
         self.on_snap = None  # f(position_in_eye, R_in_eye): move the drawn gizmo
@@ -43,6 +46,7 @@ class GizmoDevice:
         """Put the gizmo on the tip (4x4 in B) and start making samples."""
         pose = np.asarray(tip_pose_in_base, dtype=float)
         self._put(pose[:3, 3] - np.asarray(centre_in_base, dtype=float), pose[:3, :3])
+        self._anchor = self.pose()
         self.engaged = True
         if self.on_snap is not None:
             self.on_snap(*self.pose())
@@ -79,7 +83,10 @@ class GizmoDevice:
         or no browser is connected (the watchdog then holds)."""
         if not (self.engaged and self.connected):
             return None
-        p, R = self.pose()
+        # the mapping anchors on its first sample: it must be the tip's pose, even if the
+        # gizmo was dragged before the loop's next cycle
+        anchor, self._anchor = self._anchor, None
+        p, R = self.pose() if anchor is None else anchor
         R_ed = self._R_ed
         position = R_ed.T @ p / self._scale
         quaternion = Rotation.from_matrix(R_ed.T @ R @ R_ed).as_quat(scalar_first=True)

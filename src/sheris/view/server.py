@@ -281,6 +281,8 @@ class LiveView:
     def _clients_changed(self) -> None:
         if self.gizmo is not None and self.server is not None:
             self.gizmo.connected = len(self.server.get_clients()) > 0
+            if not self.gizmo.connected:  # resume only by Enable, the gizmo back on the tip
+                self.gizmo.disengage()
 
     # ---- the update thread ---------------------------------------------------------------------
     def _run(self) -> None:
