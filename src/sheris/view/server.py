@@ -150,6 +150,11 @@ class LiveView:
     def _build_scene(self) -> None:
         s, e = self.server.scene, self.eye
         s.set_up_direction("+z")
+        # plain lights, no environment map: nothing to download (the view works offline) and
+        # cheap to draw in a software renderer
+        s.configure_environment_map(None)
+        s.configure_default_lights(True, cast_shadow=False)
+        s.add_light_ambient("/lights/ambient", intensity=0.6)
         s.add_icosphere("/eye/sclera", e.radius, COLOURS["sclera"], subdivisions=4,
                         opacity=0.18, side="double", cast_shadow=False, receive_shadow=False)
         v, f = sphere_cap(0.997 * e.radius, e.retina_polar_from)
