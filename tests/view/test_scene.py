@@ -128,10 +128,30 @@ def test_the_server_places_its_nodes_there_and_the_presets_aim_the_camera(robot)
         view.draw(frame)
         tool = ToolPose.of(robot, frame.q)
         assert np.allclose(nodes["/tool/tip"].position, tool.tip)
-        assert np.allclose(nodes["/tool/shaft"].position, (tool.shaft_start + tool.shaft_end) / 2)
+        axis = np.asarray(nodes["/tool/axis"].points)
+        assert np.allclose(axis[0], [tool.shaft_start, tool.shaft_end], atol=1e-4)
+        assert np.allclose(axis[-1, 1], tool.tip, atol=1e-4)
         assert np.allclose(nodes["/target"].position, frame.target_in_eye * 1e3)
-        sclera = nodes["/forces/sclera"]
-        assert sclera.visible == (np.linalg.norm(frame.sclera_force_in_base) > 1e-6)
+        # the forces: the true tip force at the tip, the sclera force at the trocar (1 mm/mN)
+        forces = {"true": frame.tip_force_in_base, "sclera_force": frame.sclera_force_in_base,
+                  "estimate": frame.tip_force_estimate_in_base}
+        shown = [k for k in ("estimate", "true", "sclera_force")
+                 if forces[k] is not None and np.linalg.norm(forces[k]) > 1e-6]
+        assert view._forces_shown == tuple(shown) and nodes["/forces"].visible == bool(shown)
+        for arrow, name in zip(np.asarray(nodes["/forces"].points), shown):
+            origin = e.instrument_trocar if name == "sclera_force" else tool.tip
+            assert np.allclose(arrow, [origin, origin + 1e3 * forces[name]], atol=1e-3)
+        # known forces: 1 mN on the tip (a 1 mm arrow), 2 mN on the sclera, no estimate
+        import dataclasses
+
+        view.draw(dataclasses.replace(frame, tip_force_in_base=np.array([1e-3, 0, 0]),
+                                      sclera_force_in_base=np.array([0, 2e-3, 0]),
+                                      tip_force_estimate_in_base=None))
+        assert view._forces_shown == ("true", "sclera_force")
+        arrows = np.asarray(nodes["/forces"].points)
+        assert np.allclose(arrows[0], [tool.tip, tool.tip + [1.0, 0, 0]], atol=1e-3)
+        assert np.allclose(arrows[1], [e.instrument_trocar, e.instrument_trocar + [0, 2.0, 0]],
+                           atol=1e-3)
         client = Client(view.port)
         wait_for(lambda: view.clients() == 1, what="the client")
         view.set_camera("microscope")

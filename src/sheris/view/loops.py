@@ -37,7 +37,8 @@ def watch_session(session, view, gizmo: GizmoDevice | None = None):
         if view.commands:
             apply_session_commands(session, view, gizmo)
         advance(samples, **kwargs)
-        view.publish(from_session(session))
+        if view.wants_frame:
+            view.publish(from_session(session))
 
     session.advance = advance_and_publish
     return session
@@ -66,7 +67,8 @@ def run_gizmo(session, gizmo: GizmoDevice, duration: float | None = None, *,
 def publishing(controller, view, mode: str = "scripted"):
     """``controller(state) -> qd`` that also publishes each state it is called with."""
     def control(state):
-        view.publish(from_state(state, mode=mode))
+        if view.wants_frame:
+            view.publish(from_state(state, mode=mode))
         return controller(state)
     return control
 
@@ -74,7 +76,10 @@ def publishing(controller, view, mode: str = "scripted"):
 def observer(view):
     """``on_cycle(state, loop)`` for :func:`~sheris.evaluation.run_trajectory`: publishes each
     cycle of a trajectory run."""
-    return lambda state, loop: view.publish(from_loop(state, loop))
+    def on_cycle(state, loop):
+        if view.wants_frame:
+            view.publish(from_loop(state, loop))
+    return on_cycle
 
 
 def watch_node(node, view, gizmo: GizmoDevice | None = None, teleop_config=None) -> None:

@@ -146,8 +146,10 @@ class ToolPose:
                    tip_rotation=frames[-1, :3, :3])
 
     def segments(self) -> np.ndarray:
-        """The snake's backbone as line segments (K - 1, 2, 3) mm."""
-        return np.stack([self.snake[:-1], self.snake[1:]], axis=1)
+        """The tool's axis as line segments (K, 2, 3) mm: the shaft first, then the snake's
+        backbone (shaft and snake have the same radius: one node draws both)."""
+        points = np.vstack([self.shaft_start[None], self.snake])
+        return np.stack([points[:-1], points[1:]], axis=1)
 
 
 def cylinder_between(a, b) -> tuple[np.ndarray, np.ndarray, float]:

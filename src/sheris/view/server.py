@@ -1,9 +1,11 @@
 """The live 3-D web view (viser): the eye and the tool in the eye frame (mm), a status panel, the
 target gizmo; a browser opens it at :attr:`LiveView.url`.
 
-The control loop only calls :meth:`LiveView.publish` (one assignment). The view's own thread
-wakes at ``rate`` Hz, and when a browser is connected and a new frame is there, it moves the
-scene's nodes, computes the clearances from the joints (its own controller instance, never
+The control loop only calls :meth:`LiveView.publish` (one assignment), and only when
+:attr:`LiveView.wants_frame` says the view is ready for one (building a frame costs a fraction
+of a cycle: done every cycle it would slow a 1 kHz loop by a quarter; at the view's rate it is
+lost in the noise). The view's own thread wakes at ``rate`` Hz, and when a browser is
+connected and a new frame is there, it moves the scene's nodes, computes the clearances from the joints (its own controller instance, never
 the loop's) and rewrites the panel. Buttons (enable, hold, resume) land in
 :attr:`LiveView.commands` for the loop to apply in its own thread; camera presets act on the
 browsers directly.
@@ -15,6 +17,7 @@ import collections
 import contextlib
 import io
 import math
+import sys
 import threading
 import time
 
@@ -31,10 +34,14 @@ COLOURS = {"sclera": (242, 237, 224), "retina": (217, 89, 56), "lens": (153, 204
            "shaft": (184, 184, 194), "snake": (217, 166, 51), "tip": (230, 26, 26),
            "trail": (20, 120, 200), "target": (40, 180, 80), "rcm": (20, 200, 120),
            "estimate": (40, 90, 230), "true": (220, 30, 30), "sclera_force": (150, 60, 200)}
+#: The interpreter's thread switch interval (s) while a view runs (see :meth:`LiveView.start`).
+SWITCH_INTERVAL = 2e-4
 #: Buttons that become :attr:`LiveView.commands` entries.
 COMMANDS = ("enable", "hold", "resume")
 #: Tip positions kept in the trail, and the move (mm) that adds one.
 TRAIL_POINTS, TRAIL_STEP = 600, 0.005
+#: Rate (Hz) of the panel's text and the trail, the larger messages.
+SLOW_RATE = 5.0
 GOOD, WARN, BAD = "#1a7f37", "#b07d00", "#cf222e"
 
 
@@ -82,6 +89,8 @@ class LiveView:
         self.commands: collections.deque = collections.deque()
         self.updates = 0  # frames drawn
         self._frame: ViewFrame | None = None
+        #: True when the view will draw the next published frame (the loop builds one then)
+        self.wants_frame = True
         #: a callable -> ViewFrame | None polled by the view's thread in place of publish()
         self.source = None
         self._drawn: ViewFrame | None = None
@@ -108,6 +117,9 @@ class LiveView:
         return f"http://{host}:{self.port}"
 
     def start(self) -> LiveView:
+        # The loop thread must get the interpreter back within a fraction of its cycle while
+        # the view's threads draw and send (Python's default hand-over is every 5 ms).
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
         if self._thread is None:
             self._thread = threading.Thread(target=self._run, name="sheris-view", daemon=True)
             self._thread.start()
@@ -133,6 +145,7 @@ class LiveView:
     def publish(self, frame: ViewFrame) -> None:
         """The latest frame (called from the loop; never blocks)."""
         self._frame = frame
+        self.wants_frame = False
 
     def snap_gizmo(self, position_in_eye, R_in_eye) -> None:
         """Show the gizmo at this pose (m, 3x3), e.g. on the tip when teleoperation engages."""
@@ -178,11 +191,13 @@ class LiveView:
         s.add_icosphere("/eye/rcm", 0.2, COLOURS["rcm"], position=tuple(e.instrument_trocar))
         p = self.robot.params
         tool = ToolPose.of(self.robot, np.clip(np.zeros(7), self.robot.lower, self.robot.upper))
-        mid, quat, length = cylinder_between(tool.shaft_start, tool.shaft_end)
-        self._shaft = s.add_cylinder("/tool/shaft", p.tool.shaft_radius * MM, length,
-                                     COLOURS["shaft"], position=tuple(mid), wxyz=quat)
-        self._snake = s.add_line_segments("/tool/snake", tool.segments(), COLOURS["snake"],
-                                          thickness=2.0 * p.snake.radius * MM)
+        segments = tool.segments()
+        colours = np.array([COLOURS["shaft"]] + [COLOURS["snake"]] * (len(segments) - 1),
+                           dtype=np.uint8)
+        # one node, one message a frame: the shaft and the snake share their radius
+        self._tool = s.add_line_segments("/tool/axis", segments,
+                                         np.repeat(colours[:, None], 2, axis=1),
+                                         thickness=2.0 * p.tool.shaft_radius * MM)
         self._tip = s.add_icosphere("/tool/tip", p.snake.radius * MM, COLOURS["tip"],
                                     position=tuple(tool.tip))
         self._trail_node = s.add_line_segments("/tool/trail", np.zeros((1, 2, 3)),
@@ -191,12 +206,9 @@ class LiveView:
         self._target = s.add_frame("/target", axes_length=1.0, axes_radius=0.05,
                                    origin_radius=0.15, origin_color=COLOURS["target"],
                                    visible=False)
-        self._forces = {}
-        for name, colour in (("estimate", "estimate"), ("tip", "true"),
-                             ("sclera", "sclera_force")):
-            self._forces[name] = s.add_arrows(f"/forces/{name}", np.zeros((1, 2, 3)),
-                                              COLOURS[colour], shaft_radius=0.05,
-                                              head_radius=0.15, head_length=0.3, visible=False)
+        self._forces = s.add_arrows("/forces", np.zeros((1, 2, 3)), (0, 0, 0), shaft_radius=0.05,
+                                    head_radius=0.15, head_length=0.3, visible=False)
+        self._forces_shown: tuple = ()
         self.server.initial_camera.position = tuple(self._orbit_position())
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
@@ -282,6 +294,7 @@ class LiveView:
     def _on_connect(self, client) -> None:
         self._clients_changed()
         self._drawn = None  # draw the latest frame for the newcomer
+        self.wants_frame = True
 
     def _clients_changed(self) -> None:
         if self.gizmo is not None and self.server is not None:
@@ -294,7 +307,9 @@ class LiveView:
         period = 1.0 / self.rate
         next_t = time.perf_counter()
         while not self._stop.wait(max(0.0, next_t - time.perf_counter())):
-            next_t = max(next_t + period, time.perf_counter() - period)
+            next_t += period  # a late tick is made up once; far behind, start afresh
+            if time.perf_counter() - next_t > period:
+                next_t = time.perf_counter()
             try:
                 self.draw_pending()
             except Exception as exc:  # a view must never take the loop down: say it, go on
@@ -307,12 +322,16 @@ class LiveView:
             self._gizmo.position = tuple(snap[0] * MM)
             self._gizmo.wxyz = tuple(quaternion_of(snap[1]))
             self._gizmo.visible = True
+        if not self.clients():
+            return False
         frame = self._frame if self.source is None else self.source()
-        if frame is None or frame is self._drawn or not self.clients():
+        if frame is None or frame is self._drawn:
+            self.wants_frame = True
             return False
         self.draw(frame)
         self._drawn = frame
         self.updates += 1
+        self.wants_frame = True
         return True
 
     def clearances(self, frame: ViewFrame):
@@ -330,15 +349,14 @@ class LiveView:
     def draw(self, frame: ViewFrame) -> None:
         """Move every node to ``frame`` (the view's thread)."""
         tool = ToolPose.of(self.robot, frame.q)
-        clearances = self.clearances(frame)
-        mid, quat, _ = cylinder_between(tool.shaft_start, tool.shaft_end)
         if not self._trail or np.linalg.norm(self._trail[-1] - tool.tip) > TRAIL_STEP:
             self._trail.append(tool.tip)
+        # the panel and the trail (the large messages) at a few Hz, the scene every frame
+        slow = self.updates % max(1, round(self.rate / SLOW_RATE)) == 0
         with self.server.atomic():
-            self._shaft.position, self._shaft.wxyz = tuple(mid), tuple(quat)
-            self._snake.points = tool.segments()
+            self._tool.points = tool.segments()
             self._tip.position = tuple(tool.tip)
-            if len(self._trail) > 1:
+            if slow and len(self._trail) > 1:
                 trail = np.array(self._trail)
                 self._trail_node.points = np.stack([trail[:-1], trail[1:]], axis=1)
                 self._trail_node.visible = True
@@ -347,16 +365,29 @@ class LiveView:
                 if frame.target_direction is not None:
                     self._target.wxyz = tuple(quaternion_z_to(frame.target_direction))
                 self._target.visible = True
-            trocar = self.eye.instrument_trocar
-            for name, origin, force in (("estimate", tool.tip, frame.tip_force_estimate_in_base),
-                                        ("tip", tool.tip, frame.tip_force_in_base),
-                                        ("sclera", trocar, frame.sclera_force_in_base)):
-                node = self._forces[name]
-                shown = force is not None and float(np.linalg.norm(force)) > 1e-6
-                if shown:
-                    node.points = force_arrow(origin, force)[None]
-                node.visible = shown
-            text = self.panel_html(frame, clearances)
-            if text != self._panel_text:
-                self._panel.content = text
-                self._panel_text = text
+            self._draw_forces(frame, tool)
+            if slow:
+                text = self.panel_html(frame, self.clearances(frame))
+                if text != self._panel_text:
+                    self._panel.content = text
+                    self._panel_text = text
+
+    def _draw_forces(self, frame: ViewFrame, tool: ToolPose) -> None:
+        """The estimated and true tip forces at the tip, the sclera force at the trocar: one
+        arrows node (its colours resent only when the set of forces shown changes)."""
+        trocar = self.eye.instrument_trocar
+        shown, arrows = [], []
+        for name, origin, force in (("estimate", tool.tip, frame.tip_force_estimate_in_base),
+                                    ("true", tool.tip, frame.tip_force_in_base),
+                                    ("sclera_force", trocar, frame.sclera_force_in_base)):
+            if force is not None and float(np.linalg.norm(force)) > 1e-6:
+                shown.append(name)
+                arrows.append(force_arrow(origin, force))
+        node = self._forces
+        if arrows:
+            node.points = np.array(arrows)
+            if tuple(shown) != self._forces_shown:
+                node.colors = np.array([COLOURS[n] for n in shown], dtype=np.uint8)
+        if tuple(shown) != self._forces_shown:
+            node.visible = bool(arrows)
+            self._forces_shown = tuple(shown)

@@ -1,0 +1,187 @@
+"""Live view cost: the 1 kHz teleoperation loop with and without a browser watching.
+
+The loop runs in its own thread, paced to 1 ms like ``sheris serve``'s (sleep to the next
+deadline): a :class:`~sheris.teleop.TeleopSession` driven by the target gizmo, which a
+stand-in browser (viser's websocket protocol on 127.0.0.1, ``tests/view/view_client.py``)
+drags on a 1 mm circle at 30 Hz while it receives every scene update. Two cases, interleaved
+``--repeats`` times in the same process:
+
+- ``bare``: the same loop and gizmo motion fed directly, no view;
+- ``view``: :class:`~sheris.view.server.LiveView` at 30 Hz, the session watched (a frame
+  published every cycle), one client connected.
+
+Reported: the loop period and the cycle's compute time (median, p99, over all cycles of each
+case), the paired ratios view / bare of the medians (the goal: period within 5 %), the view's
+frames drawn per second (the goal: >= 30), overruns, and the load average.
+
+    .venv/bin/python benchmarks/view.py [--repeats 3] [--duration 4] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sheris import Robot
+from sheris.teleop import TeleopSession
+from sheris.view import GizmoDevice
+from sheris.view.loops import watch_session
+from sheris.view.server import COMMANDS, LiveView
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "view"))
+from view_client import Client, wait_for  # noqa: E402 (the browser stand-in)
+
+PERIOD = 1e-3
+
+
+def loop(session, gizmo, duration: float):
+    """The paced loop (its own thread): periods, compute times (wall), the loop thread's CPU
+    time per cycle (s), overruns."""
+    out = {}
+
+    def run():
+        n = int(round(duration / PERIOD))
+        periods, compute, cpu = np.empty(n), np.empty(n), np.empty(n)
+        overruns, next_t, last = 0, time.perf_counter(), None
+        for i in range(n):
+            start, c0 = time.perf_counter(), time.thread_time()
+            periods[i] = start - last if last is not None else PERIOD
+            last = start
+            sample = gizmo.sample(session.sim.time)
+            session.advance(() if sample is None else (sample,))
+            end = time.perf_counter()
+            compute[i], cpu[i] = end - start, time.thread_time() - c0
+            next_t += PERIOD
+            if end > next_t:
+                overruns += 1
+                if end - next_t > 0.02:
+                    next_t = end
+            delay = next_t - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        out["result"] = periods[1:], compute[1:], cpu[1:], overruns
+
+    th = threading.Thread(target=run, name="bench-loop")
+    th.start()
+    th.join()
+    return out["result"]
+
+
+def dragger(move, centre_in_eye, R, stop: threading.Event) -> threading.Thread:
+    """Drag the gizmo on a 1 mm circle at 30 Hz (a hand on the mouse)."""
+    def run():
+        t0 = time.perf_counter()
+        while not stop.wait(1.0 / 30.0):
+            a = 2.0 * math.pi * 0.25 * (time.perf_counter() - t0)
+            p = centre_in_eye + 1e-3 * np.array([math.cos(a) - 1.0, math.sin(a), 0.0])
+            move(p, Rotation.from_matrix(R).as_quat(scalar_first=True))
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def case(robot, duration: float, with_view: bool) -> dict:
+    session = TeleopSession(robot)
+    gizmo = GizmoDevice(session.teleop_config)
+    view = client = None
+    stop = threading.Event()
+    try:
+        if with_view:
+            view = LiveView(robot, "127.0.0.1", 0, controls=COMMANDS, gizmo=gizmo).start()
+            watch_session(session, view, gizmo)
+            client = Client(view.port)
+            wait_for(lambda: view.clients() == 1, what="the client")
+            view.commands.append("enable")
+            session.advance(())
+            wait_for(lambda: view._gizmo.visible, what="the gizmo")
+
+            def move(p, wxyz):
+                client.move_gizmo("/gizmo", p * 1e3, wxyz)
+        else:
+            gizmo.engage(session.sim.state().tip_pose, robot.eye.centre_in_base)
+            move = gizmo.set_pose
+        p, R = gizmo.pose()
+        dragger(move, p, R, stop)
+        updates0 = view.updates if view else 0
+        wall0 = time.perf_counter()
+        periods, compute, cpu, overruns = loop(session, gizmo, duration)
+        wall = time.perf_counter() - wall0
+        return {"periods": periods, "compute": compute, "cpu": cpu, "overruns": overruns,
+                "frames_per_s": (view.updates - updates0) / wall if view else 0.0,
+                "tip_moved": float(np.linalg.norm(session.sim.state().tip_pose[:3, 3]
+                                                  - robot.eye.centre_in_base - p)),
+                "gizmo_moves": gizmo.moves}
+    finally:
+        stop.set()
+        if client is not None:
+            client.close()
+        if view is not None:
+            view.stop()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--duration", type=float, default=4.0, help="s per case and repeat")
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    robot = Robot.reference()
+    runs = {"bare": [], "view": []}
+    for _ in range(args.repeats):
+        for name in ("bare", "view"):
+            runs[name].append(case(robot, args.duration, name == "view"))
+    result = {"load_average": os.getloadavg(), "repeats": args.repeats,
+              "duration": args.duration}
+    for name, rs in runs.items():
+        periods = np.concatenate([r["periods"] for r in rs])
+        compute = np.concatenate([r["compute"] for r in rs])
+        result[name] = {
+            "period_median": float(np.median(periods)),
+            "period_p99": float(np.percentile(periods, 99)),
+            "compute_median": float(np.median(compute)),
+            "compute_p99": float(np.percentile(compute, 99)),
+            "cpu_median": float(np.median(np.concatenate([r["cpu"] for r in rs]))),
+            "overrun_share": sum(r["overruns"] for r in rs) / len(periods),
+            "frames_per_s": statistics.median(r["frames_per_s"] for r in rs),
+            "gizmo_moves": sum(r["gizmo_moves"] for r in rs)}
+    pairs = list(zip(runs["bare"], runs["view"]))
+    result["ratio_period_median"] = statistics.median(
+        float(np.median(v["periods"]) / np.median(b["periods"])) for b, v in pairs)
+    result["ratio_period_p99"] = statistics.median(
+        float(np.percentile(v["periods"], 99) / np.percentile(b["periods"], 99))
+        for b, v in pairs)
+    result["ratio_compute_median"] = statistics.median(
+        float(np.median(v["compute"]) / np.median(b["compute"])) for b, v in pairs)
+    result["ratio_cpu_median"] = statistics.median(
+        float(np.median(v["cpu"]) / np.median(b["cpu"])) for b, v in pairs)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"live view cost: 1 kHz teleop loop, {args.repeats} x {args.duration:g} s per case, "
+          f"load average {' '.join(f'{x:.2f}' for x in result['load_average'])}")
+    for name in ("bare", "view"):
+        r = result[name]
+        print(f"  {name:4s}: period median {r['period_median'] * 1e3:.3f} ms, p99 "
+              f"{r['period_p99'] * 1e3:.3f} ms; compute median {r['compute_median'] * 1e3:.3f}"
+              f" ms, p99 {r['compute_p99'] * 1e3:.3f} ms, loop-thread CPU median "
+              f"{r['cpu_median'] * 1e3:.3f} ms; overruns {r['overrun_share']:.1%}"
+              + (f"; view {r['frames_per_s']:.1f} frames/s" if name == "view" else ""))
+    print(f"  view / bare: period median {result['ratio_period_median']:.3f}, p99 "
+          f"{result['ratio_period_p99']:.3f}; compute median "
+          f"{result['ratio_compute_median']:.3f}, loop-thread CPU median "
+          f"{result['ratio_cpu_median']:.3f} (goal: period within 5 %, >= 30 frames/s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
