@@ -173,8 +173,8 @@ class LiveView:
         v, f = sphere_cap(0.997 * e.radius, e.retina_polar_from)
         s.add_mesh_simple("/eye/retina", v, f, color=COLOURS["retina"], side="back")
         v, f = sphere_cap(e.radius - e.retina_margin, e.retina_polar_from, rings=8, sectors=24)
-        s.add_mesh_simple("/eye/retina_margin", v, f, color=COLOURS["retina"], wireframe=True,
-                          opacity=0.35, side="double")
+        s.add_mesh_simple("/eye/retina_margin", v, f, color=(255, 255, 255), opacity=0.15,
+                          side="double", cast_shadow=False, receive_shadow=False)
         s.add_icosphere("/eye/lens", 1.0, COLOURS["lens"], subdivisions=4, opacity=0.35,
                         scale=tuple(e.lens_semi_axes), position=tuple(e.lens_centre))
         for name, point in (("instrument", e.instrument_trocar), ("light_pipe",
@@ -215,7 +215,7 @@ class LiveView:
 
     def _orbit_position(self) -> np.ndarray:
         r = self.eye.radius
-        return np.array([1.6 * r, -2.4 * r, 1.8 * r])
+        return np.array([1.1 * r, -1.7 * r, 1.5 * r])
 
     def set_camera(self, preset: str, client=None) -> None:
         """``"microscope"``: down the eye's optical axis (-z of E), image x along E's x;
