@@ -31,9 +31,13 @@ def recording(tmp_path_factory, robot):
 
 
 def test_view_run_replays_a_recording(recording, capsys):
-    assert main(["view", str(recording[1]), "--view", "127.0.0.1:0", "--duration", "0.3"]) == 0
-    err = capsys.readouterr().err
-    assert re.search(r"view: http://127\.0\.0\.1:\d+ ", err)
+    assert main(["view", str(recording[1]), "--view", "127.0.0.1:0", "--duration", "0.3",
+                 "--json"]) == 0
+    out = capsys.readouterr()
+    assert re.search(r"view: http://127\.0\.0\.1:\d+ ", out.err)
+    summary = json.loads(out.out)
+    assert summary["samples"] == len(recording[0]) and summary["url"] in out.err
+    assert recording[0].t[0] <= summary["time_shown"] <= recording[0].t[-1]
 
 
 def _exit_code(argv) -> int:

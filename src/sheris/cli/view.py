@@ -8,6 +8,7 @@ The view binds to 127.0.0.1 unless a host is given; the address is printed on st
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
@@ -58,6 +59,8 @@ def register(sub) -> None:
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds of wall time (default: until Ctrl-C)")
+    p.add_argument("--json", action="store_true",
+                   help="print what was served as JSON at the end (SI units: s)")
     p.set_defaults(func=view_run)
 
 
@@ -90,12 +93,22 @@ def view_run(args) -> int:
         raise ValueError(f"RUN: the recording has no samples (got {args.run!r})")
     robot = load_robot(args)
     view = open_view(args, robot)
+    url, shown = view.url, 0
     try:
         replay = Replay(view, recording, speed=args.speed)
         t_end = None if args.duration is None else time.monotonic() + args.duration
         while t_end is None or time.monotonic() < t_end:
-            replay.tick()
+            shown = replay.tick()
             time.sleep(1.0 / view.rate)
+    except KeyboardInterrupt:
+        pass
     finally:
         view.stop()
+    summary = {"url": url, "samples": len(recording), "duration": recording.duration,
+               "time_shown": float(recording.t[shown])}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"sheris view: served {summary['samples']} samples "
+              f"({summary['duration']:.3f} s) at {url}")
     return 0
