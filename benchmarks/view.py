@@ -8,11 +8,15 @@ drags on a 1 mm circle at 30 Hz while it receives every scene update. Two cases,
 
 - ``bare``: the same loop and gizmo motion fed directly, no view;
 - ``view``: :class:`~sheris.view.server.LiveView` at 30 Hz, the session watched (a frame
-  published every cycle), one client connected.
+  built whenever the view wants one), one client connected; its blocks of 500 cycles
+  alternate drawing and paused (the client connected, nothing drawn or sent), a baseline side
+  by side in the same run that a shared machine's load drift cannot separate.
 
-Reported: the loop period and the cycle's compute time (median, p99, over all cycles of each
-case), the paired ratios view / bare of the medians (the goal: period within 5 %), the view's
-frames drawn per second (the goal: >= 30), overruns, and the load average.
+Reported: the loop period, the cycle's compute time and the loop thread's CPU time per cycle
+(median, p99, over all cycles of each case), the ratios view / bare of the medians (per repeat,
+then their median), the drawing / paused block ratios (the goal: period within 5 %), the
+view's frames drawn per second while drawing (the goal: >= 30), overruns, and the load
+average.
 
     .venv/bin/python benchmarks/view.py [--repeats 3] [--duration 4] [--json]
 """
@@ -42,11 +46,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "view"))
 from view_client import Client, wait_for  # noqa: E402 (the browser stand-in)
 
 PERIOD = 1e-3
+#: Cycles per block of the within-run comparison (drawing on, then paused, alternately).
+BLOCK = 500
 
 
-def loop(session, gizmo, duration: float):
+def loop(session, gizmo, duration: float, on_block=None):
     """The paced loop (its own thread): periods, compute times (wall), the loop thread's CPU
-    time per cycle (s), overruns."""
+    time per cycle (s), overruns; ``on_block(k)`` before each block of BLOCK cycles."""
     out = {}
 
     def run():
@@ -54,6 +60,8 @@ def loop(session, gizmo, duration: float):
         periods, compute, cpu = np.empty(n), np.empty(n), np.empty(n)
         overruns, next_t, last = 0, time.perf_counter(), None
         for i in range(n):
+            if on_block is not None and i % BLOCK == 0:
+                on_block(i // BLOCK)
             start, c0 = time.perf_counter(), time.thread_time()
             periods[i] = start - last if last is not None else PERIOD
             last = start
@@ -114,10 +122,15 @@ def case(robot, duration: float, with_view: bool) -> dict:
         dragger(move, p, R, stop)
         updates0 = view.updates if view else 0
         wall0 = time.perf_counter()
-        periods, compute, cpu, overruns = loop(session, gizmo, duration)
+        on_block = None
+        if view is not None:  # odd blocks paused: the same run, a client connected, no drawing
+            def on_block(k):
+                view.paused = k % 2 == 1
+        periods, compute, cpu, overruns = loop(session, gizmo, duration, on_block)
         wall = time.perf_counter() - wall0
         return {"periods": periods, "compute": compute, "cpu": cpu, "overruns": overruns,
-                "frames_per_s": (view.updates - updates0) / wall if view else 0.0,
+                # drawing half the time (on blocks only)
+                "frames_per_s": 2.0 * (view.updates - updates0) / wall if view else 0.0,
                 "tip_moved": float(np.linalg.norm(session.sim.state().tip_pose[:3, 3]
                                                   - robot.eye.centre_in_base - p)),
                 "gizmo_moves": gizmo.moves}
@@ -154,6 +167,17 @@ def main() -> int:
             "overrun_share": sum(r["overruns"] for r in rs) / len(periods),
             "frames_per_s": statistics.median(r["frames_per_s"] for r in rs),
             "gizmo_moves": sum(r["gizmo_moves"] for r in rs)}
+    # within the view's runs: each drawing block against the paused block after it
+    block_ratio = {"period": [], "cpu": []}
+    for r in runs["view"]:
+        n = len(r["periods"]) // BLOCK
+        for k in range(0, n - 1, 2):
+            on, off = slice(k * BLOCK, (k + 1) * BLOCK), slice((k + 1) * BLOCK, (k + 2) * BLOCK)
+            for key, name in (("period", "periods"), ("cpu", "cpu")):
+                block_ratio[key].append(float(np.median(r[name][on]) / np.median(r[name][off])))
+    result["blocks_ratio_period_median"] = statistics.median(block_ratio["period"])
+    result["blocks_ratio_cpu_median"] = statistics.median(block_ratio["cpu"])
+    result["block_pairs"] = len(block_ratio["period"])
     pairs = list(zip(runs["bare"], runs["view"]))
     result["ratio_period_median"] = statistics.median(
         float(np.median(v["periods"]) / np.median(b["periods"])) for b, v in pairs)
@@ -179,7 +203,11 @@ def main() -> int:
     print(f"  view / bare: period median {result['ratio_period_median']:.3f}, p99 "
           f"{result['ratio_period_p99']:.3f}; compute median "
           f"{result['ratio_compute_median']:.3f}, loop-thread CPU median "
-          f"{result['ratio_cpu_median']:.3f} (goal: period within 5 %, >= 30 frames/s)")
+          f"{result['ratio_cpu_median']:.3f}")
+    print(f"  drawing / paused blocks of the same runs ({result['block_pairs']} pairs of "
+          f"{BLOCK} cycles): period median {result['blocks_ratio_period_median']:.3f}, "
+          f"loop-thread CPU median {result['blocks_ratio_cpu_median']:.3f} "
+          "(goal: period within 5 %, >= 30 frames/s)")
     return 0
 
 

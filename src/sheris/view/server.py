@@ -91,6 +91,8 @@ class LiveView:
         self._frame: ViewFrame | None = None
         #: True when the view will draw the next published frame (the loop builds one then)
         self.wants_frame = True
+        #: drawing paused: the view sends nothing and the loop builds no frame
+        self.paused = False
         #: a callable -> ViewFrame | None polled by the view's thread in place of publish()
         self.source = None
         self._drawn: ViewFrame | None = None
@@ -322,7 +324,8 @@ class LiveView:
             self._gizmo.position = tuple(snap[0] * MM)
             self._gizmo.wxyz = tuple(quaternion_of(snap[1]))
             self._gizmo.visible = True
-        if not self.clients():
+        if self.paused or not self.clients():
+            self.wants_frame = not self.paused and self.wants_frame
             return False
         frame = self._frame if self.source is None else self.source()
         if frame is None or frame is self._drawn:
