@@ -53,6 +53,9 @@ def _exit_code(argv) -> int:
     (["sim", "--view", "70000"], "argument --view: the port must be"),
     (["teleop", "--view", ":80"], "argument --view: empty host"),
     (["serve", "--driver", "--view", "0"], "--view: not with --driver"),
+    (["sim", "--duration", "0.1", "--view", "10.255.255.1:0"], "--view: cannot listen on"),
+    (["teleop", "--duration", "0.1", "--view", "no-such-host.invalid:0"],
+     "--view: cannot listen on"),
 ])
 def test_bad_values_are_one_line_errors(argv, message, capsys):
     assert _exit_code(argv) == 2
@@ -106,7 +109,7 @@ def test_serve_with_a_view_serves_the_page():
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 101)))
     env.pop("CYCLONEDDS_URI", None)
     proc = subprocess.Popen([sys.executable, "-m", "sheris.cli.main", "serve", "--duration",
-                             "6", "--force-rate", "100", "--view", "127.0.0.1:0"],
+                             "5", "--force-rate", "100", "--view", "127.0.0.1:0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     client = None
     try:

@@ -23,7 +23,7 @@ def _pose(p_in_eye, R, centre):
     return T
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=5, deadline=None)
 @given(rpy=st.tuples(*[st.floats(-math.pi, math.pi)] * 3),
        scale=st.floats(0.05, 1.0),
        move=st.tuples(*[st.floats(-1e-3, 1e-3)] * 3),

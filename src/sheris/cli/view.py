@@ -43,8 +43,8 @@ def open_view(args, robot, **kwargs):
     try:
         view = LiveView(robot, host, port, **kwargs)
     except OSError as exc:
-        raise ValueError(f"--view: cannot listen on {host}:{port} ({exc.strerror or exc}) "
-                         f"(got {host}:{port})") from None
+        raise ValueError(f"--view: cannot listen on {host}:{port} "
+                         f"({exc.strerror or exc})") from None
     print(f"view: {view.url} (open it in a browser)", file=sys.stderr, flush=True)
     return view.start()
 

@@ -17,6 +17,7 @@ import collections
 import contextlib
 import io
 import math
+import socket
 import sys
 import threading
 import time
@@ -43,6 +44,17 @@ TRAIL_POINTS, TRAIL_STEP = 600, 0.005
 #: Rate (Hz) of the panel's text and the trail, the larger messages.
 SLOW_RATE = 5.0
 GOOD, WARN, BAD = "#1a7f37", "#b07d00", "#cf222e"
+
+
+def check_host(host: str) -> None:
+    """``OSError`` (saying why) unless this machine can listen on ``host`` (a busy port is not
+    checked: viser then moves on to the next free one)."""
+    try:
+        family, _, _, _, address = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)[0]
+    except socket.gaierror as exc:
+        raise OSError(f"unknown host {host!r} ({exc.strerror})") from None
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        probe.bind(address[:2] if family == socket.AF_INET else address)
 
 
 def _quiet():
@@ -101,6 +113,7 @@ class LiveView:
         self._panel_text = ""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        check_host(host)  # viser would retry an address it cannot bind forever
         with _quiet():  # viser prints its own banner; the command prints the address
             self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
         self.host = host
