@@ -91,3 +91,46 @@ def test_buttons_on_a_session(robot):
     assert not session.hold_requested and gizmo.engaged
     tip = session.sim.state().tip_pose
     assert np.allclose(gizmo.pose()[0], tip[:3, 3] - robot.eye.centre_in_base)
+
+
+class FakeNode:
+    """What watch_node uses of a RobotNode: its command queue, cycle hooks, the teleop slots."""
+
+    def __init__(self, robot):
+        self.robot = robot
+        self.cycle_hooks = []
+        self.extra_topics = []
+        self.default_mode = None
+        self.state = "DISABLED"
+        self.cycles = 0
+        self.queued = []
+        self._snapshot = None
+        self._compute = []
+
+    def _queue(self, kind, *payload):
+        self.queued.append((kind, *payload))
+
+
+def test_serve_buttons_are_state_commands_and_the_gizmo_teleoperates(robot):
+    from sheris.teleop import start_configuration
+    from sheris.view import GizmoDevice
+    from sheris.view.loops import watch_node
+
+    node, view, gizmo = FakeNode(robot), FakeView(), GizmoDevice()
+    watch_node(node, view, gizmo)
+    assert view.source() is None  # no cycle yet: nothing to draw
+    assert node.default_mode is not None  # the gizmo is the node's teleoperation
+    q = start_configuration(robot)
+
+    class State:
+        tip_pose = robot.forward(q)
+
+    hook, teleop_hook = node.cycle_hooks[0], node.cycle_hooks[1]
+    view.commands.extend(["enable", "hold", "resume"])
+    hook(node, State, 0.0, np.zeros(3))
+    assert node.queued == [("state", "enable"), ("state", "pause"), ("state", "resume")]
+    assert gizmo.engaged  # on the tip
+    node.state = "ENABLED"
+    teleop_hook(node, State, 0.001, np.zeros(3))  # the gizmo's sample, on the wall clock
+    mode = node.default_mode()
+    assert mode.target(0.001, State.tip_pose) is not None
