@@ -77,9 +77,11 @@ def test_replay_slider_and_play(recording, robot):
         assert rec.t[i] <= t < (rec.t[i + 1] if i + 1 < len(rec) else np.inf)
         assert view._frame.t == rec.t[i] and np.array_equal(view._frame.q, rec.q[i])
         assert len(view._trail) == i + 1
+        replay.slider.value = float(rec.t[0])
         replay.play.value = True
-        time.sleep(0.02)
-        assert replay.tick() > i  # playing moves on
+        replay._wall -= 0.01  # 10 ms of wall time since the last tick (no sleep: no flake)
+        j = replay.tick()
+        assert rec.t[0] + 0.01 <= rec.t[j] + 1e-3 and j < len(rec) - 1  # playing moves on
         with pytest.raises(ValueError, match="speed"):
             Replay(view, rec, speed=0.0)
     finally:
