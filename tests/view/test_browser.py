@@ -9,8 +9,9 @@ import pytest
 
 from sheris.view.browser import find_chromium, screenshot
 
-pytestmark = pytest.mark.skipif(find_chromium() is None, reason="needs Debian's chromium (the CI "
-                                "installs it: apt-get install chromium)")
+pytestmark = [pytest.mark.slow,  # a browser rendering in software: ~15 s on 2 cores
+              pytest.mark.skipif(find_chromium() is None, reason="needs Debian's chromium "
+                                 "(the CI installs it: apt-get install chromium)")]
 
 
 def test_the_page_shows_the_eye(robot, tmp_path):

@@ -105,6 +105,7 @@ def test_teleop_from_the_gizmo_holds_without_a_browser(capsys):
     assert summary["samples_accepted"] == 0 and "press Enable" in out.err
 
 
+@pytest.mark.slow  # a DDS server in a subprocess: seconds to start on a loaded machine
 def test_serve_with_a_view_serves_the_page():
     import random
 
