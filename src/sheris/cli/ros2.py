@@ -14,6 +14,8 @@ import threading
 import time
 
 from .mcaplog import add_mcap_option, mcap_path, record_live
+from .view import add_view_option, open_view
+
 
 def register(sub) -> None:
     p = sub.add_parser("serve", help="run the robot as a ROS 2 node (CRTK topics over DDS)")
@@ -58,6 +60,8 @@ def register(sub) -> None:
                       help="run the bare simulation as a joint-level CRTK robot (no "
                       "controller, no fixtures: it obeys servo_jv)")
     add_mcap_option(p)
+    add_view_option(p, extra="; without --teleop, the view's target gizmo teleoperates "
+                    "the robot once enabled")
     p.set_defaults(func=serve)
 
 
@@ -86,6 +90,24 @@ def _claim_cpu(nice: int) -> None:
         print(f"sheris serve: note: running at normal priority ({exc.strerror})", flush=True)
 
 
+def _view(args, robot, server):
+    """``--view``: the live view on the robot node (read in the view's thread), its buttons as
+    state commands, and the gizmo as the teleoperation source unless ``--teleop`` is given."""
+    if args.view is None:
+        return None
+    from ..ros2.server import _controller_config
+    from ..view import GizmoDevice
+    from ..view.loops import watch_node
+    from ..view.server import COMMANDS
+
+    teleop_config = _controller_config(args)[1]
+    gizmo = None if args.teleop else GizmoDevice(teleop_config)
+    view = open_view(args, robot, controls=COMMANDS, gizmo=gizmo,
+                     controller_config=server.node.config)
+    watch_node(server.node, view, gizmo, teleop_config)
+    return view
+
+
 def serve(args) -> int:
     from .main import load_robot
 
@@ -94,6 +116,9 @@ def serve(args) -> int:
                          f"(got {args.duration!r})")
     rates = _rates(args.rate)
     mcap = mcap_path(args)
+    if args.view is not None and args.driver:
+        raise ValueError("--view: not with --driver (the bare driver has no tip or controller "
+                         "to show)")
     robot = load_robot(args)
     from ..ros2 import dds
     from ..ros2.server import build
@@ -102,10 +127,11 @@ def serve(args) -> int:
     sys.setswitchinterval(2e-4)  # the control thread must get the GIL back within its cycle
     _claim_cpu(args.nice)  # before any thread starts: Linux threads inherit it, Cyclone's too
     node = dds.Node(network=args.network)
-    recorder = None
+    recorder = view = None
     try:
         server = build(robot, node, args, namespace, rates)
         recorder = record_live(mcap, server.node)
+        view = _view(args, robot, server)
         stop = threading.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
@@ -127,6 +153,8 @@ def serve(args) -> int:
         else:
             print(f"sheris serve: stopped cleanly ({server.summary()})", flush=True)
     finally:
+        if view is not None:
+            view.stop()
         if recorder is not None:
             recorder.close()
         node.close()
