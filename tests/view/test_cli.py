@@ -40,6 +40,19 @@ def test_view_run_replays_a_recording(recording, capsys):
     assert recording[0].t[0] <= summary["time_shown"] <= recording[0].t[-1]
 
 
+def test_view_run_replays_an_mcap_log(recording, robot, tmp_path, capsys):
+    from sheris.logs import write_recording
+
+    log = write_recording(tmp_path / "run.mcap", robot, recording[0])
+    assert main(["view", str(log), "--view", "127.0.0.1:0", "--duration", "0.3", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["samples"] == len(recording[0])
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(log.read_bytes()[:100])
+    assert main(["view", str(damaged), "--view", "127.0.0.1:0", "--duration", "0.1"]) == 2
+    assert "RUN: not a readable log" in capsys.readouterr().err
+
+
 def _exit_code(argv) -> int:
     try:
         return main(argv)

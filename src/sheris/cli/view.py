@@ -52,8 +52,8 @@ def open_view(args, robot, **kwargs):
 def register(sub) -> None:
     p = sub.add_parser("view", help="replay a saved run in the browser (live 3-D view with a "
                        "time slider)")
-    p.add_argument("run", metavar="RUN", help="a recording (.npz from --record) or a run file "
-                   "(.npz from evaluate --save-runs)")
+    p.add_argument("run", metavar="RUN", help="a recording (.npz from --record), a run file "
+                   "(.npz from evaluate --save-runs) or an MCAP log (.mcap from --mcap)")
     p.add_argument("--view", metavar="[HOST:]PORT", type=_address, default="8080",
                    help="where to serve it (default 8080 on 127.0.0.1)")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
@@ -65,11 +65,18 @@ def register(sub) -> None:
 
 
 def load_run(path):
-    """The :class:`~sheris.sim.Recording` in ``path``: a recording or an evaluation run file
-    (its recording). ``ValueError`` saying why neither reads."""
+    """The :class:`~sheris.sim.Recording` in ``path``: a recording, an evaluation run file (its
+    recording) or an MCAP log (``--mcap``). ``ValueError`` saying why none reads."""
     from ..evaluation import EvaluationRun
     from ..sim import Recording
 
+    if str(path).endswith(".mcap"):
+        from ..logs.reader import read_recording
+
+        try:
+            return read_recording(path)
+        except ValueError as exc:
+            raise ValueError(f"RUN: {exc}") from None
     try:
         return Recording.load(path)
     except ValueError as first:
