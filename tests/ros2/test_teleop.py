@@ -57,8 +57,14 @@ def test_an_omni_stream_moves_the_tip_and_gets_force_feedback(served):
             break
     assert settled, "the tip did not settle within 8 s"
     moved = tip(c) - start
-    # device x -> eye x, 1:10: 5 mm of stylus -> 0.5 mm of tip
-    assert moved[0] == pytest.approx(5e-4, abs=1.5e-4), moved
+    # device x -> eye x, 1:10: 5 mm of stylus -> 0.5 mm of tip; a loaded host can starve the
+    # server's loop past the 50 ms watchdog, which holds and re-anchors (saying so): the
+    # stylus motion during the hold is then not the tip's
+    dropouts = [x for x in c.lines("status", t0) if "teleop: no device sample" in x]
+    if dropouts:
+        assert 0.0 < moved[0] <= 6.5e-4, (moved, dropouts)
+    else:
+        assert moved[0] == pytest.approx(5e-4, abs=1.5e-4), moved
     assert np.abs(moved[1:]).max() < 1.5e-4
     got = feedback.since(t0)
     assert len(got) > 100

@@ -177,7 +177,17 @@ class Node:
         """Delete the participant and everything in it, then the domain (idempotent).
         Cyclone's Python binding deletes entities in ``__del__``; it is called here so that
         the deletion happens now, not whenever the objects are collected."""
-        self._entities.clear()
+        entities, self._entities = getattr(self, "_entities", []), []
+        # A listener callback in progress holds a reference to its reader: were ours dropped
+        # first, the callback's would be the last one, and the reader's deletion would run in
+        # its own listener, waiting for itself (a deadlock seen under load). Removing the
+        # listener waits for a callback in progress; then the entities go, here and now.
+        for e in entities:
+            if isinstance(e, DataReader) and e._listener is not None:
+                e.set_listener(None)
+        for e in entities:
+            e.__del__()
+        entities.clear()
         self._topics.clear()
         participant, self.participant = getattr(self, "participant", None), None
         if participant is not None:

@@ -49,6 +49,8 @@ class _Teleop:
         self.samples: collections.deque = collections.deque(maxlen=1000)
         self.feedback = np.zeros(3)
         self.position = np.zeros(3)
+        self._trips = 0
+        self._had_input = False
         node.default_mode = lambda: WallClockTeleopMode(self.mapping, node.robot.eye)
         node.cycle_hooks.append(self._cycle)
 
@@ -56,10 +58,18 @@ class _Teleop:
         if node.state != "ENABLED":
             self.samples.clear()
             self.feedback = np.zeros(3)
+            self._had_input = False
             return
+        trips = self.mapping.watchdog_trips
+        if trips > self._trips and self._had_input:  # once per dropout of a live stream
+            self.node.line("status", f"teleop: no device sample for "
+                           f"{self.config.watchdog_timeout * 1e3:.0f} ms: holding; the next "
+                           f"sample re-anchors")
+        self._trips = trips
         self.poll(wall)
         while self.samples:
             self.mapping.update(self.samples.popleft())
+            self._had_input = True
         if node.cycles % FEEDBACK_EVERY == 0:
             self.feedback = force_feedback(tip_force, self.config).force_in_device
 
