@@ -32,7 +32,8 @@ INTERRUPTED = 130
 #: Sections of the parameter file that other areas own, and their validators
 #: (``module:function`` taking the ``RobotParams``): the model layer keeps them unparsed and
 #: must not import those areas; the command line sits above every area and checks them all.
-SECTION_VALIDATORS = {"force_sensor": "sheris.force.params:from_robot_params"}
+SECTION_VALIDATORS = {"force_sensor": "sheris.force.params:from_robot_params",
+                      "plant": "sheris.sim.plant_params:from_robot_params"}
 
 _ROBOT_HELP = "robot parameter file (default: the shipped nominal robot)"
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 from ..model.fields import ParameterError, check_number
+from .plant_params import PlantParams
 
 SNAKE_MODELS = ("kinematic", "coupled")
 
@@ -50,6 +51,9 @@ class SimOptions:
         snake_model: ``"kinematic"`` (the virtual joints placed exactly from the kinematics
             core, the fast default) or ``"coupled"`` (24 simulated hinges tied by equality
             constraints, the baseline).
+        plant: the realistic plant between the commands, the robot and the sensors
+            (:class:`~sheris.sim.plant_params.PlantParams`: latency, actuator dynamics,
+            friction, encoders, the snake's cables); None: the ideal plant.
     """
 
     timestep: float = 1e-3
@@ -69,6 +73,7 @@ class SimOptions:
     realtime: bool = False
     actuator_lag: float = 0.005
     snake_model: str = "kinematic"
+    plant: PlantParams | None = None
 
     def __post_init__(self):
         f = "SimOptions."
@@ -90,6 +95,8 @@ class SimOptions:
         if self.snake_model not in SNAKE_MODELS:
             raise ParameterError(f + "snake_model", f"must be one of {list(SNAKE_MODELS)}",
                                  self.snake_model)
+        if self.plant is not None and not isinstance(self.plant, PlantParams):
+            raise ParameterError(f + "plant", "expected PlantParams or None", self.plant)
         self.sensor_steps  # noqa: B018 (validates the rates against the timestep)
         if self.control_rate is not None:
             check_number(f + "control_rate", self.control_rate, positive=True)
@@ -108,5 +115,10 @@ class SimOptions:
         return _period_steps("SimOptions.control_rate", self.control_rate, self.timestep)
 
     def to_dict(self) -> dict:
-        """The options as a plain dict (for recordings)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """The options as a plain dict (for recordings); the plant only when not ideal (an
+        ideal run's recording is the same as before the plant existed)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        plant = out.pop("plant")
+        if plant is not None:
+            out["plant"] = plant.to_dict()
+        return out

@@ -12,6 +12,11 @@ MjData's arrays as views); the FBG wavelengths are computed from the rows in bat
 
 The step is split as MuJoCo's ``mj_step2`` then ``mj_step1``, so that after every step the
 positions, velocities and forces in MuJoCo's data all belong to the current time.
+
+With ``SimOptions.plant`` set, a :class:`~sheris.sim.plant.Plant` stands between the commands
+and MuJoCo's actuators (latency, hold, actuator dynamics, friction, the snake's cables) and
+between the robot and :meth:`Simulation.state` (delay, noise, encoders); the recording keeps the
+truth. Without it (the ideal plant) none of that code runs.
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ from ..kinematics import checks
 from ..kinematics.robot import Robot
 from .mjcf import to_mjcf
 from .options import SimOptions
+from .plant import Plant
+from .plant_snake import SnakeCompensator
 from .recording import Recording, SimState
 from .sensors import SensorLog
 
@@ -104,6 +111,12 @@ class Simulation:
                                    + [m.body_mocapid[self._tip_body]])
         snake = robot.frame_names[7:-1]  # the virtual snake joints, S to the tip
         self._snake_bodies = np.array([m.body(f"{name}_link").id for name in snake])
+        self._plant = (Plant(options.plant, robot, options.timestep)
+                       if options.plant is not None else None)
+        snake = options.plant.snake if options.plant is not None else None
+        period = options.control_steps * options.timestep
+        self._compensator = (SnakeCompensator(snake, robot, period)
+                             if snake is not None and snake.compensate else None)
         self._bind_views()
         self._stepper = self._make_stepper()
         self._sensor_steps = options.sensor_steps
@@ -134,6 +147,11 @@ class Simulation:
         stepper = self._stepper
         stepper.steps = 0
         self._cmd = np.zeros(7)
+        if self._plant is not None:
+            self._command_row[:] = 0.0
+            self._plant.reset(q0, np.zeros(7), np.random.default_rng((int(seed), 0x9A17)))
+            if self._compensator is not None:
+                self._compensator.reset()
         self._log = SensorLog(self._fbg, np.random.default_rng(int(seed)),
                               self.options.fbg_noise, self.options.temperature_change, stepper)
         mujoco.mj_forward(m, d)
@@ -152,7 +170,11 @@ class Simulation:
             raise ValueError(f"qd[{i}] ({self.robot.joint_names[i]}): beyond the speed limit "
                              f"±{vmax[i]!r} (got {qd[i]!r})")
         self._cmd = qd
-        self._data.ctrl[:] = qd
+        if self._plant is None:
+            self._data.ctrl[:] = qd
+        else:  # the plant drives MuJoCo's actuators; the log shows the command
+            self._command_row[:] = qd
+            self._plant.command(qd)
         if self._stepper.steps % self._sensor_steps == 0:  # the sample of this instant shows it
             self._log.set_latest_command(qd)
 
@@ -163,10 +185,24 @@ class Simulation:
             raise ValueError(f"n: expected a non-negative integer number of steps (got {n!r})")
         m, d = self.model, self._data
         advance, step1, step2 = self._stepper.advance, mujoco.mj_step1, mujoco.mj_step2
+        if self._plant is not None:
+            self._step_plant(int(n))
+            return
         for _ in range(int(n)):
             step2(m, d)
             step1(m, d)
             if advance():  # the log's block of rows is full
+                self._log.retire()
+
+    def _step_plant(self, n: int) -> None:
+        m, d = self.model, self._data
+        advance, step1, step2 = self._stepper.advance, mujoco.mj_step1, mujoco.mj_step2
+        drive, q, qd, ctrl = self._plant.drive, self._q, self._qd, d.ctrl
+        for _ in range(n):
+            ctrl[:] = drive(q, qd)
+            step2(m, d)
+            step1(m, d)
+            if advance():
                 self._log.retire()
 
     def run(self, duration: float, controller=None, record: bool = True, *, on_frame=None,
@@ -194,6 +230,8 @@ class Simulation:
             frame_period = 1.0 / (frame_rate * self.options.timestep)  # steps, >= 1
             frames = next_frame = 0
         control_steps = self._control_steps if controller is not None else 0
+        if controller is not None and self._compensator is not None:
+            controller = self._compensator.wrap(controller)  # the cables' feedforward
         # Without a controller, still return every 10 ms (pacing, frames).
         idle_steps = max(1, round(0.01 / self.options.timestep))
         if record:
@@ -248,10 +286,16 @@ class Simulation:
         return self._stepper.steps * self.options.timestep
 
     def state(self) -> SimState:
-        """The current :class:`SimState` (FBG: the latest sensor sample, computed when read)."""
+        """The current :class:`SimState` (FBG: the latest sensor sample, computed when read).
+        With a plant, the joints are as measured (the snake at its motors) and the tip pose is
+        their forward kinematics; the forces and the RCM error stay true."""
         stepper = self._stepper
-        return SimState(t=self.time, q=self._q, qd=self._qd, q_cmd=self._cmd,
-                        tip_pose=stepper.tip_pose, rcm_error=stepper.rcm_error,
+        q, qd, tip_pose = self._q, self._qd, stepper.tip_pose
+        if self._plant is not None:
+            q, qd = self._plant.measure(q, qd)
+            tip_pose = self.robot.forward(q)
+        return SimState(t=self.time, q=q, qd=qd, q_cmd=self._cmd,
+                        tip_pose=tip_pose, rcm_error=stepper.rcm_error,
                         tip_force_in_base=stepper.tip_force,
                         sclera_force_in_base=stepper.sclera_force,
                         fbg_shifts=self._log.fbg_reader(), eye_rotation=self._eye_rotation())
@@ -306,6 +350,7 @@ class Simulation:
         self._q = d.qpos[a:a + 7]
         self._qd = d.qvel[b:b + 7]
         self._zero_rotation = _readonly(np.zeros(3))
+        self._command_row = np.zeros(7)  # the log's command column, with a plant
 
     def _eye_rotation(self) -> np.ndarray:
         if not self.options.eye_rotation:
@@ -325,6 +370,8 @@ class Simulation:
         views = {name: getattr(d, name) for name in (
             "qpos", "qvel", "ctrl", "xpos", "xmat", "site_xpos", "site_xmat", "cvel", "cdof",
             "subtree_com", "qfrc_applied")}
+        if self._plant is not None:
+            views["ctrl"] = self._command_row
         indices = {"qadr": int(self._qadr[0]), "dadr": int(self._dadr[0]), "tool": self._tool,
                    "tip_body": self._tip_body, "eye_body": self._eye_body,
                    "tip_site": self._tip_site, "trocar_site": self._trocar_site,

@@ -1,0 +1,195 @@
+"""``Plant``: what stands between the controller and the simulated robot on a real one.
+
+Command path, per physics step: the commanded joint velocities arrive ``latency`` late, the
+low-level controller samples them at ``hold_rate`` (zero-order hold), each axis follows its
+sample through a second-order velocity loop (bandwidth, damping) saturated in speed and
+acceleration, the stages lose speed to friction (stick-slip band, Coulomb, viscous), and the
+snake's motors bend the snake through the cables' backlash and hysteresis
+(:mod:`sheris.sim.plant_snake`). The result is the velocity handed to MuJoCo's actuators.
+
+Measurement path, when the controller reads the state: the joints (the stages and the SHER
+rotary joints as MuJoCo has them; the snake's two motors, not its bend) ``measurement_delay``
+late, plus noise, quantised to the encoders' counts; the tip pose then follows from the
+measured joints (the robot knows no better).
+
+With :class:`PlantParams` all off, every stage is a pass-through; ``SimOptions.plant = None``
+(the ideal plant) does not use this module at all.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..model.fields import ParameterError
+from .plant_params import STAGES, PlantParams
+from .plant_snake import Hysteresis
+
+SNAKE = slice(5, 7)
+
+
+def whole_steps(field: str, seconds: float, timestep: float) -> int:
+    """``seconds`` as a whole number of timesteps; ``ParameterError`` naming ``field``."""
+    steps = seconds / timestep
+    n = round(steps)
+    if abs(steps - n) > 1e-6 * max(1.0, steps):
+        raise ParameterError(field, f"must be a whole number of timesteps ({timestep!r} s)",
+                             seconds)
+    return n
+
+
+def second_order_zoh(bandwidth, damping, timestep: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation (input held over a step) of ``v'' = w² (u - v) - 2 zeta w v'``,
+    ``w = 2 pi bandwidth``, per axis: ``A`` (n, 2, 2) and ``B`` (n, 2) on the state (v, v')."""
+    A, B = [], []
+    for f, z in zip(bandwidth, damping):
+        w = 2.0 * np.pi * f
+        M = np.zeros((3, 3))
+        M[0, 1] = 1.0
+        M[1] = [-w * w, -2.0 * z * w, w * w]
+        E = expm(M * timestep)
+        A.append(E[:2, :2])
+        B.append(E[:2, 2])
+    return np.array(A), np.array(B)
+
+
+class Plant:
+    """The realistic plant of one simulation (``params``, ``robot``'s limits, ``timestep`` s).
+    ``ParameterError`` for times that are not whole numbers of timesteps."""
+
+    def __init__(self, params: PlantParams, robot, timestep: float):
+        if not isinstance(params, PlantParams):
+            raise ValueError(f"plant: expected PlantParams (got {type(params).__name__})")
+        self.params = params
+        self._dt = timestep
+        self._latency = whole_steps("plant.latency", params.latency, timestep)
+        self._delay = whole_steps("plant.measurement_delay", params.measurement_delay, timestep)
+        self._hold = 1
+        if params.hold_rate is not None:
+            rate = params.hold_rate
+            if rate * timestep > 1.0 + 1e-9:
+                raise ParameterError("plant.hold_rate", f"must be <= 1/timestep "
+                                     f"({1.0 / timestep!r} Hz)", rate)
+            try:
+                self._hold = whole_steps("plant.hold_rate", 1.0 / rate, timestep)
+            except ParameterError:
+                raise ParameterError("plant.hold_rate", f"1/rate must be a whole number of "
+                                     f"timesteps ({timestep!r} s)", rate) from None
+        self._vmax = np.asarray(robot.velocity_limit, dtype=float)
+        self._amax = np.array([lim.acceleration for lim in robot.params.limits])
+        self._dv = self._amax * timestep  # the largest speed change in a step
+        a = params.actuators
+        if a is not None:
+            A, B = second_order_zoh(a.bandwidth, a.damping, timestep)
+            self._A00, self._A01, self._A10, self._A11 = (A[:, 0, 0], A[:, 0, 1], A[:, 1, 0],
+                                                          A[:, 1, 1])
+            self._B0, self._B1 = B[:, 0], B[:, 1]
+        f = params.friction
+        if f is not None:
+            self._breakaway = np.array(f.breakaway)
+            self._coulomb = np.array(f.coulomb)
+            self._keep = 1.0 - np.array(f.viscous)
+        e = params.encoders
+        self._count = np.array(e.steps) if e is not None else None
+        self._noise = np.array(params.noise_std) if params.noise_std is not None else None
+        self._snake = Hysteresis(params.snake) if params.snake is not None else None
+        self.reset(np.zeros(7), np.zeros(7), np.random.default_rng(0))
+
+    def reset(self, q, qd, rng: np.random.Generator) -> None:
+        """At rest at ``q`` (7,): no command pending, the plays relaxed, ``rng`` for the noise."""
+        self._rng = rng
+        self._pending: deque = deque()
+        self._arrived = np.zeros(7)     # the latest command out of the latency
+        self._held = np.zeros(7)        # the low-level controller's sample of it
+        self._v = np.zeros(7)
+        self._a = np.zeros(7)
+        self._stuck = np.ones(STAGES, dtype=bool)
+        self._motor = np.array(q[SNAKE], dtype=float)
+        if self._snake is not None:
+            self._snake.reset(self._motor)
+        self._bend = self._motor.copy()
+        self._steps = 0
+        n = self._delay + 1
+        self._q_history = np.tile(np.asarray(q, dtype=float), (n, 1))
+        self._qd_history = np.zeros((n, 7))
+
+    @property
+    def motor(self) -> np.ndarray:
+        """The snake's motor angles (yaw, pitch) (rad): the side the encoders see."""
+        return self._motor.copy()
+
+    def command(self, qd) -> None:
+        """A new velocity command (7,) (m/s, rad/s), arriving ``latency`` from now."""
+        self._pending.append((self._steps + self._latency, np.array(qd, dtype=float)))
+
+    def drive(self, q, qd) -> np.ndarray:
+        """One physics step from the true joints ``q``, ``qd`` (7,): the actuator velocities
+        (7,) (m/s, rad/s) for MuJoCo during it."""
+        k = self._steps
+        if self._delay:
+            self._record(k, q, qd)
+        pending = self._pending
+        while pending and pending[0][0] <= k:
+            self._arrived = pending.popleft()[1]
+        if k % self._hold == 0:
+            self._held = self._arrived
+        v = self._actuate(self._held)
+        out = v.copy()
+        if self.params.friction is not None:
+            out[:STAGES] = self._friction(v[:STAGES])
+        # The snake: the motor turns by v; the joint MuJoCo bends is the real bend.
+        motor = self._motor + v[SNAKE] * self._dt
+        self._motor = motor
+        bend = self._snake.update(motor) if self._snake is not None else motor
+        out[SNAKE] = (bend - self._bend) / self._dt
+        self._bend = bend
+        self._steps = k + 1
+        return out
+
+    def _actuate(self, u: np.ndarray) -> np.ndarray:
+        if self.params.actuators is None:
+            self._v = u
+            return u
+        v, a, dt = self._v, self._a, self._dt
+        v_new = self._A00 * v + self._A01 * a + self._B0 * u
+        a_new = self._A10 * v + self._A11 * a + self._B1 * u
+        mn, mx, dv, vmax, amax = np.minimum, np.maximum, self._dv, self._vmax, self._amax
+        v_new = mn(mx(mn(mx(v_new, v - dv), v + dv), -vmax), vmax)
+        self._a = mn(mx(a_new, -amax), amax)
+        self._v = v_new
+        return v_new
+
+    def _friction(self, v: np.ndarray) -> np.ndarray:
+        speed = np.abs(v)
+        stuck = self._stuck
+        stuck = np.where(stuck, speed <= self._breakaway, speed < self._coulomb)
+        self._stuck = stuck
+        moving = np.maximum(speed - self._coulomb, 0.0) * self._keep
+        return np.where(stuck, 0.0, np.sign(v) * moving)
+
+    def _record(self, k: int, q, qd) -> None:
+        """Keep what the sensors see at step ``k``: the joints, the snake at its motors."""
+        i = k % len(self._q_history)
+        row = self._q_history[i]
+        row[:] = q
+        row[SNAKE] = self._motor
+        row = self._qd_history[i]
+        row[:] = qd
+        row[SNAKE] = self._v[SNAKE]
+
+    def measure(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
+        """The measured joints and velocities (7,) now, given the true ``q``, ``qd``."""
+        if self._delay:
+            i = (self._steps - self._delay) % len(self._q_history)
+            q_seen, qd_seen = self._q_history[i].copy(), self._qd_history[i].copy()
+        else:
+            q_seen, qd_seen = np.array(q, dtype=float), np.array(qd, dtype=float)
+            q_seen[SNAKE] = self._motor
+            qd_seen[SNAKE] = self._v[SNAKE]
+        if self._noise is not None:
+            q_seen += self._noise * self._rng.standard_normal(7)
+        if self._count is not None:
+            q_seen = np.round(q_seen / self._count) * self._count
+        return q_seen, qd_seen

@@ -1,0 +1,181 @@
+"""The I²RIS cable actuation: the bend follows the motor through backlash and hysteresis.
+
+Model (per DoF, rad): the cables' backlash is a play operator of half-width ``c`` on the motor
+angle, ``b = play_c(motor)``; the bend is a Prandtl–Ishlinskii operator on it,
+``bend = w0 b + sum_i w_i play_{r_i}(b)``. Every play operator is rate independent (its output
+depends on the order of the input's values, not on their timing) and monotone, so with
+``w0 > 0, w_i >= 0`` the model is invertible along any monotone move (:meth:`inverse`): the
+compensator's feedforward. :func:`identify` fits ``c, w0, w_i`` (thresholds given) to a record of
+motor angles and measured bends with scipy (a bounded scalar search on ``c``, a bounded linear
+least squares for the weights, which the output is linear in).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import lsq_linear, minimize_scalar
+
+from .plant_params import SnakeActuation
+
+
+class Hysteresis:
+    """Backlash + Prandtl–Ishlinskii on ``channels`` DoF (yaw, pitch); angles in rad."""
+
+    def __init__(self, params: SnakeActuation, channels: int = 2):
+        self.params = params
+        self._c = float(params.backlash)
+        self._w0 = float(params.linear_weight)
+        self._r = np.asarray(params.thresholds, dtype=float)
+        self._w = np.asarray(params.weights, dtype=float)
+        self._channels = channels
+        self.reset(np.zeros(channels))
+
+    def reset(self, motor) -> None:
+        """Relaxed at ``motor`` (channels,): every play centred on it."""
+        motor = np.array(motor, dtype=float)
+        self._b = motor.copy()
+        self._p = np.repeat(motor[:, None], len(self._r), axis=1)
+
+    def update(self, motor) -> np.ndarray:
+        """Move the motor to ``motor`` (channels,) (rad); returns the bend (rad)."""
+        c = self._c
+        b = np.minimum(np.maximum(self._b, motor - c), motor + c)
+        p = np.minimum(np.maximum(self._p, b[:, None] - self._r), b[:, None] + self._r)
+        self._b, self._p = b, p
+        return self._w0 * b + p @ self._w
+
+    @property
+    def bend(self) -> np.ndarray:
+        """The bend of the current state (rad)."""
+        return self._w0 * self._b + self._p @ self._w
+
+    def inverse(self, bend, motor) -> np.ndarray:
+        """The motor angles (channels,) that bring the bend to ``bend`` from the current state
+        with the motor now at ``motor``, by one monotone move (no state change)."""
+        bend = np.asarray(bend, dtype=float)
+        out = np.array(motor, dtype=float)
+        now = self.bend
+        for k in range(self._channels):
+            if bend[k] > now[k]:
+                out[k] = self._up(bend[k], self._b[k], self._p[k], self._c)
+            elif bend[k] < now[k]:
+                out[k] = -self._up(-bend[k], -self._b[k], -self._p[k], self._c)
+        return out
+
+    def _up(self, target: float, b: float, p: np.ndarray, c: float) -> float:
+        """The motor angle that raises the bend to ``target``: the output of b' >= b is
+        ``w0 b' + sum w_i max(p_i, b' - r_i)``, piecewise linear; then motor = b' + c."""
+        knees = p + self._r            # where play i starts to move
+        order = np.argsort(knees)
+        x, y = b, self._w0 * b + p @ self._w
+        slope = self._w0 + self._w[knees <= b].sum()
+        for i in order:
+            if knees[i] <= b:
+                continue
+            y_knee = y + slope * (knees[i] - x)
+            if y_knee >= target:
+                break
+            x, y = knees[i], y_knee
+            slope += self._w[i]
+        return x + (target - y) / slope + c
+
+    def run(self, motor) -> np.ndarray:
+        """The bends (N, channels) of a motor sequence (N, channels) from the current state."""
+        motor = np.asarray(motor, dtype=float)
+        return np.array([self.update(m) for m in motor])
+
+
+def _regressors(motor: np.ndarray, backlash: float, thresholds: np.ndarray) -> np.ndarray:
+    """Columns [b, play_r1(b), ...] (N * channels, 1 + len(r)) of a motor record, relaxed at its
+    first sample."""
+    n, ch = motor.shape
+    c = backlash
+    b = motor[0].copy()
+    p = np.repeat(b[:, None], len(thresholds), axis=1)
+    out = np.empty((n, ch, 1 + len(thresholds)))
+    for k in range(n):
+        b = np.minimum(np.maximum(b, motor[k] - c), motor[k] + c)
+        p = np.minimum(np.maximum(p, b[:, None] - thresholds), b[:, None] + thresholds)
+        out[k, :, 0] = b
+        out[k, :, 1:] = p
+    return out.reshape(n * ch, -1)
+
+
+def identify(motor, bend, thresholds, *, max_backlash: float = 0.1) -> SnakeActuation:
+    """Fit backlash and weights to ``motor`` and measured ``bend`` (N, channels) (rad), the
+    record starting at rest (relaxed) at its first sample. ``thresholds`` (rad, increasing) are
+    the play operators' half-widths; ``max_backlash`` bounds the search (rad). ``ValueError`` for
+    arrays that do not match or are not finite."""
+    motor = np.asarray(motor, dtype=float)
+    bend = np.asarray(bend, dtype=float)
+    if motor.ndim == 1:
+        motor, bend = motor[:, None], bend[:, None] if bend.ndim == 1 else bend
+    if motor.shape != bend.shape or len(motor) < 10:
+        raise ValueError(f"bend: expected the motor record's shape {motor.shape} with at least "
+                         f"10 samples (got {bend.shape})")
+    if not (np.all(np.isfinite(motor)) and np.all(np.isfinite(bend))):
+        raise ValueError("motor, bend: must be finite")
+    r = np.asarray(thresholds, dtype=float)
+    y = bend.ravel()
+
+    def fit(c: float):
+        X = _regressors(motor, c, r)
+        sol = lsq_linear(X, y, bounds=(np.r_[1e-6, np.zeros(len(r))], np.inf))
+        return sol
+
+    best = minimize_scalar(lambda c: fit(c).cost, bounds=(0.0, max_backlash), method="bounded",
+                           options={"xatol": 1e-6})
+    c = float(best.x)
+    w = fit(c).x
+    return SnakeActuation(backlash=c, linear_weight=float(w[0]), thresholds=tuple(r.tolist()),
+                          weights=tuple(float(v) for v in w[1:]))
+
+
+class SnakeCompensator:
+    """The controller's inverse-model feedforward for the snake's cables.
+
+    The controller is handed the state with the snake at its *modelled bend* (the model run on
+    the measured motor angles) instead of the motor angles, so its kinematics place the tip
+    where the snake really bends it; its snake velocities, meant for the bend, are turned into
+    the motor velocities that reach that bend one control ``period`` (s) later through the
+    model's inverse, within the motor's position and speed limits. ``model``: the identified
+    :class:`SnakeActuation`; ``robot`` for the limits and the tip pose."""
+
+    def __init__(self, model: SnakeActuation, robot, period: float):
+        self._model = Hysteresis(model)
+        self._robot = robot
+        self._period = float(period)
+        self._vmax = np.asarray(robot.velocity_limit[5:7], dtype=float)
+        self._lower = np.asarray(robot.lower[5:7], dtype=float)
+        self._upper = np.asarray(robot.upper[5:7], dtype=float)
+        self._started = False
+
+    def reset(self) -> None:
+        """Relax the model at the next measured motor angles (the plant at rest)."""
+        self._started = False
+
+    def bend(self, motor) -> np.ndarray:
+        """Advance the model to the measured ``motor`` (2,) angles; the modelled bend (rad)."""
+        if not self._started:
+            self._model.reset(motor)
+            self._started = True
+            return self._model.bend
+        return self._model.update(motor)
+
+    def wrap(self, controller):
+        """``controller(state) -> qd`` seen through the compensator."""
+        from .recording import SimState
+
+        def compensated(state):
+            motor = np.asarray(state.q[5:7], dtype=float)
+            q = np.array(state.q, dtype=float)
+            q[5:7] = self.bend(motor)
+            inner = SimState(state.t, q, state.qd, state.q_cmd, self._robot.forward(q),
+                             state.rcm_error, state.tip_force_in_base,
+                             state.sclera_force_in_base, state._fbg, state.eye_rotation)
+            qd = np.array(controller(inner), dtype=float)
+            target = np.clip(q[5:7] + qd[5:7] * self._period, self._lower, self._upper)
+            motor_target = np.clip(self._model.inverse(target, motor), self._lower, self._upper)
+            qd[5:7] = np.clip((motor_target - motor) / self._period, -self._vmax, self._vmax)
+            return qd
+        return compensated
