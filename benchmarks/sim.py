@@ -12,6 +12,11 @@ moment, CPU time much less), the median of the paired ratios (bare mj_step / ful
 scene / old Python path, full scene / coupled baseline), the per-step wall time (median, p99,
 over 10-step blocks) of the full scene and of bare mj_step, and the load average.
 
+The plant column: the same scene on the realistic plant (``--plant realistic``: latency, hold,
+actuator dynamics, friction, encoders, the snake's cables; ``sheris.sim.plant``) beside the
+ideal one, its real-time factor, per-step median and p99, and the paired ratio ideal /
+realistic (target: the realistic plant >= 20x real time).
+
     .venv/bin/python benchmarks/sim.py [--repeats 9] [--duration 1] [--json]
 """
 
@@ -30,6 +35,7 @@ import numpy as np
 
 from sheris import Robot
 from sheris.sim import SimOptions, Simulation, to_mjcf
+from sheris.sim.plant_params import from_robot_params
 from sheris.sim.scripted import retina_contact_configuration
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -93,10 +99,11 @@ def raw_mujoco(robot, snake_model, q0, duration) -> tuple[float, float]:
     return duration / wall, duration / max(cpu, 1e-9)
 
 
-def step_times(robot, q0, duration) -> tuple[list, list]:
+def step_times(robot, q0, duration, plant=None) -> tuple[list, list]:
     """Per-step wall time (s) over blocks of BLOCK steps: the full scene (recording, sensors
-    on) and bare mj_step on the same (kinematic) model, interleaved block by block."""
-    sim = Simulation(robot, SimOptions())
+    on; on ``plant``, default ideal) and bare mj_step on the same (kinematic) model,
+    interleaved block by block."""
+    sim = Simulation(robot, SimOptions(plant=plant))
     sim.reset(q0)
     sim.command_velocity(motion(robot, q0))
     sim.start_recording()
@@ -130,6 +137,7 @@ def main() -> int:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     robot = Robot.reference()
+    realistic = from_robot_params(robot.params)
     q0 = loaded_start(robot)
     qd = motion(robot, q0)
 
@@ -152,6 +160,11 @@ def main() -> int:
         "full scene + controller reading the FBG at 1 kHz": lambda: run_scene(
             robot, SimOptions(control_rate=1000.0), q0, min(args.duration, 0.2),
             force_controller),
+        "full scene, realistic plant": lambda: run_scene(
+            robot, SimOptions(plant=realistic), q0, args.duration),
+        "full scene + controller at 1 kHz, realistic plant": lambda: run_scene(
+            robot, SimOptions(control_rate=1000.0, plant=realistic), q0, args.duration,
+            kinematic_controller),
         "raw mj_step, kinematic MJCF": lambda: (
             raw_mujoco(robot, "kinematic", q0, args.duration), {}),
         "raw mj_step, coupled MJCF": lambda: (raw_mujoco(robot, "coupled", q0, args.duration), {}),
@@ -170,6 +183,7 @@ def main() -> int:
             checks[name] = info
     load_end = os.getloadavg()
     full_steps, bare_steps = step_times(robot, q0, args.duration * 3)
+    plant_steps, _ = step_times(robot, q0, args.duration * 3, realistic)
     full, base = "full scene (kinematic snake)", "baseline: 24 coupled hinges"
     raw, old = "raw mj_step, kinematic MJCF", "full scene, old Python step (tests' oracle)"
     med = {name: statistics.median(v) for name, v in wall.items()}
@@ -181,8 +195,12 @@ def main() -> int:
     ratio_cpu = paired(full, base, cpu)
     slowdown, slowdown_cpu = paired(raw, full, wall), paired(raw, full, cpu)
     speedup, speedup_cpu = paired(full, old, wall), paired(full, old, cpu)
+    real = "full scene, realistic plant"
+    plant_cost, plant_cost_cpu = paired(full, real, wall), paired(full, real, cpu)
     per_step = {"full_median_us": _p(full_steps, 50) * 1e6, "full_p99_us": _p(full_steps, 99) * 1e6,
-                "bare_median_us": _p(bare_steps, 50) * 1e6, "bare_p99_us": _p(bare_steps, 99) * 1e6}
+                "bare_median_us": _p(bare_steps, 50) * 1e6, "bare_p99_us": _p(bare_steps, 99) * 1e6,
+                "realistic_median_us": _p(plant_steps, 50) * 1e6,
+                "realistic_p99_us": _p(plant_steps, 99) * 1e6}
     result = {"real_time_factor_median": med, "real_time_factor_cpu_median": med_cpu,
               "runs_wall": wall, "runs_cpu": cpu, "checks": checks,
               "ratio_full_over_baseline": ratio, "ratio_full_over_baseline_cpu": ratio_cpu,
@@ -190,6 +208,9 @@ def main() -> int:
               "slowdown_full_vs_bare_mj_step_cpu": slowdown_cpu,
               "speedup_full_vs_old_python_step": speedup,
               "speedup_full_vs_old_python_step_cpu": speedup_cpu, "per_step": per_step,
+              "ratio_ideal_over_realistic_plant": plant_cost,
+              "ratio_ideal_over_realistic_plant_cpu": plant_cost_cpu,
+              "realistic_plant_meets_20x": med[real] >= 20.0,
               "load_average_start": load_start, "load_average_end": load_end,
               "targets": {"slowdown_vs_bare_max": 2.0, "real_time_factor_min": 50.0},
               "meets_targets": slowdown <= 2.0 and med[full] >= 50.0, "repeats": args.repeats,
@@ -217,6 +238,12 @@ def main() -> int:
           f"mj_step median {per_step['bare_median_us']:.2f} us, p99 "
           f"{per_step['bare_p99_us']:.2f} us")
     print(f"  target >= 50x real time (wall, median): {'met' if med[full] >= 50.0 else 'NOT met'}")
+    print(f"  plant: realistic {med[real]:.1f}x real time wall ({med_cpu[real]:.1f}x CPU), "
+          f"target >= 20x: {'met' if med[real] >= 20.0 else 'NOT met'}; ideal / realistic "
+          f"{plant_cost:.2f}x wall, {plant_cost_cpu:.2f}x CPU (median of paired ratios); per "
+          f"step median {per_step['realistic_median_us']:.2f} us, p99 "
+          f"{per_step['realistic_p99_us']:.2f} us (ideal {per_step['full_median_us']:.2f}, "
+          f"{per_step['full_p99_us']:.2f} us)")
     info = checks[full]
     print(f"  (scene check: {info['samples']} samples/run, tip force >= "
           f"{info['tip_force_min'] * 1e3:.1f} mN, sclera force >= "

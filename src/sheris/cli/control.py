@@ -25,6 +25,7 @@ from rich.table import Table
 from ..evaluation.report import GOALS
 from .longrun import check_recording_fits, progress_bar
 from .outputs import output_directory, output_file
+from .plant_option import add_plant_option, plant_from_args, plant_sim_options
 
 
 def register(sub) -> None:
@@ -42,6 +43,7 @@ def register(sub) -> None:
                    help="also evaluate a trajectory written by `sheris plan -o FILE` (.csv or "
                    ".npz); alone unless --trajectories names standard ones too")
     _report_options(p, "evaluation.html")
+    add_plant_option(p)
     p.set_defaults(func=evaluate)
 
     r = sub.add_parser("report", help="rebuild the summary table and the HTML report from "
@@ -69,6 +71,7 @@ def register(sub) -> None:
     t.add_argument("--config", metavar="TOML", default=None,
                    help="controller and mapping configuration ([control], [teleop] tables)")
     t.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    add_plant_option(t)
     t.set_defaults(func=teleop)
 
 
@@ -101,6 +104,7 @@ def evaluate(args) -> int:
     from .main import load_robot
 
     robot = load_robot(args)
+    plant = plant_from_args(args, robot)
     config = _controller_config(args.config)
     names = tuple(args.trajectories or (() if args.reference else STANDARD))
     for n in names:
@@ -126,7 +130,7 @@ def evaluate(args) -> int:
                 task = progress.add_task(f"{name}: planning", total=1.0)
                 traj = build(robot, name, dt=config.timestep) if given is None else given
                 progress.update(task, description=f"{name}: simulating")
-                options = SimOptions(timestep=config.timestep, seed=args.seed)
+                options = SimOptions(timestep=config.timestep, seed=args.seed, plant=plant)
                 run = run_trajectory(robot, traj, config, sim_options=options,
                                      progress=lambda f, task=task: progress.update(task,
                                                                                    completed=f))
@@ -311,7 +315,8 @@ def teleop(args) -> int:
                 raise ValueError(f"{option}: only with --stream or --script")
     record = output_file("--record", args.record, suffix=".npz")
     stream_out = output_file("--write-stream", args.write_stream)
-    session = TeleopSession(robot, controller_config=control, teleop_config=mapping)
+    session = TeleopSession(robot, controller_config=control, teleop_config=mapping,
+                            sim_options=plant_sim_options(args, robot, control.timestep))
     if keyboard:
         if not sys.stdin.isatty():
             raise ValueError("--keyboard: needs an interactive terminal (or use --stream/--script)")

@@ -13,6 +13,8 @@ import sys
 import threading
 import time
 
+from .plant_option import add_plant_option
+
 
 def register(sub) -> None:
     p = sub.add_parser("serve", help="run the robot as a ROS 2 node (CRTK topics over DDS)")
@@ -56,6 +58,7 @@ def register(sub) -> None:
     mode.add_argument("--driver", action="store_true",
                       help="run the bare simulation as a joint-level CRTK robot (no "
                       "controller, no fixtures: it obeys servo_jv)")
+    add_plant_option(p)
     p.set_defaults(func=serve)
 
 

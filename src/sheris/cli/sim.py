@@ -18,6 +18,7 @@ from rich.table import Table
 
 from .longrun import check_recording_fits, progress_bar
 from .outputs import output_directory, output_file
+from .plant_option import add_plant_option, plant_from_args
 
 MM, MN, PM = 1e3, 1e3, 1e12
 
@@ -51,6 +52,7 @@ def register(subparsers) -> None:
                    help="play a timed trajectory written by `sheris plan -o FILE` (.csv or .npz) "
                         "instead of the circle, for its duration plus 0.5 s")
     p.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
+    add_plant_option(p)
     p.set_defaults(func=_sim)
 
 
@@ -97,7 +99,7 @@ def _sim(args) -> int:
 
     options = SimOptions(seed=args.seed, control_rate=args.control_rate,
                          eye_rotation=args.eye_rotation, snake_model=args.snake_model,
-                         realtime=args.realtime)
+                         realtime=args.realtime, plant=plant_from_args(args, robot))
     sim = Simulation(robot, options)
     planned = None
     if args.reference:  # a planned trajectory instead of the circle, checked before the run

@@ -30,12 +30,12 @@ class SimulatedRobot:
 
     kind = "simulation"
 
-    def __init__(self, robot, *, q0=None, seed: int = 0, period: float = 1e-3):
+    def __init__(self, robot, *, q0=None, seed: int = 0, period: float = 1e-3, plant=None):
         from ..sim import SimOptions, Simulation
 
         self.robot = robot
         self.joint_names = robot.joint_names
-        self.sim = Simulation(robot, SimOptions(timestep=period, seed=seed))
+        self.sim = Simulation(robot, SimOptions(timestep=period, seed=seed, plant=plant))
         self.sim.reset(home_configuration(robot) if q0 is None else q0)
         self.fault = ""
         self.has_fbg = True

@@ -54,7 +54,7 @@ def build(robot, dds_node, args, namespace: str, rates: dict) -> Server:
     if getattr(args, "driver", False):
         from .remote import DriverNode
 
-        backend = SimulatedRobot(robot, seed=args.seed)
+        backend = SimulatedRobot(robot, seed=args.seed, plant=_plant(args, robot))
         node = DriverNode(robot, backend, dds_node, namespace=namespace)
         return Server(node, backend, f"joint-level driver {namespace}")
     if getattr(args, "remote", None):
@@ -63,7 +63,7 @@ def build(robot, dds_node, args, namespace: str, rates: dict) -> Server:
         backend = CrtkRobot(robot, dds_node, parse_remote(args.remote))
         what = f"robot node {namespace} on remote {args.remote}"
     else:
-        backend = SimulatedRobot(robot, seed=args.seed)
+        backend = SimulatedRobot(robot, seed=args.seed, plant=_plant(args, robot))
         what = f"robot node {namespace} on the simulation"
     node = RobotNode(robot, backend, dds_node, namespace=namespace, rates=rates,
                      controller_config=control_config, gazebo=not args.no_gazebo,
@@ -74,6 +74,13 @@ def build(robot, dds_node, args, namespace: str, rates: dict) -> Server:
         attach(node, args, teleop_config)
         what += f", teleop {args.teleop}"
     return Server(node, backend, what)
+
+
+def _plant(args, robot):
+    """``--plant`` (``sheris.sim.plant_params.resolve``): None for the ideal plant."""
+    from ..sim.plant_params import resolve
+
+    return resolve(getattr(args, "plant", "ideal"), robot.params)
 
 
 __all__ = ["Server", "build"]
