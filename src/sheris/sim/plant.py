@@ -79,18 +79,16 @@ class Plant:
                                      f"timesteps ({timestep!r} s)", rate) from None
         self._vmax = np.asarray(robot.velocity_limit, dtype=float)
         self._amax = np.array([lim.acceleration for lim in robot.params.limits])
-        self._dv = self._amax * timestep  # the largest speed change in a step
         a = params.actuators
         if a is not None:
             A, B = second_order_zoh(a.bandwidth, a.damping, timestep)
-            self._A00, self._A01, self._A10, self._A11 = (A[:, 0, 0], A[:, 0, 1], A[:, 1, 0],
-                                                          A[:, 1, 1])
-            self._B0, self._B1 = B[:, 0], B[:, 1]
+            self._coefficients = [c.tolist() for c in (
+                A[:, 0, 0], A[:, 0, 1], B[:, 0], A[:, 1, 0], A[:, 1, 1], B[:, 1],
+                self._amax * timestep, self._vmax, self._amax)]
         f = params.friction
         if f is not None:
-            self._breakaway = np.array(f.breakaway)
-            self._coulomb = np.array(f.coulomb)
-            self._keep = 1.0 - np.array(f.viscous)
+            self._friction_terms = [(b, c, 1.0 - v) for b, c, v in
+                                    zip(f.breakaway, f.coulomb, f.viscous)]
         e = params.encoders
         self._count = np.array(e.steps) if e is not None else None
         self._noise = np.array(params.noise_std) if params.noise_std is not None else None
@@ -101,15 +99,17 @@ class Plant:
         """At rest at ``q`` (7,): no command pending, the plays relaxed, ``rng`` for the noise."""
         self._rng = rng
         self._pending: deque = deque()
-        self._arrived = np.zeros(7)     # the latest command out of the latency
-        self._held = np.zeros(7)        # the low-level controller's sample of it
-        self._v = np.zeros(7)
-        self._a = np.zeros(7)
-        self._stuck = np.ones(STAGES, dtype=bool)
-        self._motor = np.array(q[SNAKE], dtype=float)
+        # The per-step state is in plain floats: for 7 numbers, Python's arithmetic is several
+        # times faster than numpy's calls (the plant must keep the scene >= 20x real time).
+        self._arrived = [0.0] * 7       # the latest command out of the latency
+        self._held = [0.0] * 7          # the low-level controller's sample of it
+        self._v = [0.0] * 7
+        self._a = [0.0] * 7
+        self._stuck = [True] * STAGES
+        self._motor = [float(q[5]), float(q[6])]
         if self._snake is not None:
             self._snake.reset(self._motor)
-        self._bend = self._motor.copy()
+        self._bend = list(self._motor)
         self._steps = 0
         n = self._delay + 1
         self._q_history = np.tile(np.asarray(q, dtype=float), (n, 1))
@@ -118,13 +118,13 @@ class Plant:
     @property
     def motor(self) -> np.ndarray:
         """The snake's motor angles (yaw, pitch) (rad): the side the encoders see."""
-        return self._motor.copy()
+        return np.array(self._motor)
 
     def command(self, qd) -> None:
         """A new velocity command (7,) (m/s, rad/s), arriving ``latency`` from now."""
-        self._pending.append((self._steps + self._latency, np.array(qd, dtype=float)))
+        self._pending.append((self._steps + self._latency, [float(x) for x in qd]))
 
-    def drive(self, q, qd) -> np.ndarray:
+    def drive(self, q, qd) -> list:
         """One physics step from the true joints ``q``, ``qd`` (7,): the actuator velocities
         (7,) (m/s, rad/s) for MuJoCo during it."""
         k = self._steps
@@ -135,49 +135,55 @@ class Plant:
             self._arrived = pending.popleft()[1]
         if k % self._hold == 0:
             self._held = self._arrived
-        v = self._actuate(self._held)
-        out = v.copy()
+        v = self._actuate(self._held) if self.params.actuators is not None else self._held
+        self._v = v
+        out = list(v)
         if self.params.friction is not None:
-            out[:STAGES] = self._friction(v[:STAGES])
+            self._friction(v, out)
         # The snake: the motor turns by v; the joint MuJoCo bends is the real bend.
-        motor = self._motor + v[SNAKE] * self._dt
+        dt = self._dt
+        motor = [self._motor[0] + v[5] * dt, self._motor[1] + v[6] * dt]
         self._motor = motor
-        bend = self._snake.update(motor) if self._snake is not None else motor
-        out[SNAKE] = (bend - self._bend) / self._dt
+        bend = self._snake.update_floats(motor) if self._snake is not None else motor
+        out[5] = (bend[0] - self._bend[0]) / dt
+        out[6] = (bend[1] - self._bend[1]) / dt
         self._bend = bend
         self._steps = k + 1
         return out
 
-    def _actuate(self, u: np.ndarray) -> np.ndarray:
-        if self.params.actuators is None:
-            self._v = u
-            return u
-        v, a, dt = self._v, self._a, self._dt
-        v_new = self._A00 * v + self._A01 * a + self._B0 * u
-        a_new = self._A10 * v + self._A11 * a + self._B1 * u
-        mn, mx, dv, vmax, amax = np.minimum, np.maximum, self._dv, self._vmax, self._amax
-        v_new = mn(mx(mn(mx(v_new, v - dv), v + dv), -vmax), vmax)
-        self._a = mn(mx(a_new, -amax), amax)
-        self._v = v_new
+    def _actuate(self, u: list) -> list:
+        v_new, a_new = [], []
+        for i, (v, a, ui, a00, a01, b0, a10, a11, b1, dv, vmax, amax) in enumerate(zip(
+                self._v, self._a, u, *self._coefficients)):
+            vn = a00 * v + a01 * a + b0 * ui
+            an = a10 * v + a11 * a + b1 * ui
+            # the acceleration bounds the speed change in a step; then the speed limit
+            vn = min(max(vn, v - dv, -vmax), v + dv, vmax)
+            v_new.append(vn)
+            a_new.append(min(max(an, -amax), amax))
+        self._a = a_new
         return v_new
 
-    def _friction(self, v: np.ndarray) -> np.ndarray:
-        speed = np.abs(v)
+    def _friction(self, v: list, out: list) -> None:
         stuck = self._stuck
-        stuck = np.where(stuck, speed <= self._breakaway, speed < self._coulomb)
-        self._stuck = stuck
-        moving = np.maximum(speed - self._coulomb, 0.0) * self._keep
-        return np.where(stuck, 0.0, np.sign(v) * moving)
+        for i, (breakaway, coulomb, keep) in enumerate(self._friction_terms):
+            speed = abs(v[i])
+            stuck[i] = speed <= breakaway if stuck[i] else speed < coulomb
+            if stuck[i]:
+                out[i] = 0.0
+            else:
+                moving = max(speed - coulomb, 0.0) * keep
+                out[i] = moving if v[i] > 0.0 else -moving
 
     def _record(self, k: int, q, qd) -> None:
         """Keep what the sensors see at step ``k``: the joints, the snake at its motors."""
         i = k % len(self._q_history)
         row = self._q_history[i]
         row[:] = q
-        row[SNAKE] = self._motor
+        row[5], row[6] = self._motor
         row = self._qd_history[i]
         row[:] = qd
-        row[SNAKE] = self._v[SNAKE]
+        row[5], row[6] = self._v[5], self._v[6]
 
     def measure(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """The measured joints and velocities (7,) now, given the true ``q``, ``qd``."""
@@ -186,8 +192,8 @@ class Plant:
             q_seen, qd_seen = self._q_history[i].copy(), self._qd_history[i].copy()
         else:
             q_seen, qd_seen = np.array(q, dtype=float), np.array(qd, dtype=float)
-            q_seen[SNAKE] = self._motor
-            qd_seen[SNAKE] = self._v[SNAKE]
+            q_seen[5], q_seen[6] = self._motor
+            qd_seen[5], qd_seen[6] = self._v[5], self._v[6]
         if self._noise is not None:
             q_seen += self._noise * self._rng.standard_normal(7)
         if self._count is not None:

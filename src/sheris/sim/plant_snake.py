@@ -28,21 +28,42 @@ class Hysteresis:
         self._r = np.asarray(params.thresholds, dtype=float)
         self._w = np.asarray(params.weights, dtype=float)
         self._channels = channels
+        self._plays = list(zip(self._r.tolist(), self._w.tolist()))
         self.reset(np.zeros(channels))
 
     def reset(self, motor) -> None:
         """Relaxed at ``motor`` (channels,): every play centred on it."""
-        motor = np.array(motor, dtype=float)
-        self._b = motor.copy()
-        self._p = np.repeat(motor[:, None], len(self._r), axis=1)
+        # State in plain floats (the plant updates it every physics step; see update_floats).
+        self._bs = [float(m) for m in motor]
+        self._ps = [[b] * len(self._r) for b in self._bs]
+
+    @property
+    def _b(self) -> np.ndarray:
+        return np.array(self._bs)
+
+    @property
+    def _p(self) -> np.ndarray:
+        return np.array(self._ps).reshape(self._channels, len(self._r))
+
+    def update_floats(self, motor) -> list:
+        """:meth:`update` on a list of floats, returning a list (the plant's per-step path)."""
+        c, w0, plays = self._c, self._w0, self._plays
+        out = []
+        for k, m in enumerate(motor):
+            b = min(max(self._bs[k], m - c), m + c)
+            self._bs[k] = b
+            p = self._ps[k]
+            y = w0 * b
+            for i, (r, w) in enumerate(plays):
+                pi = min(max(p[i], b - r), b + r)
+                p[i] = pi
+                y += w * pi
+            out.append(y)
+        return out
 
     def update(self, motor) -> np.ndarray:
         """Move the motor to ``motor`` (channels,) (rad); returns the bend (rad)."""
-        c = self._c
-        b = np.minimum(np.maximum(self._b, motor - c), motor + c)
-        p = np.minimum(np.maximum(self._p, b[:, None] - self._r), b[:, None] + self._r)
-        self._b, self._p = b, p
-        return self._w0 * b + p @ self._w
+        return np.array(self.update_floats([float(m) for m in motor]))
 
     @property
     def bend(self) -> np.ndarray:
