@@ -157,19 +157,23 @@ class SnakeCompensator:
 
     The controller is handed the state with the snake at its *modelled bend* (the model run on
     the measured motor angles) instead of the motor angles, so its kinematics place the tip
-    where the snake really bends it; its snake velocities, meant for the bend, are turned into
-    the motor velocities that reach that bend one control ``period`` (s) later through the
-    model's inverse, within the motor's position and speed limits. ``model``: the identified
-    :class:`SnakeActuation`; ``robot`` for the limits and the tip pose."""
+    where the snake really bends it and its own feedback closes the loop on that bend. Its
+    snake velocities, meant for the bend, are turned into motor velocities through the model's
+    inverse run on the commanded motor path (feedforward only: a loop closed on the measured
+    motor at the control rate would fight the actuators' delay and lag), within the motor's
+    position and speed limits. ``model``: the identified :class:`SnakeActuation`; ``robot``
+    for the limits and the tip pose; ``period`` the control period (s)."""
 
     def __init__(self, model: SnakeActuation, robot, period: float):
-        self._model = Hysteresis(model)
+        self._seen = Hysteresis(model)       # on the measured motor angles
+        self._commanded = Hysteresis(model)  # on the commanded motor path
         self._robot = robot
         self._period = float(period)
         self._vmax = np.asarray(robot.velocity_limit[5:7], dtype=float)
         self._lower = np.asarray(robot.lower[5:7], dtype=float)
         self._upper = np.asarray(robot.upper[5:7], dtype=float)
         self._started = False
+        self._motor = np.zeros(2)
 
     def reset(self) -> None:
         """Relax the model at the next measured motor angles (the plant at rest)."""
@@ -178,25 +182,35 @@ class SnakeCompensator:
     def bend(self, motor) -> np.ndarray:
         """Advance the model to the measured ``motor`` (2,) angles; the modelled bend (rad)."""
         if not self._started:
-            self._model.reset(motor)
+            for h in (self._seen, self._commanded):
+                h.reset(motor)
+            self._motor = np.array(motor, dtype=float)
             self._started = True
-            return self._model.bend
-        return self._model.update(motor)
+            return self._seen.bend
+        return self._seen.update(motor)
+
+    def motor_velocity(self, bend_rate) -> np.ndarray:
+        """The motor velocities (2,) (rad/s) that move the commanded bend at ``bend_rate``
+        (rad/s) for one period; advances the commanded path."""
+        T = self._period
+        target = np.clip(self._commanded.bend + bend_rate * T, self._lower, self._upper)
+        motor = np.clip(self._commanded.inverse(target, self._motor), self._lower, self._upper)
+        velocity = np.clip((motor - self._motor) / T, -self._vmax, self._vmax)
+        self._motor = self._motor + velocity * T
+        self._commanded.update(self._motor)
+        return velocity
 
     def wrap(self, controller):
         """``controller(state) -> qd`` seen through the compensator."""
         from .recording import SimState
 
         def compensated(state):
-            motor = np.asarray(state.q[5:7], dtype=float)
             q = np.array(state.q, dtype=float)
-            q[5:7] = self.bend(motor)
+            q[5:7] = self.bend(q[5:7])
             inner = SimState(state.t, q, state.qd, state.q_cmd, self._robot.forward(q),
                              state.rcm_error, state.tip_force_in_base,
                              state.sclera_force_in_base, state._fbg, state.eye_rotation)
             qd = np.array(controller(inner), dtype=float)
-            target = np.clip(q[5:7] + qd[5:7] * self._period, self._lower, self._upper)
-            motor_target = np.clip(self._model.inverse(target, motor), self._lower, self._upper)
-            qd[5:7] = np.clip((motor_target - motor) / self._period, -self._vmax, self._vmax)
+            qd[5:7] = self.motor_velocity(qd[5:7])
             return qd
         return compensated
