@@ -142,11 +142,18 @@ def test_the_compensator_in_the_loop_reaches_the_real_bend(robot, q_start):
 
 def test_the_compensator_respects_the_motor_limits(robot):
     comp = SnakeCompensator(MODEL, robot, 1e-3)
-    from sheris.sim.recording import SimState
-    q = np.zeros(7)
-    q[5] = robot.upper[5]
-    state = SimState(0.0, q, np.zeros(7), np.zeros(7), robot.forward(q), 0.0, np.zeros(3),
-                     np.zeros(3), np.zeros(9), np.zeros(3))
-    qd = comp.wrap(lambda s: np.r_[np.zeros(5), 1.0, -1.0])(state)
-    assert qd[5] <= 0.0 + 1e-12
-    assert abs(qd[6]) <= robot.velocity_limit[6] + 1e-12
+    comp.bend(np.array([robot.upper[5], 0.0]))
+    for _ in range(50):
+        v = comp.motor_velocity(np.array([1.0, -1.0]), 1e-3)
+        assert v[0] <= 1e-12  # at the upper limit: never further
+        assert np.all(np.abs(v) <= robot.velocity_limit[5:7] + 1e-12)
+
+
+def test_the_compensator_crosses_the_backlash_at_the_speed_limit(robot):
+    """A reversal: the commanded motor path jumps the dead band (2 * backlash) at the motor's
+    speed limit, then follows the bend rate through the model's slope."""
+    comp = SnakeCompensator(MODEL, robot, 1e-3)
+    comp.bend(np.zeros(2))
+    v = [comp.motor_velocity(np.array([0.1, 0.0]), 1e-3)[0] for _ in range(400)]
+    assert max(v) == pytest.approx(robot.velocity_limit[5])
+    assert v[-1] == pytest.approx(0.1, rel=0.02)  # past every play: large-motion gain 1

@@ -155,11 +155,12 @@ def identify(motor, bend, thresholds, *, max_backlash: float = 0.1) -> SnakeActu
 class SnakeCompensator:
     """The controller's inverse-model feedforward for the snake's cables.
 
-    The controller is handed the state with the snake at its *modelled bend* (the model run on
-    the measured motor angles) instead of the motor angles, so its kinematics place the tip
-    where the snake really bends it and its own feedback closes the loop on that bend. Its
-    snake velocities, meant for the bend, are turned into motor velocities through the model's
-    inverse run on the commanded motor path (feedforward only: a loop closed on the measured
+    The simulation hands the controller the state with the snake at its *modelled bend*
+    (:meth:`bend`: the model run on the measured motor angles) instead of the motor angles, so
+    its kinematics place the tip where the snake really bends it and its own feedback closes
+    the loop on that bend. Its snake velocities, meant for the bend, are turned into motor
+    velocities (:meth:`motor_velocity`) through the model's inverse run on the commanded motor
+    path (feedforward only: a loop closed on the measured
     motor at the control rate would fight the actuators' delay and lag), within the motor's
     position and speed limits. ``model``: the identified :class:`SnakeActuation`; ``robot``
     for the limits and the tip pose; ``period`` the control period (s)."""
@@ -174,6 +175,7 @@ class SnakeCompensator:
         self._upper = np.asarray(robot.upper[5:7], dtype=float)
         self._started = False
         self._motor = np.zeros(2)
+        self._velocity = np.zeros(2)
 
     def reset(self) -> None:
         """Relax the model at the next measured motor angles (the plant at rest)."""
@@ -185,32 +187,21 @@ class SnakeCompensator:
             for h in (self._seen, self._commanded):
                 h.reset(motor)
             self._motor = np.array(motor, dtype=float)
+            self._velocity = np.zeros(2)
             self._started = True
             return self._seen.bend
         return self._seen.update(motor)
 
-    def motor_velocity(self, bend_rate) -> np.ndarray:
+    def motor_velocity(self, bend_rate, elapsed: float) -> np.ndarray:
         """The motor velocities (2,) (rad/s) that move the commanded bend at ``bend_rate``
-        (rad/s) for one period; advances the commanded path."""
+        (rad/s), looking one period ahead; the commanded motor path first advances by the
+        previous velocities over ``elapsed`` s (the time since the previous command)."""
         T = self._period
-        target = np.clip(self._commanded.bend + bend_rate * T, self._lower, self._upper)
+        if elapsed > 0.0:
+            self._motor = np.clip(self._motor + self._velocity * elapsed, self._lower, self._upper)
+            self._commanded.update(self._motor)
+        target = np.clip(self._commanded.bend + np.asarray(bend_rate) * T, self._lower,
+                         self._upper)
         motor = np.clip(self._commanded.inverse(target, self._motor), self._lower, self._upper)
-        velocity = np.clip((motor - self._motor) / T, -self._vmax, self._vmax)
-        self._motor = self._motor + velocity * T
-        self._commanded.update(self._motor)
-        return velocity
-
-    def wrap(self, controller):
-        """``controller(state) -> qd`` seen through the compensator."""
-        from .recording import SimState
-
-        def compensated(state):
-            q = np.array(state.q, dtype=float)
-            q[5:7] = self.bend(q[5:7])
-            inner = SimState(state.t, q, state.qd, state.q_cmd, self._robot.forward(q),
-                             state.rcm_error, state.tip_force_in_base,
-                             state.sclera_force_in_base, state._fbg, state.eye_rotation)
-            qd = np.array(controller(inner), dtype=float)
-            qd[5:7] = self.motor_velocity(qd[5:7])
-            return qd
-        return compensated
+        self._velocity = np.clip((motor - self._motor) / T, -self._vmax, self._vmax)
+        return self._velocity.copy()

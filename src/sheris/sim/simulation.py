@@ -152,6 +152,8 @@ class Simulation:
             self._plant.reset(q0, np.zeros(7), np.random.default_rng((int(seed), 0x9A17)))
             if self._compensator is not None:
                 self._compensator.reset()
+                self._compensator.bend(np.asarray(q0)[5:7])  # relaxed at the start
+                self._cmd_time = 0.0
         self._log = SensorLog(self._fbg, np.random.default_rng(int(seed)),
                               self.options.fbg_noise, self.options.temperature_change, stepper)
         mujoco.mj_forward(m, d)
@@ -174,6 +176,10 @@ class Simulation:
             self._data.ctrl[:] = qd
         else:  # the plant drives MuJoCo's actuators; the log shows the command
             self._command_row[:] = qd
+            if self._compensator is not None:  # the cables' feedforward: bend -> motor rates
+                qd = qd.copy()
+                qd[5:7] = self._compensator.motor_velocity(qd[5:7], self.time - self._cmd_time)
+                self._cmd_time = self.time
             self._plant.command(qd)
         if self._stepper.steps % self._sensor_steps == 0:  # the sample of this instant shows it
             self._log.set_latest_command(qd)
@@ -230,8 +236,6 @@ class Simulation:
             frame_period = 1.0 / (frame_rate * self.options.timestep)  # steps, >= 1
             frames = next_frame = 0
         control_steps = self._control_steps if controller is not None else 0
-        if controller is not None and self._compensator is not None:
-            controller = self._compensator.wrap(controller)  # the cables' feedforward
         # Without a controller, still return every 10 ms (pacing, frames).
         idle_steps = max(1, round(0.01 / self.options.timestep))
         if record:
@@ -287,12 +291,15 @@ class Simulation:
 
     def state(self) -> SimState:
         """The current :class:`SimState` (FBG: the latest sensor sample, computed when read).
-        With a plant, the joints are as measured (the snake at its motors) and the tip pose is
-        their forward kinematics; the forces and the RCM error stay true."""
+        With a plant, the joints are as measured (the snake at its motors, or at its modelled
+        bend when the plant's compensator is on) and the tip pose is their forward kinematics;
+        the forces and the RCM error stay true."""
         stepper = self._stepper
         q, qd, tip_pose = self._q, self._qd, stepper.tip_pose
         if self._plant is not None:
             q, qd = self._plant.measure(q, qd)
+            if self._compensator is not None:  # the snake at its modelled bend
+                q[5:7] = self._compensator.bend(q[5:7])
             tip_pose = self.robot.forward(q)
         return SimState(t=self.time, q=q, qd=qd, q_cmd=self._cmd,
                         tip_pose=tip_pose, rcm_error=stepper.rcm_error,
