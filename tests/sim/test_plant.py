@@ -311,8 +311,9 @@ def test_latency_delays_the_simulated_step_response_by_exactly_the_delay(robot, 
 
 
 def test_the_state_is_measured_late_quantised_and_at_the_motors(robot, q_start, realistic):
+    from dataclasses import replace
     params = PlantParams(measurement_delay=0.003, encoders=realistic.encoders,
-                         snake=realistic.snake)
+                         snake=replace(realistic.snake, compensate=False))
     sim = Simulation(robot, SimOptions(plant=params, fbg_noise=False))
     sim.reset(q_start)
     sim.command_velocity(np.array([1e-3, 0, 0, 0, 0, 0.3, 0]))
@@ -335,3 +336,19 @@ def test_a_realistic_run_is_finite_and_repeatable(robot, q_start, realistic):
     assert np.all(np.isfinite(a.q))
     assert a.q.tobytes() == b.q.tobytes()
     assert a.meta["options"]["plant"]["latency"] == realistic.latency
+
+
+def test_a_plant_with_everything_off_shows_the_controller_the_ideal_state(robot, q_start):
+    """Pass-through: the same recording and the same state as the ideal plant (to round-off
+    in the snake's rate), so every difference in the one-at-a-time table is the imperfection."""
+    def controller(s):
+        return np.array([2e-4, -1e-4, 3e-4, 0.01, -0.02, 0.05, -0.03]) * np.cos(5 * s.t)
+    states, recs = [], []
+    for plant in (None, PlantParams()):
+        sim = Simulation(robot, SimOptions(plant=plant, control_rate=1000.0))
+        sim.reset(q_start)
+        recs.append(sim.run(0.3, controller=controller))
+        states.append(sim.state())
+    np.testing.assert_allclose(recs[1].q, recs[0].q, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(states[1].q, states[0].q, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(states[1].tip_pose, states[0].tip_pose, rtol=0, atol=1e-15)

@@ -7,8 +7,8 @@ acceleration, the stages lose speed to friction (stick-slip band, Coulomb, visco
 snake's motors bend the snake through the cables' backlash and hysteresis
 (:mod:`sheris.sim.plant_snake`). The result is the velocity handed to MuJoCo's actuators.
 
-Measurement path, when the controller reads the state: the joints (the stages and the SHER
-rotary joints as MuJoCo has them; the snake's two motors, not its bend) ``measurement_delay``
+Measurement path, when the controller reads the state: the joints (as MuJoCo has them; the
+snake at its two motors, i.e. MuJoCo's bend plus the cables' gap, not at its bend) ``measurement_delay``
 late, plus noise, quantised to the encoders' counts; the tip pose then follows from the
 measured joints (the robot knows no better).
 
@@ -110,6 +110,8 @@ class Plant:
         if self._snake is not None:
             self._snake.reset(self._motor)
         self._bend = list(self._motor)
+        self._gap = [0.0, 0.0]
+        self._gap_rate = [0.0, 0.0]
         self._steps = 0
         n = self._delay + 1
         self._q_history = np.tile(np.asarray(q, dtype=float), (n, 1))
@@ -148,6 +150,10 @@ class Plant:
         out[5] = (bend[0] - self._bend[0]) / dt
         out[6] = (bend[1] - self._bend[1]) / dt
         self._bend = bend
+        # What the motors' encoders read beyond the bend MuJoCo has (MuJoCo's velocity loop
+        # lags motor and bend alike): the cables' gap, and its rate.
+        self._gap = [motor[0] - bend[0], motor[1] - bend[1]]
+        self._gap_rate = [v[5] - out[5], v[6] - out[6]]
         self._steps = k + 1
         return out
 
@@ -180,10 +186,12 @@ class Plant:
         i = k % len(self._q_history)
         row = self._q_history[i]
         row[:] = q
-        row[5], row[6] = self._motor
+        row[5] += self._gap[0]
+        row[6] += self._gap[1]
         row = self._qd_history[i]
         row[:] = qd
-        row[5], row[6] = self._v[5], self._v[6]
+        row[5] += self._gap_rate[0]
+        row[6] += self._gap_rate[1]
 
     def measure(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """The measured joints and velocities (7,) now, given the true ``q``, ``qd``."""
@@ -192,8 +200,10 @@ class Plant:
             q_seen, qd_seen = self._q_history[i].copy(), self._qd_history[i].copy()
         else:
             q_seen, qd_seen = np.array(q, dtype=float), np.array(qd, dtype=float)
-            q_seen[5], q_seen[6] = self._motor
-            qd_seen[5], qd_seen[6] = self._v[5], self._v[6]
+            q_seen[5] += self._gap[0]
+            q_seen[6] += self._gap[1]
+            qd_seen[5] += self._gap_rate[0]
+            qd_seen[6] += self._gap_rate[1]
         if self._noise is not None:
             q_seen += self._noise * self._rng.standard_normal(7)
         if self._count is not None:
