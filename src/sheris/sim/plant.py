@@ -82,9 +82,9 @@ class Plant:
         a = params.actuators
         if a is not None:
             A, B = second_order_zoh(a.bandwidth, a.damping, timestep)
-            self._coefficients = [c.tolist() for c in (
+            self._coefficients = list(zip(*[c.tolist() for c in (
                 A[:, 0, 0], A[:, 0, 1], B[:, 0], A[:, 1, 0], A[:, 1, 1], B[:, 1],
-                self._amax * timestep, self._vmax, self._amax)]
+                self._amax * timestep, self._vmax, self._amax)]))
         f = params.friction
         if f is not None:
             self._friction_terms = [(b, c, 1.0 - v) for b, c, v in
@@ -113,9 +113,8 @@ class Plant:
         self._gap = [0.0, 0.0]
         self._gap_rate = [0.0, 0.0]
         self._steps = 0
-        n = self._delay + 1
-        self._q_history = np.tile(np.asarray(q, dtype=float), (n, 1))
-        self._qd_history = np.zeros((n, 7))
+        rest = (np.asarray(q, dtype=float).tolist(), [0.0] * 7, self._gap, self._gap_rate)
+        self._history = [rest] * (self._delay + 1)
 
     @property
     def motor(self) -> np.ndarray:
@@ -159,14 +158,26 @@ class Plant:
 
     def _actuate(self, u: list) -> list:
         v_new, a_new = [], []
-        for i, (v, a, ui, a00, a01, b0, a10, a11, b1, dv, vmax, amax) in enumerate(zip(
-                self._v, self._a, u, *self._coefficients)):
+        for v, a, ui, (a00, a01, b0, a10, a11, b1, dv, vmax, amax) in zip(
+                self._v, self._a, u, self._coefficients):
             vn = a00 * v + a01 * a + b0 * ui
             an = a10 * v + a11 * a + b1 * ui
-            # the acceleration bounds the speed change in a step; then the speed limit
-            vn = min(max(vn, v - dv, -vmax), v + dv, vmax)
+            # The acceleration bounds the speed change in a step; then the speed limit.
+            # (Comparisons, not min/max calls: this runs 7 times a physics step.)
+            if vn > v + dv:
+                vn = v + dv
+            elif vn < v - dv:
+                vn = v - dv
+            if vn > vmax:
+                vn = vmax
+            elif vn < -vmax:
+                vn = -vmax
+            if an > amax:
+                an = amax
+            elif an < -amax:
+                an = -amax
             v_new.append(vn)
-            a_new.append(min(max(an, -amax), amax))
+            a_new.append(an)
         self._a = a_new
         return v_new
 
@@ -183,27 +194,18 @@ class Plant:
 
     def _record(self, k: int, q, qd) -> None:
         """Keep what the sensors see at step ``k``: the joints, the snake at its motors."""
-        i = k % len(self._q_history)
-        row = self._q_history[i]
-        row[:] = q
-        row[5] += self._gap[0]
-        row[6] += self._gap[1]
-        row = self._qd_history[i]
-        row[:] = qd
-        row[5] += self._gap_rate[0]
-        row[6] += self._gap_rate[1]
+        self._history[k % len(self._history)] = (q.tolist(), qd.tolist(), self._gap,
+                                                  self._gap_rate)
 
     def measure(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """The measured joints and velocities (7,) now, given the true ``q``, ``qd``."""
         if self._delay:
-            i = (self._steps - self._delay) % len(self._q_history)
-            q_seen, qd_seen = self._q_history[i].copy(), self._qd_history[i].copy()
+            q, qd, gap, gap_rate = self._history[(self._steps - self._delay) % len(self._history)]
         else:
-            q_seen, qd_seen = np.array(q, dtype=float), np.array(qd, dtype=float)
-            q_seen[5] += self._gap[0]
-            q_seen[6] += self._gap[1]
-            qd_seen[5] += self._gap_rate[0]
-            qd_seen[6] += self._gap_rate[1]
+            gap, gap_rate = self._gap, self._gap_rate
+        q_seen, qd_seen = np.array(q, dtype=float), np.array(qd, dtype=float)
+        q_seen[5:7] += gap
+        qd_seen[5:7] += gap_rate
         if self._noise is not None:
             q_seen += self._noise * self._rng.standard_normal(7)
         if self._count is not None:

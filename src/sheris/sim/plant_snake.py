@@ -50,13 +50,20 @@ class Hysteresis:
         c, w0, plays = self._c, self._w0, self._plays
         out = []
         for k, m in enumerate(motor):
-            b = min(max(self._bs[k], m - c), m + c)
+            b = self._bs[k]  # comparisons, not min/max calls: every physics step
+            if b < m - c:
+                b = m - c
+            elif b > m + c:
+                b = m + c
             self._bs[k] = b
             p = self._ps[k]
             y = w0 * b
             for i, (r, w) in enumerate(plays):
-                pi = min(max(p[i], b - r), b + r)
-                p[i] = pi
+                pi = p[i]
+                if pi < b - r:
+                    pi = p[i] = b - r
+                elif pi > b + r:
+                    pi = p[i] = b + r
                 y += w * pi
             out.append(y)
         return out
