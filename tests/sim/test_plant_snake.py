@@ -157,3 +157,38 @@ def test_the_compensator_crosses_the_backlash_at_the_speed_limit(robot):
     v = [comp.motor_velocity(np.array([0.1, 0.0]), 1e-3)[0] for _ in range(400)]
     assert max(v) == pytest.approx(robot.velocity_limit[5])
     assert v[-1] == pytest.approx(0.1, rel=0.02)  # past every play: large-motion gain 1
+
+
+#: From a simulated recording the tolerance is wider: MuJoCo's own velocity loop (5 ms lag)
+#: delays the real bend behind the cables' model by 5 ms x the bend rate (here <= 0.2 rad/s).
+RECORDING_BACKLASH_TOL = 1.5e-3
+RECORDING_WEIGHT_TOL = 0.03
+
+
+def test_identification_from_a_saved_recording(robot, q_start, tmp_path):
+    """The issue's workflow: record a snake excitation on the plant, save the .npz, load it,
+    fit the cables' model to its motor angles and real bends."""
+    from dataclasses import replace as change
+
+    from sheris.sim import Recording
+
+    snake = plant_params.from_robot_params(robot.params).snake
+    sim = Simulation(robot, SimOptions(plant=PlantParams(snake=change(snake, compensate=False)),
+                                       fbg_noise=False))
+    sim.reset(q_start)
+    amplitudes = (0.04, 0.08, 0.02, 0.06)
+
+    def controller(state):  # triangle waves of several amplitudes in yaw and pitch
+        k = int(state.t / 0.4) % len(amplitudes)
+        sign = 1.0 if int(state.t / 0.2) % 2 == 0 else -1.0
+        qd = np.zeros(7)
+        qd[5] = sign * amplitudes[k] / 0.2
+        qd[6] = -sign * amplitudes[(k + 1) % 4] / 0.2
+        return qd
+    path = sim.run(3.2, controller=controller).save(tmp_path / "snake.npz")
+    rec = Recording.load(path)
+    assert rec.extra["snake_motor"].shape == (len(rec), 2)
+    fit = identify(rec.extra["snake_motor"], rec.q[:, 5:7], snake.thresholds)
+    assert abs(fit.backlash - snake.backlash) <= RECORDING_BACKLASH_TOL, fit
+    assert abs(fit.linear_weight - snake.linear_weight) <= RECORDING_WEIGHT_TOL, fit
+    np.testing.assert_allclose(fit.weights, snake.weights, atol=RECORDING_WEIGHT_TOL)

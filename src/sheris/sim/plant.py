@@ -121,6 +121,11 @@ class Plant:
         """The snake's motor angles (yaw, pitch) (rad): the side the encoders see."""
         return np.array(self._motor)
 
+    def motor_seen(self, q) -> list:
+        """The snake's motor angles (2,) (rad) now, unquantised, given the true joints ``q``:
+        MuJoCo's bend plus the cables' gap."""
+        return [float(q[5]) + self._gap[0], float(q[6]) + self._gap[1]]
+
     def command(self, qd) -> None:
         """A new velocity command (7,) (m/s, rad/s), arriving ``latency`` from now."""
         self._pending.append((self._steps + self._latency, [float(x) for x in qd]))

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -204,12 +205,15 @@ class Simulation:
         m, d = self.model, self._data
         advance, step1, step2 = self._stepper.advance, mujoco.mj_step1, mujoco.mj_step2
         drive, q, qd, ctrl = self._plant.drive, self._q, self._qd, d.ctrl
+        samples, every, stepper = self._motor_samples, self._sensor_steps, self._stepper
         for _ in range(n):
             ctrl[:] = drive(q, qd)
             step2(m, d)
             step1(m, d)
             if advance():
                 self._log.retire()
+            if samples is not None and stepper.steps % every == 0:
+                samples.append(self._plant.motor_seen(q))
 
     def run(self, duration: float, controller=None, record: bool = True, *, on_frame=None,
             frame_rate: float = 30.0) -> Recording | None:
@@ -239,7 +243,7 @@ class Simulation:
         # Without a controller, still return every 10 ms (pacing, frames).
         idle_steps = max(1, round(0.01 / self.options.timestep))
         if record:
-            self._log.start()
+            self._start_log()
         wall0, t0, done = time.perf_counter(), self.time, 0
         while done < steps:
             if control_steps and done % control_steps == 0:
@@ -260,7 +264,7 @@ class Simulation:
                     time.sleep(ahead)
         if next_frame == done:
             on_frame(self)
-        return self._log.stop(self._meta()) if record else None
+        return self._stop_log() if record else None
 
     def steps_for(self, duration) -> int:
         """Physics steps in ``duration`` (s); ``ValueError`` unless it is a finite, non-negative
@@ -277,11 +281,26 @@ class Simulation:
 
     def start_recording(self) -> None:
         """Keep every sensor sample from now on (for stepping by hand with :meth:`step`)."""
-        self._log.start()
+        self._start_log()
 
     def stop_recording(self) -> Recording:
-        """The samples since :meth:`start_recording`."""
-        return self._log.stop(self._meta())
+        """The samples since :meth:`start_recording` (with a plant, also the snake's motor
+        angles per sample, rad, as ``extra["snake_motor"]`` (N, 2): with ``q[:, 5:7]``, the real
+        bend, the record :func:`~sheris.sim.plant_snake.identify` fits)."""
+        return self._stop_log()
+
+    def _start_log(self) -> None:
+        self._log.start()
+        if self._plant is not None:
+            self._motor_samples = [self._plant.motor_seen(self._q)]
+
+    def _stop_log(self) -> Recording:
+        rec = self._log.stop(self._meta())
+        if self._plant is None:
+            return rec
+        motor = np.array(self._motor_samples)
+        self._motor_samples = None
+        return replace(rec, extra={**rec.extra, "snake_motor": motor})
 
     # ---- reading ---------------------------------------------------------------------------------
     @property
@@ -358,6 +377,7 @@ class Simulation:
         self._qd = d.qvel[b:b + 7]
         self._zero_rotation = _readonly(np.zeros(3))
         self._command_row = np.zeros(7)  # the log's command column, with a plant
+        self._motor_samples = None        # the snake's motor angles while recording
 
     def _eye_rotation(self) -> np.ndarray:
         if not self.options.eye_rotation:
