@@ -147,7 +147,8 @@ def evaluate(args) -> int:
         names = tuple(name for name, _ in jobs)
         return _interrupted(args, console, names, metrics, runs_dir, time.perf_counter() - wall0)
     notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
-             f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "
+             f"{1.0 / config.timestep:.0f} Hz; plant {args.plant} (docs/plant.md); "
+             f"sensor noise seed {args.seed}; "
              f"evaluation wall time {time.perf_counter() - wall0:.0f} s. Controller times "
              "are wall-clock per cycle on this machine, from Python.")
     if runs_dir is not None:
