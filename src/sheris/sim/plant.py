@@ -7,10 +7,10 @@ acceleration, the stages lose speed to friction (stick-slip band, Coulomb, visco
 snake's motors bend the snake through the cables' backlash and hysteresis
 (:mod:`sheris.sim.plant_snake`). The result is the velocity handed to MuJoCo's actuators.
 
-Measurement path, when the controller reads the state: the joints (as MuJoCo has them; the
-snake at its two motors, i.e. MuJoCo's bend plus the cables' gap, not at its bend) ``measurement_delay``
-late, plus noise, quantised to the encoders' counts; the tip pose then follows from the
-measured joints (the robot knows no better).
+Measurement path, when the controller reads the state: the joints as MuJoCo has them (the
+snake at its two motors: MuJoCo's bend plus the cables' gap, not at its bend),
+``measurement_delay`` late, plus noise, quantised to the encoders' counts; the tip pose then
+follows from the measured joints (the robot knows no better).
 
 With :class:`PlantParams` all off, every stage is a pass-through; ``SimOptions.plant = None``
 (the ideal plant) does not use this module at all.
@@ -110,21 +110,18 @@ class Plant:
         if self._snake is not None:
             self._snake.reset(self._motor)
         self._bend = list(self._motor)
-        self._gap = [0.0, 0.0]
+        #: The cables' gap, motor - bend (2,) (rad), after the latest step: what the motors'
+        #: encoders read beyond the bend MuJoCo has.
+        self.gap = [0.0, 0.0]
         self._gap_rate = [0.0, 0.0]
         self._steps = 0
-        rest = (np.asarray(q, dtype=float).tolist(), [0.0] * 7, self._gap, self._gap_rate)
+        rest = (np.asarray(q, dtype=float).tolist(), [0.0] * 7, self.gap, self._gap_rate)
         self._history = [rest] * (self._delay + 1)
 
     @property
     def motor(self) -> np.ndarray:
         """The snake's motor angles (yaw, pitch) (rad): the side the encoders see."""
         return np.array(self._motor)
-
-    def motor_seen(self, q) -> list:
-        """The snake's motor angles (2,) (rad) now, unquantised, given the true joints ``q``:
-        MuJoCo's bend plus the cables' gap."""
-        return [float(q[5]) + self._gap[0], float(q[6]) + self._gap[1]]
 
     def command(self, qd) -> None:
         """A new velocity command (7,) (m/s, rad/s), arriving ``latency`` from now."""
@@ -156,7 +153,7 @@ class Plant:
         self._bend = bend
         # What the motors' encoders read beyond the bend MuJoCo has (MuJoCo's velocity loop
         # lags motor and bend alike): the cables' gap, and its rate.
-        self._gap = [motor[0] - bend[0], motor[1] - bend[1]]
+        self.gap = [motor[0] - bend[0], motor[1] - bend[1]]
         self._gap_rate = [v[5] - out[5], v[6] - out[6]]
         self._steps = k + 1
         return out
@@ -191,15 +188,15 @@ class Plant:
         for i, (breakaway, coulomb, keep) in enumerate(self._friction_terms):
             speed = abs(v[i])
             stuck[i] = speed <= breakaway if stuck[i] else speed < coulomb
-            if stuck[i]:
+            if stuck[i] or speed <= coulomb:
                 out[i] = 0.0
             else:
-                moving = max(speed - coulomb, 0.0) * keep
+                moving = (speed - coulomb) * keep
                 out[i] = moving if v[i] > 0.0 else -moving
 
     def _record(self, k: int, q, qd) -> None:
         """Keep what the sensors see at step ``k``: the joints, the snake at its motors."""
-        self._history[k % len(self._history)] = (q.tolist(), qd.tolist(), self._gap,
+        self._history[k % len(self._history)] = (q.tolist(), qd.tolist(), self.gap,
                                                   self._gap_rate)
 
     def measure(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
@@ -207,7 +204,7 @@ class Plant:
         if self._delay:
             q, qd, gap, gap_rate = self._history[(self._steps - self._delay) % len(self._history)]
         else:
-            gap, gap_rate = self._gap, self._gap_rate
+            gap, gap_rate = self.gap, self._gap_rate
         q_seen, qd_seen = np.array(q, dtype=float), np.array(qd, dtype=float)
         q_seen[5:7] += gap
         qd_seen[5:7] += gap_rate

@@ -65,7 +65,8 @@ class EncoderParams:
 
 @dataclass(frozen=True)
 class SnakeActuation:
-    """The cable-driven bend: ``bend = linear_weight * b + sum_i weights[i] * play(b, thresholds[i])``
+    """The cable-driven bend:
+    ``bend = linear_weight * b + sum_i weights[i] * play(b, thresholds[i])``
     of ``b = play(motor, backlash)`` (a Prandtl–Ishlinskii operator after the cables' backlash,
     half-widths in rad), the same for yaw and pitch. ``compensate``: the controller's inverse
     model feedforward is on in the preset."""

@@ -205,15 +205,17 @@ class Simulation:
         m, d = self.model, self._data
         advance, step1, step2 = self._stepper.advance, mujoco.mj_step1, mujoco.mj_step2
         drive, q, qd, ctrl = self._plant.drive, self._q, self._qd, d.ctrl
-        samples, every, stepper = self._motor_samples, self._sensor_steps, self._stepper
+        plant, samples, every = self._plant, self._gaps, self._sensor_steps
+        k = self._stepper.steps
         for _ in range(n):
             ctrl[:] = drive(q, qd)
             step2(m, d)
             step1(m, d)
             if advance():
                 self._log.retire()
-            if samples is not None and stepper.steps % every == 0:
-                samples.append(self._plant.motor_seen(q))
+            k += 1
+            if samples is not None and k % every == 0:
+                samples.append(plant.gap)  # the motors beyond the sample's bend
 
     def run(self, duration: float, controller=None, record: bool = True, *, on_frame=None,
             frame_rate: float = 30.0) -> Recording | None:
@@ -292,14 +294,14 @@ class Simulation:
     def _start_log(self) -> None:
         self._log.start()
         if self._plant is not None:
-            self._motor_samples = [self._plant.motor_seen(self._q)]
+            self._gaps = [self._plant.gap]
 
     def _stop_log(self) -> Recording:
         rec = self._log.stop(self._meta())
         if self._plant is None:
             return rec
-        motor = np.array(self._motor_samples)
-        self._motor_samples = None
+        motor = rec.q[:, 5:7] + np.array(self._gaps)
+        self._gaps = None
         return replace(rec, extra={**rec.extra, "snake_motor": motor})
 
     # ---- reading ---------------------------------------------------------------------------------
@@ -377,7 +379,7 @@ class Simulation:
         self._qd = d.qvel[b:b + 7]
         self._zero_rotation = _readonly(np.zeros(3))
         self._command_row = np.zeros(7)  # the log's command column, with a plant
-        self._motor_samples = None        # the snake's motor angles while recording
+        self._gaps = None  # the cables' gap (motor - bend) per sample, while recording
 
     def _eye_rotation(self) -> np.ndarray:
         if not self.options.eye_rotation:
