@@ -27,6 +27,7 @@ from .longrun import check_recording_fits, progress_bar
 from .mcaplog import add_mcap_option, mcap_path, write_mcap
 from .outputs import output_directory, output_file
 from .view import add_view_option, open_view
+from .plant_option import add_plant_option, plant_from_args, plant_sim_options
 
 
 def register(sub) -> None:
@@ -46,6 +47,7 @@ def register(sub) -> None:
     add_mcap_option(p, directory=True)
     _report_options(p, "evaluation.html")
     add_view_option(p)
+    add_plant_option(p)
     p.set_defaults(func=evaluate)
 
     r = sub.add_parser("report", help="rebuild the summary table and the HTML report from "
@@ -77,6 +79,7 @@ def register(sub) -> None:
     add_mcap_option(t)
     add_view_option(t, extra="; without --stream, --script or --keyboard, the view's target "
                     "gizmo drives the robot (press Enable in the panel)")
+    add_plant_option(t)
     t.set_defaults(func=teleop)
 
 
@@ -109,6 +112,7 @@ def evaluate(args) -> int:
     from .main import load_robot
 
     robot = load_robot(args)
+    plant = plant_from_args(args, robot)
     config = _controller_config(args.config)
     names = tuple(args.trajectories or (() if args.reference else STANDARD))
     for n in names:
@@ -137,7 +141,7 @@ def evaluate(args) -> int:
                 traj = build(robot, name, dt=config.timestep) if given is None else given
                 progress.update(task, description=f"{name}: simulating")
                 options = SimOptions(timestep=config.timestep, seed=args.seed,
-                                     realtime=view is not None)
+                                     realtime=view is not None, plant=plant)
                 run = run_trajectory(robot, traj, config, sim_options=options,
                                      progress=lambda f, task=task: progress.update(task,
                                                                                    completed=f),
@@ -163,7 +167,8 @@ def evaluate(args) -> int:
         if view is not None:
             view.stop()
     notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
-             f"{1.0 / config.timestep:.0f} Hz; sensor noise seed {args.seed}; "
+             f"{1.0 / config.timestep:.0f} Hz; plant {args.plant} (docs/plant.md); "
+             f"sensor noise seed {args.seed}; "
              f"evaluation wall time {time.perf_counter() - wall0:.0f} s. Controller times "
              "are wall-clock per cycle on this machine, from Python.")
     if runs_dir is not None:
@@ -347,7 +352,8 @@ def teleop(args) -> int:
     record = output_file("--record", args.record, suffix=".npz")
     mcap = mcap_path(args)
     stream_out = output_file("--write-stream", args.write_stream)
-    session = TeleopSession(robot, controller_config=control, teleop_config=mapping)
+    session = TeleopSession(robot, controller_config=control, teleop_config=mapping,
+                            sim_options=plant_sim_options(args, robot, control.timestep))
     view = _teleop_view(args, robot, session, control, mapping, gizmo)
     try:
         return _teleop_run(args, session, keyboard, gizmo and view.gizmo, record, mcap,

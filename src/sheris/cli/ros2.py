@@ -15,6 +15,7 @@ import time
 
 from .mcaplog import add_mcap_option, mcap_path, record_live
 from .view import add_view_option, open_view
+from .plant_option import add_plant_option
 
 
 def register(sub) -> None:
@@ -62,6 +63,7 @@ def register(sub) -> None:
     add_mcap_option(p)
     add_view_option(p, extra="; without --teleop, the view's target gizmo teleoperates "
                     "the robot once enabled")
+    add_plant_option(p)
     p.set_defaults(func=serve)
 
 

@@ -20,6 +20,7 @@ from .longrun import check_recording_fits, progress_bar
 from .mcaplog import add_mcap_option, mcap_path, write_mcap
 from .outputs import output_directory, output_file
 from .view import add_view_option, open_view
+from .plant_option import add_plant_option, plant_from_args
 
 MM, MN, PM = 1e3, 1e3, 1e12
 
@@ -55,6 +56,7 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON (SI units)")
     add_mcap_option(p)
     add_view_option(p)
+    add_plant_option(p)
     p.set_defaults(func=_sim)
 
 
@@ -101,7 +103,8 @@ def _sim(args) -> int:
 
     options = SimOptions(seed=args.seed, control_rate=args.control_rate,
                          eye_rotation=args.eye_rotation, snake_model=args.snake_model,
-                         realtime=args.realtime or args.view is not None)
+                         realtime=args.realtime or args.view is not None,
+                         plant=plant_from_args(args, robot))
     sim = Simulation(robot, options)
     planned = None
     if args.reference:  # a planned trajectory instead of the circle, checked before the run
