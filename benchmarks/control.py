@@ -6,7 +6,10 @@ on the standard trajectories.
    solver, interleaved cycle by cycle in one process (so the machine's load hits all alike),
    in this thread's CPU time (``time.thread_time_ns``) and in wall time: median, p99, p99.9,
    max. Solvers:
-   * ``daqp``: DAQP, warm started from the previous active set (the default);
+   * ``daqp``: DAQP, warm started from the previous active set (the default), reading the
+     core's QP buffers in place;
+   * ``daqp_copying``: the same with the former glue, the QP copied from the core's read-only
+     views into DAQP's own buffers every cycle (the baseline of the glue);
    * ``proxqp``: ProxQP dense, warm started, outer and inner iterations capped;
    * ``proxqp_today``: ProxQP as before this change (inner iterations not capped);
    * ``quadprog``: Goldfarb-Idnani, cold every cycle;
@@ -17,7 +20,8 @@ on the standard trajectories.
      following each on a kinematic plant, every ``--stride``-th cycle, in order);
    * ``shuffled``: the same states visited out of order (every cycle a jump);
    * ``random_jumps``: random states (shaft through the trocar, bent snakes, some beyond the
-     joint limits) with random targets;
+     joint limits) with random targets (``sheris.control.cases.jumping_cycles``, as the
+     tests);
    * ``infeasible``: targets far outside the eye, through the lens and into the light pipe,
      from a plant pressed against the boundary (slacks and rows active);
    * ``switching``: a target swept back and forth across the lens's and the light pipe's
@@ -30,6 +34,7 @@ on the standard trajectories.
 The machine is shared by several jobs: the load average is printed with the numbers.
 
     .venv/bin/python benchmarks/control.py [--stride 4] [--random 2000] [--no-sim] [--json]
+    valgrind --tool=callgrind .venv/bin/python benchmarks/control.py --callgrind moving 500
 """
 
 from __future__ import annotations
@@ -45,22 +50,16 @@ import qpsolvers
 
 from sheris import Robot
 from sheris.control import Controller, ControllerConfig, TipTarget
+from sheris.control.cases import aimed, jumping_cycles
+from sheris.control.qp import DaqpQP
 
 GOALS = {"median_us": 30.0, "p99_us": 80.0, "cpu_max_us": 1000.0, "cpu_p999_us": 250.0,
          "tip_rms_um": 20.0, "rcm_max_um": 50.0, "violations": 0}
-SOLVERS = ("daqp", "proxqp", "proxqp_today", "quadprog", "qpsolvers")
+SOLVERS = ("daqp", "daqp_copying", "proxqp", "proxqp_today", "quadprog", "qpsolvers")
 CASES = ("standard", "shuffled", "random_jumps", "infeasible", "switching")
 
 
 # ---- the states ------------------------------------------------------------------------------
-def _aimed(robot, point_in_eye):
-    trocar = robot.eye.instrument_trocar_in_base
-    v = robot.eye.to_base(np.asarray(point_in_eye, dtype=float)) - trocar
-    u = v / np.linalg.norm(v)
-    return robot.from_eye(np.array([np.linalg.norm(v) - robot.params.snake.length,
-                                    np.arctan2(-u[0], -u[2]), np.arcsin(u[1]), 0.0, 0.0]))
-
-
 def _follow(controller, q0, targets):
     """(q, target) of each cycle of the controller following targets on a kinematic plant."""
     data = controller.new_data()
@@ -83,20 +82,9 @@ def standard_states(robot, controller, stride):
     return cycles
 
 
-def random_states(robot, n, seed=11):
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        q = _aimed(robot, rng.uniform(-0.008, 0.008, 3))
-        q += rng.normal(size=7) * np.array([2e-5, 2e-5, 2e-5, 0.05, 0.05, 0.3, 0.3])
-        q = np.clip(q, robot.lower - 0.01, robot.upper + 0.01)
-        out.append((q, TipTarget.make(rng.uniform(-0.02, 0.02, 3), rng.normal(size=3))))
-    return out
-
-
 def infeasible_states(robot, controller, n):
     eye = robot.eye
-    q0 = _aimed(robot, np.array([0.0015, 0.001, -0.007]))
+    q0 = aimed(robot, np.array([0.0015, 0.001, -0.007]))
     goals = [TipTarget.make(np.array([0.0, 0.0, -2.0 * eye.radius]), np.array([0.0, 0.0, -1.0])),
              TipTarget.make(eye.lens_centre_in_base - eye.centre_in_base),
              TipTarget.make(eye.light_pipe_tip_in_base - eye.centre_in_base),
@@ -109,7 +97,7 @@ def switching_states(robot, controller, n, seed=5):
     """A target swept across the lens's and the light pipe's boundaries, with RCM errors."""
     eye = robot.eye
     rng = np.random.default_rng(seed)
-    q0 = _aimed(robot, np.array([0.0015, 0.001, -0.007]))
+    q0 = aimed(robot, np.array([0.0015, 0.001, -0.007]))
     centre = robot.forward(q0)[:3, 3] - eye.centre_in_base
     out = []
     for goal in (eye.lens_centre_in_base - eye.centre_in_base,
@@ -134,9 +122,14 @@ def controllers(robot):
     """name -> (controller, data) for each solver."""
     out = {}
     for name in SOLVERS:
-        solver = {"proxqp_today": "proxqp", "qpsolvers": "proxqp"}.get(name, name)
+        solver = {"proxqp_today": "proxqp", "qpsolvers": "proxqp",
+                  "daqp_copying": "daqp"}.get(name, name)
         c = Controller(robot, ControllerConfig(solver=solver))
         data = c.new_data()
+        if name == "daqp_copying":  # not bound to the workspace: copies every cycle
+            cfg = c.config
+            data.qp = DaqpQP(data.qp.n, data.qp.m, cfg.solver_tolerance,
+                             cfg.solver_max_iterations)
         if name == "proxqp_today":
             data.qp._solver.settings.max_iter_in = 1500  # proxsuite's default: not capped by us
         if name == "qpsolvers":
@@ -152,8 +145,9 @@ def _stats(ns) -> dict:
 
 
 def time_case(robot, cycles, names=SOLVERS, repeats=1) -> dict:
-    """Per solver: wall and thread-CPU statistics (us), statuses, iterations, and the largest
-    difference of its commands from DAQP's where both solved (m/s, rad/s)."""
+    """The number of cycles and, per solver: wall and thread-CPU statistics (us), statuses,
+    iterations, and the largest difference of its commands from DAQP's where both solved (m/s,
+    rad/s); and DAQP's thread-CPU times (ns) of every cycle."""
     ctl = controllers(robot)
     wall = {k: [] for k in names}
     cpu = {k: [] for k in names}
@@ -182,9 +176,10 @@ def time_case(robot, cycles, names=SOLVERS, repeats=1) -> dict:
                             diff[name] = max(diff[name], float(np.max(np.abs(out.qd - ref))))
     finally:
         gc.enable()
-    return {k: {"wall_us": _stats(wall[k]), "cpu_us": _stats(cpu[k]), "statuses": status[k],
-                "iterations_max": int(np.max(iters[k])), "qd_diff_max": diff[k]}
-            for k in names}
+    solvers = {k: {"wall_us": _stats(wall[k]), "cpu_us": _stats(cpu[k]), "statuses": status[k],
+                   "iterations_max": int(np.max(iters[k])), "qd_diff_max": diff[k]}
+               for k in names}
+    return {"cycles": len(cycles), "solvers": solvers, "daqp_cpu_ns": np.array(cpu["daqp"])}
 
 
 def profile(robot, cycles) -> dict:
@@ -223,12 +218,11 @@ def controller_cycle(stride: int, n_random: int) -> dict:
     rng = np.random.default_rng(3)
     shuffled = [standard[i] for i in rng.permutation(len(standard))[:n_random]]
     cases = {"standard": standard, "shuffled": shuffled,
-             "random_jumps": random_states(robot, n_random),
+             "random_jumps": jumping_cycles(robot, n_random, seed=11),
              "infeasible": infeasible_states(robot, controller, n_random),
              "switching": switching_states(robot, controller, n_random)}
     load_before = os.getloadavg()
-    out = {"cases": {k: {"cycles": len(v), "solvers": time_case(robot, v)}
-                     for k, v in cases.items()},
+    out = {"cases": {k: time_case(robot, v) for k, v in cases.items()},
            "profile_us": profile(robot, standard[: 4000])}
     out["load_average"] = {"before": load_before, "after": os.getloadavg()}
     every = {k: [] for k in SOLVERS}
@@ -239,6 +233,14 @@ def controller_cycle(stride: int, n_random: int) -> dict:
     s = out["cases"]["standard"]["solvers"]
     out["ratio_qpsolvers_over_daqp"] = s["qpsolvers"]["wall_us"]["median"] / s["daqp"]["wall_us"]["median"]
     out["ratio_proxqp_over_daqp"] = s["proxqp"]["wall_us"]["median"] / s["daqp"]["wall_us"]["median"]
+    out["ratio_copying_over_daqp"] = (s["daqp_copying"]["wall_us"]["median"]
+                                      / s["daqp"]["wall_us"]["median"])
+    # issue 9's bound, over every case: thread CPU p99.9 and max of the default solver
+    cpu = np.concatenate([case["daqp_cpu_ns"] for case in out["cases"].values()]) * 1e-3
+    out["daqp_cpu_over_cases_us"] = {"p999": float(np.percentile(cpu, 99.9)),
+                                     "max": float(np.max(cpu)), "cycles": int(cpu.size)}
+    for case in out["cases"].values():
+        del case["daqp_cpu_ns"]
     return out
 
 
@@ -259,6 +261,26 @@ def simulation() -> list[dict]:
     return rows
 
 
+def callgrind_cycles(case: str, cycles: int, n: int = 500) -> None:
+    """Steps a fresh default controller through the first ``cycles`` of ``n`` cycles of a case
+    (``moving``: a plant following a moving target; ``jumping``: random jumping states), without
+    timing: run it under ``valgrind --tool=callgrind`` with 0 and with n cycles; the difference
+    of the instruction counts over n is the cycle's (repeatable on a loaded machine)."""
+    robot = Robot.reference()
+    controller = Controller(robot)
+    if case == "jumping":
+        states = jumping_cycles(robot, n, seed=11)
+    else:
+        q0 = aimed(robot, np.array([0.0015, 0.001, -0.007]))
+        p0 = robot.forward(q0)[:3, 3] - robot.eye.centre_in_base
+        v = np.array([2e-3, -1e-3, 0.5e-3])
+        states = _follow(controller, q0, [TipTarget.make(p0 + v * 1e-3 * k, [0.0, 0.0, -1.0], v)
+                                          for k in range(n)])
+    data = controller.new_data()
+    for q, t in states[:cycles]:
+        controller.step(data, q, t)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stride", type=int, default=4,
@@ -267,7 +289,13 @@ def main() -> int:
                     help="cycles of each adversarial case")
     ap.add_argument("--no-sim", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--callgrind", nargs=2, metavar=("CASE", "CYCLES"),
+                    help="only step CYCLES (0-500) cycles of CASE (moving or jumping), untimed, "
+                         "for valgrind --tool=callgrind (see callgrind_cycles)")
     args = ap.parse_args()
+    if args.callgrind:
+        callgrind_cycles(args.callgrind[0], int(args.callgrind[1]))
+        return 0
     result = {"cycle": controller_cycle(args.stride, args.random), "goals": GOALS}
     if not args.no_sim:
         result["simulation"] = simulation()
@@ -299,7 +327,11 @@ def main() -> int:
     print(f"  goals: median <= {GOALS['median_us']:.0f} us (daqp, standard, wall: "
           f"{std['wall_us']['median']:.1f}), p99 <= {GOALS['p99_us']:.0f} us "
           f"({std['wall_us']['p99']:.1f}); every cycle <= {GOALS['cpu_max_us']:.0f} us thread CPU"
-          f" ({c['cpu_max_us_over_cases']['daqp']:.0f}); qpsolvers / daqp = "
+          f" ({c['cpu_max_us_over_cases']['daqp']:.0f}), p99.9 <= {GOALS['cpu_p999_us']:.0f} us "
+          f"({c['daqp_cpu_over_cases_us']['p999']:.0f}, {c['daqp_cpu_over_cases_us']['cycles']} "
+          f"cycles of all cases)")
+    print(f"  ratios of medians (standard, wall): daqp_copying / daqp = "
+          f"{c['ratio_copying_over_daqp']:.2f}, qpsolvers / daqp = "
           f"{c['ratio_qpsolvers_over_daqp']:.1f}, proxqp / daqp = {c['ratio_proxqp_over_daqp']:.2f}")
     for row in result.get("simulation", []):
         ok = (row["tip_rms_um"] <= GOALS["tip_rms_um"] and row["rcm_max_um"] <= GOALS["rcm_max_um"]

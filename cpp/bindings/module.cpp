@@ -463,6 +463,10 @@ ControlParams control_params(const nb::dict& d) {
   return p;
 }
 
+nb::ndarray<nb::numpy, const double> view_of(const double* data, size_t size) {
+  return nb::ndarray<nb::numpy, const double>(data, {size});
+}
+
 template <class Matrix>
 nb::ndarray<nb::numpy, const double> view_of(const Matrix& a) {
   if (a.cols() == 1) return nb::ndarray<nb::numpy, const double>(a.data(), {size_t(a.rows())});
@@ -500,9 +504,23 @@ void bind_control(nb::module_& m) {
       .def_prop_ro("H", [](const ControlWorkspace& w) { return view_of(w.H); }, nb::rv_policy::reference_internal)
       .def_prop_ro("g", [](const ControlWorkspace& w) { return view_of(w.g); }, nb::rv_policy::reference_internal)
       .def_prop_ro("C", [](const ControlWorkspace& w) { return view_of(w.C); }, nb::rv_policy::reference_internal)
-      .def_prop_ro("u", [](const ControlWorkspace& w) { return view_of(w.u); }, nb::rv_policy::reference_internal)
-      .def_prop_ro("lower", [](const ControlWorkspace& w) { return view_of(w.lower); }, nb::rv_policy::reference_internal)
-      .def_prop_ro("upper", [](const ControlWorkspace& w) { return view_of(w.upper); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("u", [](const ControlWorkspace& w) { return view_of(w.bounds_upper.data() + kQPVars, kRows); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("lower", [](const ControlWorkspace& w) { return view_of(w.bounds_lower.data(), kQPVars); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("upper", [](const ControlWorkspace& w) { return view_of(w.bounds_upper.data(), kQPVars); }, nb::rv_policy::reference_internal)
+      .def_prop_ro("solver_buffers",
+                   [](nb::handle self) {
+                     // DAQP's interface takes writable buffers only; it reads them in place
+                     ControlWorkspace& w = nb::cast<ControlWorkspace&>(self);
+                     using Out = nb::ndarray<nb::numpy, double>;
+                     constexpr size_t n = kQPVars, m = kRows, b = kQPVars + kRows;
+                     return nb::make_tuple(Out(w.H.data(), {n, n}, self), Out(w.g.data(), {n}, self),
+                                           Out(w.C.data(), {m, n}, self),
+                                           Out(w.bounds_upper.data(), {b}, self),
+                                           Out(w.bounds_lower.data(), {b}, self));
+                   },
+                   "(H, g, C, bounds_upper, bounds_lower): writable views in DAQP's layout (the "
+                   "bounds on x, then the rows' bounds), for the solver to read in place; "
+                   "rewritten by control_qp, never to be written from Python.")
       .def_prop_ro("A", [](const ControlWorkspace& w) { return view_of(w.A); }, nb::rv_policy::reference_internal)
       .def_prop_ro("b", [](const ControlWorkspace& w) { return view_of(w.b); }, nb::rv_policy::reference_internal);
 

@@ -92,6 +92,13 @@ LensDistance lens_distance(const ControlModel& m, const Vector3d& p) {
     else
       break;
     double next = u - f / df;
+    // Converged: a step below rounding. Tested before the safeguard, which would otherwise
+    // reject a step that rounds onto the bracket's end and bisect away from the root (then
+    // ~10 bisections and Newton steps more, per point, to come back).
+    if (std::abs(next - u) <= 2.0 * kEps * u) {
+      u = next;
+      break;
+    }
     step_old = step;
     if (!(next > lo && next < hi) || std::abs(2.0 * f) > std::abs(step_old * df)) {
       step = 0.5 * (hi - lo);  // bisect: Newton would leave the bracket or is too slow

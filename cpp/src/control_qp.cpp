@@ -100,10 +100,10 @@ ControlWorkspace::ControlWorkspace(const ControlModel& m) : model(&m) {
   C.setZero();
   for (int gi = 0, r = 0; gi < kGroups; ++gi)
     for (int k = 0; k < kGroupRows[gi]; ++k) C(r++, kJoints + gi) = -1.0;
-  u.setZero();
-  lower.setZero();  // slacks >= 0
-  upper.setZero();
-  upper.tail<kGroups>().setConstant(1e6);
+  bounds_upper.setZero();
+  bounds_lower.setZero();  // slacks >= 0
+  upper().tail<kGroups>().setConstant(1e6);
+  bounds_lower.tail<kRows>().setConstant(-1e20);  // the rows have no lower bound
   A.setZero();
   b.setZero();
   points.snake.resize(m.snake_points);
@@ -176,12 +176,12 @@ QPStatus control_qp(const ControlModel& m, const Vector7d& q, const ControlTarge
   ws.H.topLeftCorner<kJoints, kJoints>() = H7;
   ws.g.head<kJoints>() = g7;
   ws.C.leftCols<kJoints>() = ws.A * m.column_scale.asDiagonal();
-  ws.u = ws.b / c.reference_speed;
+  ws.u() = ws.b / c.reference_speed;
   Vector7d lo, hi;
   velocity_bounds(m, q, lo, hi);
-  ws.lower.head<kJoints>() = lo.cwiseProduct(m.inv_speed);
-  ws.upper.head<kJoints>() = hi.cwiseProduct(m.inv_speed);
-  const bool finite = H7.allFinite() && g7.allFinite() && ws.C.allFinite() && ws.u.allFinite() &&
+  ws.lower().head<kJoints>() = lo.cwiseProduct(m.inv_speed);
+  ws.upper().head<kJoints>() = hi.cwiseProduct(m.inv_speed);
+  const bool finite = H7.allFinite() && g7.allFinite() && ws.C.allFinite() && ws.u().allFinite() &&
                       lo.allFinite() && hi.allFinite();
   return finite ? QPStatus::Ok : QPStatus::DataNotFinite;
 }

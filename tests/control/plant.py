@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sheris.control.cases import aimed  # noqa: F401  (the tests import it from here)
+
 
 @dataclass
 class PlantState:
@@ -27,18 +29,6 @@ class KinematicPlant:
         assert qd.shape == (7,) and np.all(np.isfinite(qd)), qd
         self.q = self.q + qd * self.dt
         self.t += self.dt
-
-
-def aimed(robot, point_in_eye, dist_extra: float = 0.0) -> np.ndarray:
-    """Joints with the shaft aimed from the trocar at a point of the eye, snake straight, the
-    tip ``dist_extra`` short of the point (no IK needed)."""
-    trocar = robot.eye.instrument_trocar_in_base
-    v = robot.eye.to_base(np.asarray(point_in_eye, dtype=float)) - trocar
-    u = v / np.linalg.norm(v)
-    tilt = np.arcsin(u[1])
-    roll = np.arctan2(-u[0], -u[2])
-    dist = np.linalg.norm(v) - robot.params.snake.length - dist_extra
-    return robot.from_eye(np.array([dist, roll, tilt, 0.0, 0.0]))
 
 
 def tip_in_eye(robot, q) -> np.ndarray:

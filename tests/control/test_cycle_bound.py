@@ -10,24 +10,12 @@ import qpsolvers
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from sheris.control import ControllerConfig, Controller, TipTarget
+from sheris.control.cases import jumping_cycles
 from sheris.model.fields import ParameterError
 from sheris.trajectories import Path, Trajectory, build_path, line
 from .plant import KinematicPlant, aimed, tip_in_eye
 
 SOLVED = ("ok", "relaxed")
-
-
-def _random_cycles(robot, n, seed):
-    """Random states (shaft through the trocar, bent snakes, some beyond the joint limits) and
-    random targets: every cycle a jump of the state."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        q = aimed(robot, rng.uniform(-0.008, 0.008, 3))
-        q += rng.normal(size=7) * np.array([2e-5, 2e-5, 2e-5, 0.05, 0.05, 0.3, 0.3])
-        q = np.clip(q, robot.lower - 0.01, robot.upper + 0.01)
-        out.append((q, TipTarget.make(rng.uniform(-0.02, 0.02, 3), rng.normal(size=3))))
-    return out
 
 
 def _assert_safe(robot, controller, q, qd):
@@ -47,7 +35,7 @@ def _assert_safe(robot, controller, q, qd):
 
 @pytest.fixture(scope="module")
 def jumps(robot):
-    return _random_cycles(robot, 120, seed=21)
+    return jumping_cycles(robot, 120, seed=21)  # every cycle a jump
 
 
 @pytest.mark.parametrize("solver", ["daqp", "proxqp"])
@@ -169,7 +157,7 @@ def test_every_solver_gives_the_oracle_s_solution(robot, solver):
     controller = Controller(robot, ControllerConfig(solver=solver, cycle_budget=1.0))
     data, probe = controller.new_data(), controller.new_data()
     solved = 0
-    for q, t in _random_cycles(robot, 60, seed=33):
+    for q, t in jumping_cycles(robot, 60, seed=33):
         out = controller.step(data, q, t)
         if out.status not in SOLVED:
             assert solver != "daqp" and out.status == "safe_stop" and np.all(out.qd == 0.0)

@@ -107,9 +107,14 @@ struct ControlWorkspace {
 
   const ControlModel* model;  // the model it was sized for (must outlive it)
   Eigen::Matrix<double, kQPVars, kQPVars, Eigen::RowMajor> H;
-  Eigen::Matrix<double, kQPVars, 1> g, lower, upper;
+  Eigen::Matrix<double, kQPVars, 1> g;
   Eigen::Matrix<double, kRows, kQPVars, Eigen::RowMajor> C;
-  Eigen::Matrix<double, kRows, 1> u;
+  // The bounds in DAQP's layout, so that the solver reads them in place: the simple bounds on
+  // x (kQPVars: lower <= x <= upper), then the rows (kRows: C x <= u; lower bound -1e20, none).
+  Eigen::Matrix<double, kQPVars + kRows, 1> bounds_upper, bounds_lower;
+  auto lower() { return bounds_lower.head<kQPVars>(); }
+  auto upper() { return bounds_upper.head<kQPVars>(); }
+  auto u() { return bounds_upper.tail<kRows>(); }
   Eigen::Matrix<double, kRows, kJoints, Eigen::RowMajor> A;  // rows in joint speeds: A qd <= b
   Eigen::Matrix<double, kRows, 1> b;
   Clearances clearances;

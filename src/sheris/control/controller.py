@@ -113,6 +113,8 @@ class ControllerData:
         self.qp = make_solver(c.solver, 7 + len(GROUPS), ROWS, c.solver_tolerance,
                               c.solver_max_iterations,
                               c.cycle_budget if c.cycle_clock == "wall" else 0.0)
+        if hasattr(self.qp, "bind"):  # DAQP reads the core's QP in place: no copies per cycle
+            self.qp.bind(self.problem, ws.solver_buffers)
         self.fault: str = ""
         #: The last command sent that came from a solution (zero after a stop), m/s and rad/s.
         self.last_qd = np.zeros(7)

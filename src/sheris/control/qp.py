@@ -55,21 +55,46 @@ class DaqpQP:
         self._lower[:n] = -1.0
         self._cold = np.zeros(n + m, dtype=np.intc)
         self._model.setup(self._H, self._g, self._C, self._upper, self._lower, self._cold)
-        self._model.settings = {"primal_tol": float(tolerance), "iter_limit": int(max_iterations),
-                                "time_limit": float(time_limit)}
+        self._settings = {"primal_tol": float(tolerance), "iter_limit": int(max_iterations),
+                          "time_limit": float(time_limit)}
+        self._model.settings = self._settings
+        self._source = None  # the H of the problem DAQP reads in place (bind)
+        self.warm = False
+
+    @property
+    def bound(self) -> bool:
+        """True when DAQP reads a workspace's buffers in place (:meth:`bind`)."""
+        return self._source is not None
+
+    def bind(self, problem, buffers) -> None:
+        """Read ``problem`` (the core workspace's read-only views H, g, C, u, lower, upper) in
+        place: ``buffers`` are writable views of the same memory in DAQP's layout (H, g, C,
+        the bounds on x then the rows' upper bounds, the same for the lower bounds; the
+        workspace's ``solver_buffers``). A solve of exactly these views then copies nothing;
+        any other arrays are still copied in."""
+        H, g, C, upper, lower = buffers
+        if H.shape != (self.n, self.n) or upper.shape != (self.n + self.m,):
+            raise ValueError(f"buffers: expected H ({self.n}, {self.n}) and bounds "
+                             f"({self.n + self.m},) (got {H.shape}, {upper.shape})")
+        self._H, self._g, self._C, self._upper, self._lower = H, g, C, upper, lower
+        # the settings are kept across set-ups, but not a warm start
+        self._model.setup(H, g, C, upper, lower, self._cold)
+        self._model.settings = self._settings
+        self._source = problem[0]
         self.warm = False
 
     def solve(self, H, g, C, u, lower, upper) -> tuple[np.ndarray, bool, int]:
         """``(x, solved, iterations)``; ``solved`` is False when DAQP stopped short of an optimum
         (its iteration cap or time limit, cycling, a singular warm start): the caller must then
         not use x."""
-        n = self.n
-        self._H[...] = H
-        self._g[...] = g
-        self._C[...] = C
-        self._upper[:n] = upper
-        self._upper[n:] = u
-        self._lower[:n] = lower
+        if H is not self._source:  # not the bound workspace's views: copied in
+            n = self.n
+            self._H[...] = H
+            self._g[...] = g
+            self._C[...] = C
+            self._upper[:n] = upper
+            self._upper[n:] = u
+            self._lower[:n] = lower
         model = self._model
         if self.warm:  # the previous solve's active set is kept
             model.update(H=self._H, f=self._g, A=self._C, bupper=self._upper, blower=self._lower)
@@ -78,7 +103,7 @@ class DaqpQP:
                          sense=self._cold)
         x, _, exitflag, info = model.solve()
         self.warm = solved = exitflag == 1
-        return x, solved, int(info["iterations"])
+        return x, solved, info["iterations"]
 
     def reset(self) -> None:
         """Forget the warm start (the next solve starts from the unconstrained minimum)."""

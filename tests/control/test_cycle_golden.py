@@ -1,0 +1,82 @@
+"""The fast control cycle against the former one: the recorded outputs of
+``cycle_golden.py`` (fixed-seed jumping states, a plant following a moving target, a plant pushed
+at an infeasible target; three configurations) are reproduced to 1e-12 (the jumping states' few
+ill-conditioned QPs to 2e-10, see JUMP_ATOL), with the same statuses and solver iterations, and
+the QP data the core builds is the recorded data to rounding."""
+
+import numpy as np
+import pytest
+
+from sheris.control import Controller
+from sheris.control.controller import STATUSES
+from sheris.control.qp import DaqpQP
+
+from .cycle_golden import CONFIGS, PATH, PROBLEM_STRIDE, QP_FIELDS, target_of
+
+ATOL = 1e-12
+#: The first JUMPS cycles are random jumping states. A few of their QPs are ill-conditioned (a
+#: nearly degenerate active set): there a relative change of 1e-16 in the QP data (the core's
+#: lens distances, now converged in fewer Newton steps, differ from the former ones in the last
+#: bit) moves the command by up to ~1e-10 (one cycle of 80: 1.5e-11 rad/s, 8.6e-11 rad/s under
+#: the position task). Their QP data is compared at rounding level like every other cycle's.
+JUMPS, JUMP_ATOL = 80, 2e-10
+
+
+@pytest.fixture(scope="module")
+def golden():
+    with np.load(PATH) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _replay(robot, config, rec, data=None):
+    controller = Controller(robot, config)
+    data = controller.new_data() if data is None else data
+    for k, (q, row) in enumerate(zip(rec["q"], rec["target"])):
+        yield k, controller, data, controller.step(data, q, target_of(row))
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_the_cycle_reproduces_the_recorded_commands(robot, golden, name):
+    rec = {k.split("/", 1)[1]: v for k, v in golden.items() if k.startswith(name + "/")}
+    assert len(rec["q"]) == 310
+    for k, controller, data, out in _replay(robot, CONFIGS[name], rec):
+        assert STATUSES.index(out.status) == rec["status"][k], (k, out.message)
+        assert out.iterations == rec["iterations"][k], k
+        np.testing.assert_allclose(out.qd, rec["qd"][k], rtol=0,
+                                   atol=JUMP_ATOL if k < JUMPS else ATOL, err_msg=str(k))
+        np.testing.assert_allclose(out.slack, rec["slack"][k], rtol=0, atol=ATOL)
+        np.testing.assert_allclose(tuple(out.clearances), rec["clearances"][k], rtol=0,
+                                   atol=ATOL)
+        np.testing.assert_allclose((out.position_error, out.direction_error),
+                                   rec["errors"][k], rtol=0, atol=ATOL)
+        if k % PROBLEM_STRIDE == 0:
+            for field, a in zip(QP_FIELDS, data.problem):
+                expected = rec[field][k // PROBLEM_STRIDE]
+                np.testing.assert_allclose(a, expected, rtol=1e-12, atol=1e-12 * max(
+                    1.0, float(np.max(np.abs(expected)))), err_msg=f"{field} at cycle {k}")
+
+
+class _CopyingDaqp(DaqpQP):
+    """The former solver glue: the QP copied from the core's read-only views into DAQP's own
+    buffers every cycle (the solver not bound to the workspace)."""
+
+    def __init__(self, controller):
+        c = controller.config
+        super().__init__(11, 18, c.solver_tolerance, c.solver_max_iterations)
+
+
+def test_the_bound_solver_gives_the_copying_solver_s_commands(robot, golden):
+    """DAQP reading the core's buffers in place and DAQP fed copies: the same commands, bit for
+    bit, on every recorded cycle (the warm starts included)."""
+    rec = {k.split("/", 1)[1]: v for k, v in golden.items() if k.startswith("default/")}
+    controller = Controller(robot, CONFIGS["default"])
+    copying = controller.new_data()
+    copying.qp = _CopyingDaqp(controller)
+    assert not copying.qp.bound
+    fast = controller.new_data()
+    assert fast.qp.bound
+    for q, row in zip(rec["q"], rec["target"]):
+        t = target_of(row)
+        a, b = controller.step(fast, q, t), controller.step(copying, q, t)
+        assert a.status == b.status and a.iterations == b.iterations
+        np.testing.assert_array_equal(a.qd, b.qd)
