@@ -94,11 +94,12 @@ def test_the_deadline_scales_the_last_safe_command_into_the_box(robot):
     plant = KinematicPlant(robot, aimed(robot, np.array([0.0015, 0.001, -0.007])))
     data = controller.new_data()
     goal = TipTarget.make(tip_in_eye(robot, plant.q) + np.array([0.5e-3, -0.3e-3, 0.0]))
-    real_clock = controller._clock
+    real_clock, real_wall = controller._clock, controller._wall
     previous = None
     for k in range(400):
         late = 40 <= k < 50
         controller._clock = _fake_clock(10 ** 9) if late else real_clock
+        controller._wall = _fake_clock(10 ** 9) if late else real_wall  # it bounds the first
         out = controller.step(data, plant.q, goal)
         _assert_safe(robot, controller, plant.q, out.qd)
         if late:
@@ -129,6 +130,7 @@ def test_a_slow_failing_solve_gives_the_deadline_not_a_long_retry(robot, monkeyp
     def slow_failure(*problem):  # fault injected: the warm start fails after the budget
         calls.append(1)
         controller._clock = _fake_clock(10 ** 9, start_ns=2 ** 62)  # a second per reading
+        controller._wall = _fake_clock(10 ** 9, start_ns=2 ** 62)  # (it bounds the first)
         return np.full(11, np.nan), False, 7
 
     monkeypatch.setattr(data.qp, "solve", slow_failure)

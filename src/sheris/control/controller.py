@@ -145,6 +145,9 @@ class Controller:
         self.speed = np.array(self._model.speed)  # the box's speeds
         self.speed.setflags(write=False)
         self._clock = _CLOCKS[config.cycle_clock]
+        # Wall time bounds a thread's CPU time: while this cheap clock shows the budget unspent,
+        # the thread clock is not read (a system call: 0.5-8 us on a loaded VM, per reading).
+        self._wall = time.perf_counter_ns
         self._budget_ns = int(round(config.cycle_budget * 1e9))
         names = tuple(robot.joint_names)
         #: The saturated joints for each bit mask of the core's command check (bit j: joint j).
@@ -191,7 +194,7 @@ class Controller:
         """One control cycle: the joint velocity command (7,) for joints q (7,) toward
         ``target``, within ``cycle_budget`` (see the module doc). ``ValueError`` if q is not 7
         finite numbers or target not a TipTarget."""
-        start = self._clock()
+        start, wall = self._clock(), self._wall()
         q = np.asarray(q, dtype=float)
         status, clear, err_p, err_d = self._build(data, q, target)
         if data.fault:
@@ -200,7 +203,7 @@ class Controller:
             data.qp.reset()
             return _stop(data, clear, err_p, err_d, "safe_stop", "QP data not finite", 0)
         qp = data.qp
-        if self._clock() - start > self._budget_ns:
+        if self._spent(start, wall):
             return self._deadline(data, q, clear, err_p, err_d, 0, "before the solve")
         warm = qp.warm
         x, solved, iterations = qp.solve(*data.problem)
@@ -208,7 +211,7 @@ class Controller:
             # The previous cycle's solution misled the solver (the state jumped): once more
             # from a cold start, if the budget allows.
             qp.reset()
-            if self._clock() - start > self._budget_ns:
+            if self._spent(start, wall):
                 return self._deadline(data, q, clear, err_p, err_d, iterations,
                                       f"after {iterations} warm-started iterations")
             x, solved, cold = qp.solve(*data.problem)
@@ -227,6 +230,12 @@ class Controller:
         qp.reset()  # not solved, or a solution that is not finite
         return _stop(data, clear, err_p, err_d, "safe_stop",
                      f"QP not solved in {iterations} iterations", iterations)
+
+    def _spent(self, start: int, wall: int) -> bool:
+        """Whether the cycle's budget is spent since ``start`` on its clock (``wall`` on the
+        wall clock, which is read first: its time bounds the thread's)."""
+        budget = self._budget_ns
+        return self._wall() - wall > budget and self._clock() - start > budget
 
     def _command(self, data, qd, code, slack, mask, saturated, clear, err_p, err_d, iterations):
         """The output of a checked solution, with its saturation and the tracking monitor."""
