@@ -417,7 +417,8 @@ void bind_ik(nb::module_& m) {
 
 // ---- the controller's QP data ------------------------------------------------------------------
 // One call per control cycle builds the QP in the workspace; Python keeps read-only views of its
-// arrays (made once), hands them to ProxQP and gives the solution back for the command check.
+// arrays (made once), hands them to the solver (DAQP reads writable views of the same memory in
+// place: solver_buffers) and gives the solution back for the command check.
 
 ControlParams control_params(const nb::dict& d) {
   ControlParams p;

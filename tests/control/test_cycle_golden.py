@@ -80,3 +80,19 @@ def test_the_bound_solver_gives_the_copying_solver_s_commands(robot, golden):
         a, b = controller.step(fast, q, t), controller.step(copying, q, t)
         assert a.status == b.status and a.iterations == b.iterations
         np.testing.assert_array_equal(a.qd, b.qd)
+
+
+def test_the_bound_buffers_are_the_workspace_s_qp(robot):
+    """solver_buffers are views of the very memory the read-only problem views show, in DAQP's
+    layout (the bounds on x, then the rows'), and binding buffers of another size is refused."""
+    controller = Controller(robot)
+    data = controller.new_data()
+    H, g, C, upper, lower = data.workspace.solver_buffers
+    ws = data.workspace
+    assert H.flags.writeable and np.shares_memory(H, ws.H) and np.shares_memory(C, ws.C)
+    assert np.shares_memory(upper, ws.u) and np.shares_memory(lower, ws.lower)
+    np.testing.assert_array_equal(upper, np.concatenate((ws.upper, ws.u)))
+    np.testing.assert_array_equal(lower[:11], ws.lower)
+    assert np.all(lower[11:] == -1e20)  # the rows have no lower bound
+    with pytest.raises(ValueError, match=r"buffers: expected H \(11, 11\)"):
+        data.qp.bind(data.problem, (np.eye(3), g, C, upper, lower))

@@ -17,7 +17,8 @@ reference speed, so the QP is well scaled without the solver's equilibration.
 The QP is built in the C++ core, one call per cycle (``_core.control_qp``: the kinematic chain,
 the constraint rows of :mod:`.constraints`, the objective and the box, into a preallocated
 workspace); DAQP (or ProxQP, quadprog: ``ControllerConfig.solver``) solves it with its work
-capped (:mod:`.qp`); the core checks the command (``_core.control_command``).
+capped (:mod:`.qp`; DAQP reads the workspace's buffers in place, nothing is copied per cycle);
+the core checks the command (``_core.control_command``).
 
 The joint box (speeds and position limits) is never relaxed; the slacks make the QP always
 feasible. A slack above the solver's noise means no command met every constraint: the cycle
