@@ -234,7 +234,8 @@ class Controller:
 
     def _spent(self, start: int, wall: int) -> bool:
         """Whether the cycle's budget is spent since ``start`` on its clock (``wall`` on the
-        wall clock, which is read first: its time bounds the thread's)."""
+        wall clock, which is read first: its time bounds the thread's, to within the few
+        microseconds of the clock reads themselves)."""
         budget = self._budget_ns
         return self._wall() - wall > budget and self._clock() - start > budget
 
