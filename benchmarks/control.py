@@ -155,12 +155,20 @@ def time_case(robot, cycles, names=SOLVERS, repeats=1) -> dict:
     iters = {k: [] for k in names}
     diff = {k: 0.0 for k in names}
     clock, thread = time.perf_counter_ns, time.thread_time_ns
+    # Interleaved cycle by cycle, the order rotated each cycle (the first solver after another
+    # one's cycle pays for the caches that one evicted); qpsolvers, which sets everything up
+    # anew each call and evicts the most, in a pass of its own afterwards.
+    interleaved = [n for n in names if n != "qpsolvers"]
+    passes = [interleaved] + ([["qpsolvers"]] if "qpsolvers" in names else [])
+    refs = {}
     gc.disable()
     try:
-        for _ in range(repeats):
-            for q, t in cycles:
-                ref = None
-                for name in names:
+        for group, _ in ((g, r) for g in passes for r in range(repeats)):
+            for k, (q, t) in enumerate(cycles):
+                ref = refs.get(k)
+                r = k % len(group)
+                last = {}
+                for name in group[r:] + group[:r]:
                     c, data = ctl[name]
                     c0, w0 = thread(), clock()
                     out = c.step(data, q, t)
@@ -168,12 +176,16 @@ def time_case(robot, cycles, names=SOLVERS, repeats=1) -> dict:
                     wall[name].append(w1 - w0)
                     cpu[name].append(c1 - c0)
                     status[name][out.status] = status[name].get(out.status, 0) + 1
-                    iters[name].append(out.iterations)
                     if out.status in ("ok", "relaxed"):
-                        if ref is None:
-                            ref = out.qd
-                        else:
-                            diff[name] = max(diff[name], float(np.max(np.abs(out.qd - ref))))
+                        last[name] = out.qd
+                    else:
+                        last.pop(name, None)
+                    iters[name].append(out.iterations)
+                    if out.status in ("ok", "relaxed") and name == "daqp":
+                        refs[k] = ref = out.qd
+                for name in group:  # the commands against DAQP's, once all have run
+                    if ref is not None and name != "daqp" and name in last:
+                        diff[name] = max(diff[name], float(np.max(np.abs(last[name] - ref))))
     finally:
         gc.enable()
     solvers = {k: {"wall_us": _stats(wall[k]), "cpu_us": _stats(cpu[k]), "statuses": status[k],
