@@ -155,20 +155,22 @@ def time_case(robot, cycles, names=SOLVERS, repeats=1) -> dict:
     iters = {k: [] for k in names}
     diff = {k: 0.0 for k in names}
     clock, thread = time.perf_counter_ns, time.thread_time_ns
-    # Interleaved cycle by cycle, the order rotated each cycle (the first solver after another
-    # one's cycle pays for the caches that one evicted); qpsolvers, which sets everything up
-    # anew each call and evicts the most, in a pass of its own afterwards.
+    # Interleaved cycle by cycle, in a random order each cycle (a solver pays for the caches
+    # the one before it evicted, and gains when the one before ran the same code: a fixed or
+    # rotated order favours some); qpsolvers, which sets everything up anew each call and
+    # evicts the most, in a pass of its own afterwards.
     interleaved = [n for n in names if n != "qpsolvers"]
     passes = [interleaved] + ([["qpsolvers"]] if "qpsolvers" in names else [])
     refs = {}
+    order = np.random.default_rng(0)
     gc.disable()
     try:
         for group, _ in ((g, r) for g in passes for r in range(repeats)):
             for k, (q, t) in enumerate(cycles):
                 ref = refs.get(k)
-                r = k % len(group)
                 last = {}
-                for name in group[r:] + group[:r]:
+                for i in order.permutation(len(group)):
+                    name = group[i]
                     c, data = ctl[name]
                     c0, w0 = thread(), clock()
                     out = c.step(data, q, t)
