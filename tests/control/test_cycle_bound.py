@@ -10,24 +10,12 @@ import qpsolvers
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from sheris.control import ControllerConfig, Controller, TipTarget
+from sheris.control.cases import jumping_cycles
 from sheris.model.fields import ParameterError
 from sheris.trajectories import Path, Trajectory, build_path, line
 from .plant import KinematicPlant, aimed, tip_in_eye
 
 SOLVED = ("ok", "relaxed")
-
-
-def _random_cycles(robot, n, seed):
-    """Random states (shaft through the trocar, bent snakes, some beyond the joint limits) and
-    random targets: every cycle a jump of the state."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        q = aimed(robot, rng.uniform(-0.008, 0.008, 3))
-        q += rng.normal(size=7) * np.array([2e-5, 2e-5, 2e-5, 0.05, 0.05, 0.3, 0.3])
-        q = np.clip(q, robot.lower - 0.01, robot.upper + 0.01)
-        out.append((q, TipTarget.make(rng.uniform(-0.02, 0.02, 3), rng.normal(size=3))))
-    return out
 
 
 def _assert_safe(robot, controller, q, qd):
@@ -47,7 +35,7 @@ def _assert_safe(robot, controller, q, qd):
 
 @pytest.fixture(scope="module")
 def jumps(robot):
-    return _random_cycles(robot, 120, seed=21)
+    return jumping_cycles(robot, 120, seed=21)  # every cycle a jump
 
 
 @pytest.mark.parametrize("solver", ["daqp", "proxqp"])
@@ -106,11 +94,12 @@ def test_the_deadline_scales_the_last_safe_command_into_the_box(robot):
     plant = KinematicPlant(robot, aimed(robot, np.array([0.0015, 0.001, -0.007])))
     data = controller.new_data()
     goal = TipTarget.make(tip_in_eye(robot, plant.q) + np.array([0.5e-3, -0.3e-3, 0.0]))
-    real_clock = controller._clock
+    real_clock, real_wall = controller._clock, controller._wall
     previous = None
     for k in range(400):
         late = 40 <= k < 50
         controller._clock = _fake_clock(10 ** 9) if late else real_clock
+        controller._wall = _fake_clock(10 ** 9) if late else real_wall  # it bounds the first
         out = controller.step(data, plant.q, goal)
         _assert_safe(robot, controller, plant.q, out.qd)
         if late:
@@ -141,6 +130,7 @@ def test_a_slow_failing_solve_gives_the_deadline_not_a_long_retry(robot, monkeyp
     def slow_failure(*problem):  # fault injected: the warm start fails after the budget
         calls.append(1)
         controller._clock = _fake_clock(10 ** 9, start_ns=2 ** 62)  # a second per reading
+        controller._wall = _fake_clock(10 ** 9, start_ns=2 ** 62)  # (it bounds the first)
         return np.full(11, np.nan), False, 7
 
     monkeypatch.setattr(data.qp, "solve", slow_failure)
@@ -169,7 +159,7 @@ def test_every_solver_gives_the_oracle_s_solution(robot, solver):
     controller = Controller(robot, ControllerConfig(solver=solver, cycle_budget=1.0))
     data, probe = controller.new_data(), controller.new_data()
     solved = 0
-    for q, t in _random_cycles(robot, 60, seed=33):
+    for q, t in jumping_cycles(robot, 60, seed=33):
         out = controller.step(data, q, t)
         if out.status not in SOLVED:
             assert solver != "daqp" and out.status == "safe_stop" and np.all(out.qd == 0.0)

@@ -17,7 +17,8 @@ reference speed, so the QP is well scaled without the solver's equilibration.
 The QP is built in the C++ core, one call per cycle (``_core.control_qp``: the kinematic chain,
 the constraint rows of :mod:`.constraints`, the objective and the box, into a preallocated
 workspace); DAQP (or ProxQP, quadprog: ``ControllerConfig.solver``) solves it with its work
-capped (:mod:`.qp`); the core checks the command (``_core.control_command``).
+capped (:mod:`.qp`; DAQP reads the workspace's buffers in place, nothing is copied per cycle);
+the core checks the command (``_core.control_command``).
 
 The joint box (speeds and position limits) is never relaxed; the slacks make the QP always
 feasible. A slack above the solver's noise means no command met every constraint: the cycle
@@ -113,6 +114,8 @@ class ControllerData:
         self.qp = make_solver(c.solver, 7 + len(GROUPS), ROWS, c.solver_tolerance,
                               c.solver_max_iterations,
                               c.cycle_budget if c.cycle_clock == "wall" else 0.0)
+        if hasattr(self.qp, "bind"):  # DAQP reads the core's QP in place: no copies per cycle
+            self.qp.bind(self.problem, ws.solver_buffers)
         self.fault: str = ""
         #: The last command sent that came from a solution (zero after a stop), m/s and rad/s.
         self.last_qd = np.zeros(7)
@@ -143,6 +146,9 @@ class Controller:
         self.speed = np.array(self._model.speed)  # the box's speeds
         self.speed.setflags(write=False)
         self._clock = _CLOCKS[config.cycle_clock]
+        # Wall time bounds a thread's CPU time: while this cheap clock shows the budget unspent,
+        # the thread clock is not read (a system call: 0.5-8 us on a loaded VM, per reading).
+        self._wall = time.perf_counter_ns
         self._budget_ns = int(round(config.cycle_budget * 1e9))
         names = tuple(robot.joint_names)
         #: The saturated joints for each bit mask of the core's command check (bit j: joint j).
@@ -189,7 +195,7 @@ class Controller:
         """One control cycle: the joint velocity command (7,) for joints q (7,) toward
         ``target``, within ``cycle_budget`` (see the module doc). ``ValueError`` if q is not 7
         finite numbers or target not a TipTarget."""
-        start = self._clock()
+        start, wall = self._clock(), self._wall()
         q = np.asarray(q, dtype=float)
         status, clear, err_p, err_d = self._build(data, q, target)
         if data.fault:
@@ -198,7 +204,7 @@ class Controller:
             data.qp.reset()
             return _stop(data, clear, err_p, err_d, "safe_stop", "QP data not finite", 0)
         qp = data.qp
-        if self._clock() - start > self._budget_ns:
+        if self._spent(start, wall):
             return self._deadline(data, q, clear, err_p, err_d, 0, "before the solve")
         warm = qp.warm
         x, solved, iterations = qp.solve(*data.problem)
@@ -206,7 +212,7 @@ class Controller:
             # The previous cycle's solution misled the solver (the state jumped): once more
             # from a cold start, if the budget allows.
             qp.reset()
-            if self._clock() - start > self._budget_ns:
+            if self._spent(start, wall):
                 return self._deadline(data, q, clear, err_p, err_d, iterations,
                                       f"after {iterations} warm-started iterations")
             x, solved, cold = qp.solve(*data.problem)
@@ -225,6 +231,13 @@ class Controller:
         qp.reset()  # not solved, or a solution that is not finite
         return _stop(data, clear, err_p, err_d, "safe_stop",
                      f"QP not solved in {iterations} iterations", iterations)
+
+    def _spent(self, start: int, wall: int) -> bool:
+        """Whether the cycle's budget is spent since ``start`` on its clock (``wall`` on the
+        wall clock, which is read first: its time bounds the thread's, to within the few
+        microseconds of the clock reads themselves)."""
+        budget = self._budget_ns
+        return self._wall() - wall > budget and self._clock() - start > budget
 
     def _command(self, data, qd, code, slack, mask, saturated, clear, err_p, err_d, iterations):
         """The output of a checked solution, with its saturation and the tracking monitor."""
