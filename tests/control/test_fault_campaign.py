@@ -42,8 +42,11 @@ def test_ci_subset_of_200_streams_passes(robot):
 
 
 def test_results_do_not_depend_on_the_worker_count(robot):
-    one = run_campaign(robot, CampaignOptions(streams=6, seed=7, workers=1)).streams
-    two = run_campaign(robot, CampaignOptions(streams=6, seed=7, workers=2)).streams
+    # the largest budget: a deadline cycle on a loaded host would make the runs differ
+    one = run_campaign(robot, CampaignOptions(streams=6, seed=7, workers=1,
+                                              cycle_budget=1.0)).streams
+    two = run_campaign(robot, CampaignOptions(streams=6, seed=7, workers=2,
+                                              cycle_budget=1.0)).streams
     for a, b in zip(one, two, strict=True):
         assert a._replace(worst_cycle=0.0) == b._replace(worst_cycle=0.0)
 
@@ -111,6 +114,8 @@ def test_options_are_checked():
         CampaignOptions(streams=0)
     with pytest.raises(ValueError, match="duration"):
         CampaignOptions(duration=float("nan"))
+    with pytest.raises(ValueError, match="cycle_budget"):
+        CampaignOptions(cycle_budget=0.0)
     with pytest.raises(ValueError, match="fault_probability"):
         CampaignOptions(fault_probability=2.0)
 

@@ -32,6 +32,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from ..control.config import ControllerConfig
 from . import metrics
 
 #: Grating faults injected by the campaign (see :func:`inject`).
@@ -91,7 +92,9 @@ class StreamReport(NamedTuple):
 @dataclass(frozen=True)
 class CampaignOptions:
     """A campaign: ``streams`` random streams of ``duration`` (s) each from ``seed``, run in
-    ``workers`` processes (1: in this process)."""
+    ``workers`` processes (1: in this process); ``cycle_budget`` (s of thread CPU time) is the
+    controller's (a cycle past it returns ``deadline``: on a loaded host, a run's outcome can
+    then depend on the load, so a comparison of runs takes a large one)."""
 
     streams: int = 200
     seed: int = 0
@@ -99,6 +102,7 @@ class CampaignOptions:
     workers: int = 1
     fault_probability: float = 0.6
     glitch_probability: float = 0.3
+    cycle_budget: float = ControllerConfig().cycle_budget
 
     def __post_init__(self):
         for name in ("streams", "seed", "workers"):
@@ -109,6 +113,10 @@ class CampaignOptions:
         if not isinstance(self.duration, (int, float)) or isinstance(self.duration, bool) \
                 or not 0.05 <= self.duration <= 60.0:
             raise ValueError(f"duration: expected 0.05 to 60 s per stream (got {self.duration!r})")
+        if isinstance(self.cycle_budget, bool) or not isinstance(self.cycle_budget, (int, float)) \
+                or not 0.0 < self.cycle_budget <= 1.0:
+            raise ValueError(f"cycle_budget: expected 0 to 1 s of CPU time per cycle "
+                             f"(got {self.cycle_budget!r})")
         for name in ("fault_probability", "glitch_probability"):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or isinstance(v, bool) or not 0.0 <= v <= 1.0:
@@ -225,7 +233,7 @@ class StreamRunner:
 
         self.robot = robot
         self.options = options
-        self.config = ControllerConfig()
+        self.config = ControllerConfig(cycle_budget=options.cycle_budget)
         self.starts = valid_starts(robot, self.config, np.random.default_rng(12345), 256)
         self.session = TeleopSession(robot, controller_config=self.config, q0=self.starts[0],
                                      force_every=1)
