@@ -97,7 +97,7 @@ def test_report_cli_prints_the_table_and_fails_clearly(robot, short_run, tmp_pat
     assert "not a readable run file: cannot open" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()
     assert main(["report", str(tmp_path / "empty")]) == 2
-    assert "no .npz run files" in capsys.readouterr().err
+    assert "no .npz or .mcap run files" in capsys.readouterr().err
     assert main(["evaluate", "--trajectories", "cannulation", "--save-runs", str(path)]) == 2
     assert "--save-runs: cannot create the directory" in capsys.readouterr().err
     # the metrics need the run's own robot: another one is refused
