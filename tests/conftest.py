@@ -105,6 +105,14 @@ SLOW = (
     "tests/control/test_evaluation.py::test_report_from_the_saved_run_is_self_contained",
     "tests/planning/test_roadmap.py::test_batched_edge_checks_equal_checks_inside_ompl",
     "tests/planning/test_roadmap.py::test_roadmap_milestones_and_edges_are_valid",
+    "tests/control/test_fault_campaign.py::test_ci_subset_of_200_streams_passes",
+    "tests/control/test_keepout_segments.py",
+    "tests/control/test_cycle_bound.py",
+    "tests/force/test_monitor.py::test_every_grating_fault_is_flagged_within_100_samples",
+    "tests/force/test_monitor.py::test_property_any_fault_any_onset",
+    "tests/ros2/test_serve.py",
+    "tests/ros2/test_teleop.py",
+    "tests/view/test_browser.py",
 )
 
 
