@@ -85,6 +85,29 @@ def test_lens_distance_equals_a_brute_force_distance(robot):
     assert np.allclose(n[1:], [[0, 0, 1], [0, 0, -1], [1, 0, 0]], atol=1e-12)
 
 
+def test_lens_distance_on_the_planes_through_the_centre(robot):
+    """Points with exact zero components (a term of the root's equation vanishes; Newton lands
+    on the root to rounding there): the numpy measure equals the core's, and in the equatorial
+    plane of the lens (two equal axes) the closed form |y_xy| - a."""
+    eye = robot.eye
+    core = ConstraintModel(robot, ControllerConfig()).core
+    rng = np.random.default_rng(5)
+    c, axes = eye.lens_centre_in_base, np.asarray(eye.lens_semi_axes)
+    y = rng.normal(size=(3000, 3)) * axes * rng.choice([0.3, 1.0, 3.0], size=(3000, 1))
+    y[:1000, 2] = 0.0
+    y[1000:2000, 0] = 0.0
+    y[2000:, 1:] = 0.0
+    d_np, n_np = g.lens_signed_distance(c + y, eye)
+    d_core, n_core = _core.control_lens_distance(core, c + y)
+    assert np.allclose(d_np, d_core, rtol=0, atol=1e-15)
+    assert np.allclose(n_np, n_core, rtol=0, atol=1e-9)
+    assert axes[0] == axes[1]
+    outside = np.hypot(y[:1000, 0], y[:1000, 1]) > axes[0]
+    assert outside.sum() > 100
+    exact = np.hypot(y[:1000, 0], y[:1000, 1])[outside] - axes[0]
+    assert np.allclose(d_np[:1000][outside], exact, rtol=0, atol=1e-15)
+
+
 def test_lens_gradient_is_the_normal_and_the_finite_difference(robot):
     eye = robot.eye
     core = ConstraintModel(robot, ControllerConfig()).core

@@ -67,12 +67,8 @@ def lens_signed_distance(points_in_base, eye, iterations: int = 80):
         c_pole2 = np.sum(np.where(d == 0.0, c * c, 0.0), axis=1)
         hi = np.where(f0 < 0.0, np.minimum(hi, np.sqrt(c_pole2 / np.where(f0 < 0.0, -f0, 1.0))),
                       hi)
-        for _ in range(iterations):
-            mid = 0.5 * (lo + hi)
-            f = np.sum(np.where(pos, (c / (d + mid[:, None])) ** 2, 0.0), axis=1) - 1.0
-            lo = np.where(f > 0.0, mid, lo)
-            hi = np.where(f > 0.0, hi, mid)
-        u = np.where(degenerate, 1.0, 0.5 * (lo + hi))
+        u = _lens_root(c, d, pos, lo, hi, iterations)
+        u = np.where(degenerate, 1.0, u)
         v = w / (d + u[:, None])
         length = np.sqrt(np.sum(v * v, axis=1))
         dist = (u - a2[k]) * length
@@ -86,6 +82,48 @@ def lens_signed_distance(points_in_base, eye, iterations: int = 80):
         dist[degenerate] = -np.linalg.norm(yd - x, axis=1)
         normal[degenerate] = n / np.linalg.norm(n, axis=1)[:, None]
     return dist, normal
+
+
+def _lens_root(c, d, pos, lo, hi, iterations):
+    """The root u (N,) in [lo, hi] of ``F(u) = sum_i (c_i / (d_i + u))^2 - 1`` (the terms where
+    ``pos``): Newton's method safeguarded by the bracket. F is convex and decreasing, so Newton
+    from a point left of the root never overshoots it, and a step that would leave the bracket
+    is a bisection instead: to rounding in ~5-10 evaluations where a bisection needs ~70."""
+    u = lo.copy()
+    start_mid = ~np.isfinite(_lens_f(c, d, pos, u)[0])  # lo on a pole of F: start inside
+    u[start_mid] = 0.5 * (lo[start_mid] + hi[start_mid])
+    rows = np.arange(len(u))  # the rows still moving; taken out once they are few
+    cr, pr, lo_r, hi_r, ur = c, pos, lo, hi, u
+    for _ in range(iterations):
+        f, fp = _lens_f(cr, d, pr, ur)
+        above = f > 0.0
+        lo_r = np.where(above, ur, lo_r)
+        hi_r = np.where(above, hi_r, ur)
+        newton = ur - f / fp
+        # converged: the root (to rounding) is ur itself; keep it rather than bisect away
+        done = (f == 0.0) | (np.abs(newton - ur) <= 4e-16 * np.abs(ur)) \
+            | (hi_r - lo_r <= 4e-16 * hi_r)
+        inside = np.isfinite(newton) & (newton > lo_r) & (newton < hi_r)
+        ur = np.where(done, ur, np.where(inside, newton, 0.5 * (lo_r + hi_r)))
+        if done.all():
+            break
+        if 4 * np.count_nonzero(~done) < len(done):
+            u[rows] = ur
+            keep = ~done
+            rows, cr, pr, lo_r, hi_r, ur = (rows[keep], cr[keep], pr[keep], lo_r[keep],
+                                            hi_r[keep], ur[keep])
+    u[rows] = ur
+    return u
+
+
+def _lens_f(c, d, pos, u):
+    """``(F(u), F'(u))`` (N,) of :func:`_lens_root`, the three terms written out (cheaper
+    than numpy reductions over an axis of length 3)."""
+    du = d + u[:, None]
+    q2 = np.where(pos, (c / du) ** 2, 0.0)
+    f = q2[:, 0] + q2[:, 1] + q2[:, 2] - 1.0
+    r = np.where(pos, q2 / du, 0.0)
+    return f, -2.0 * (r[:, 0] + r[:, 1] + r[:, 2])
 
 
 def point_segment(points, a, b) -> tuple[np.ndarray, np.ndarray]:
