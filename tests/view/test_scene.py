@@ -12,7 +12,8 @@ import pytest
 from hypothesis import given, strategies as st
 
 from sheris.view import EyeScene, ToolPose, parse_address
-from sheris.view.scene import LIGHT_CONE_HALF_ANGLE, sphere_cap
+from sheris.geometry.meshes import sphere_cap
+from sheris.view.scene import LIGHT_CONE_HALF_ANGLE
 
 from view_client import Client, wait_for
 
@@ -86,6 +87,16 @@ def test_the_retina_cap_lies_on_its_sphere():
     assert np.allclose(np.linalg.norm(v, axis=1), 11.9)
     polar = np.arccos(v[:, 2] / 11.9)
     assert polar.min() >= 1.0 - 1e-12 and f.max() == len(v) - 1 and f.min() == 0
+
+
+def test_the_cap_faces_outward_or_inward_as_asked():
+    """Each triangle's normal (right-hand winding) against its centroid's direction from the
+    sphere's centre: outward for the view's cap, inward for the MJCF retina (seen from inside)."""
+    for inward, sign in ((False, 1.0), (True, -1.0)):
+        v, f = sphere_cap(11.9, 1.0, rings=6, sectors=12, inward=inward)
+        a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        normal = np.cross(b - a, c - a)
+        assert np.all(sign * np.einsum("ij,ij->i", normal, a + b + c) > 0.0)
 
 
 def test_the_tool_from_the_link_frames(robot):

@@ -28,6 +28,7 @@ import numpy as np
 from ..description.coupling import virtual_joints
 from ..description.xmlfmt import num, vec
 from ..geometry import origin_matrix
+from ..geometry.meshes import sphere_cap
 from ..kinematics.robot import Robot
 from .options import SimOptions
 
@@ -89,24 +90,7 @@ def _cylinder(body: ET.Element, name: str, radius: float, length: float, materia
 def _retina_mesh(asset: ET.Element, radius: float, polar_from: float) -> None:
     """A spherical cap (polar angle ``polar_from``..pi from +z) with inward-facing triangles, so
     the fundus is seen from inside the eye (from the microscope)."""
-    rings, sectors = 24, 64
-    verts = [(0.0, 0.0, -radius)]
-    for i in range(rings):
-        polar = polar_from + (math.pi - polar_from) * i / rings
-        for j in range(sectors):
-            az = 2.0 * math.pi * j / sectors
-            verts.append((radius * math.sin(polar) * math.cos(az),
-                          radius * math.sin(polar) * math.sin(az), radius * math.cos(polar)))
-    faces = []
-    for i in range(rings - 1):
-        for j in range(sectors):
-            a = 1 + i * sectors + j
-            b = 1 + i * sectors + (j + 1) % sectors
-            c, d = a + sectors, b + sectors
-            faces += [(a, b, c), (b, d, c)]
-    last = 1 + (rings - 1) * sectors
-    for j in range(sectors):
-        faces.append((last + j, last + (j + 1) % sectors, 0))
+    verts, faces = sphere_cap(radius, polar_from, inward=True)
     ET.SubElement(asset, "mesh", name="retina", vertex=vec(verts),
                   face=" ".join(f"{a} {b} {c}" for a, b, c in faces), inertia="shell")
 

@@ -102,29 +102,6 @@ class EyeScene:
         return vertices, faces
 
 
-def sphere_cap(radius: float, polar_from: float, rings: int = 16,
-               sectors: int = 48) -> tuple[np.ndarray, np.ndarray]:
-    """A spherical cap about -z (polar angle ``polar_from``..pi from +z) as a mesh: vertices
-    (N, 3), faces (M, 3) (the retina as the MJCF scene draws it)."""
-    verts = [(0.0, 0.0, -radius)]
-    for i in range(rings):
-        polar = polar_from + (math.pi - polar_from) * i / rings
-        for j in range(sectors):
-            az = 2.0 * math.pi * j / sectors
-            verts.append((radius * math.sin(polar) * math.cos(az),
-                          radius * math.sin(polar) * math.sin(az), radius * math.cos(polar)))
-    faces = []
-    for i in range(rings - 1):
-        for j in range(sectors):
-            a = 1 + i * sectors + j
-            b = 1 + i * sectors + (j + 1) % sectors
-            c, d = a + sectors, b + sectors
-            faces += [(a, c, b), (b, c, d)]
-    last = 1 + (rings - 1) * sectors
-    faces += [(last + j, 0, last + (j + 1) % sectors) for j in range(sectors)]
-    return np.array(verts), np.array(faces)
-
-
 @dataclass(frozen=True)
 class ToolPose:
     """The tool at one instant in the eye frame E (mm): the shaft from the tool frame S0 to

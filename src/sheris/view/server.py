@@ -24,10 +24,11 @@ import time
 
 import numpy as np
 
+from ..geometry.meshes import sphere_cap
 from .address import DEFAULT_HOST
 from .frame import ViewFrame
 from .scene import (MM, EyeScene, ToolPose, cylinder_between, force_arrow, quaternion_of,
-                    quaternion_z_to, sphere_cap)
+                    quaternion_z_to)
 
 #: Colours (RGB 0-255), as the MJCF scene's materials.
 COLOURS = {"sclera": (242, 237, 224), "retina": (217, 89, 56), "lens": (153, 204, 255),
@@ -185,7 +186,7 @@ class LiveView:
         s.add_light_ambient("/lights/ambient", intensity=0.6)
         s.add_icosphere("/eye/sclera", e.radius, COLOURS["sclera"], subdivisions=4,
                         opacity=0.18, side="double", cast_shadow=False, receive_shadow=False)
-        v, f = sphere_cap(0.997 * e.radius, e.retina_polar_from)
+        v, f = sphere_cap(0.997 * e.radius, e.retina_polar_from, rings=16, sectors=48)
         s.add_mesh_simple("/eye/retina", v, f, color=COLOURS["retina"], side="back")
         v, f = sphere_cap(e.radius - e.retina_margin, e.retina_polar_from, rings=8, sectors=24)
         s.add_mesh_simple("/eye/retina_margin", v, f, color=(255, 255, 255), opacity=0.15,
