@@ -15,13 +15,15 @@ demo: $(STAMP)
 tour: $(STAMP)
 	$(VENV)/bin/sheris tour
 
+# The timing-sensitive tests alone, then the rest on two workers (tests/conftest.py: SERIAL).
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -m serial; a=$$?; $(PY) -m pytest -q -n 2 -m "not serial"; exit $$((a | $$?))
 
 # The quick subset while you work (under 2 minutes on 2 cores): every test not marked slow
 # (tests/conftest.py marks them); `make test` runs them all.
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "serial and not slow"; a=$$?; \
+	  $(PY) -m pytest -q -n 2 -m "not serial and not slow"; exit $$((a | $$?))
 
 install: $(STAMP)
 

@@ -113,6 +113,36 @@ SLOW = (
     "tests/ros2/test_serve.py",
     "tests/ros2/test_teleop.py",
     "tests/view/test_browser.py",
+    "tests/view/test_gizmo.py::test_the_mapping_takes_the_gizmo_pose_as_the_target",
+    "tests/ros2/test_boundary.py",
+    "tests/logs/test_live.py",
+    "tests/control/test_teleop_fuzz.py::test_fuzzed_streams_never_crash_the_session",
+    "tests/control/test_fault_campaign.py::test_results_do_not_depend_on_the_worker_count",
+    "tests/control/test_fault_campaign.py::test_cli_prints_the_table_as_json",
+    "tests/control/test_fault_campaign.py::test_a_watchdog_that_never_holds_fails_the_campaign",
+    # one of the four core-vs-oracle QP cases stays in the quick subset
+    "tests/control/test_constraints.py::test_core_qp_equals_the_numpy_oracle[offsets-pose]",
+    "tests/control/test_constraints.py::test_core_qp_equals_the_numpy_oracle[nominal-",
+    "tests/control/test_report_labels.py::test_time_panels_are_labelled",
+    "tests/planning/test_validity.py::test_margins_match_the_brute_force_oracle",
+    "tests/kinematics/test_ik.py::test_position_only_matches_scipy[reference]",
+    "tests/cli/test_run_files.py::test_fuzzed_run_files_never_give_a_traceback",
+    "tests/sim/test_plant_snake.py::test_identification_recovers_known_parameters",
+)
+
+
+#: Tests that measure wall time or run real-time loops, servers and worker pools (DDS, the
+#: browser, paced loops, Ctrl-C timing): marked ``serial``; ``make test`` runs them alone first,
+#: then the rest on two pytest-xdist workers, so that a second test process never competes with
+#: a test that times something.
+SERIAL = (
+    "tests/ros2/",
+    "tests/view/",
+    "tests/logs/test_live.py",
+    "tests/control/test_cycle_bound.py",
+    "tests/control/test_fault_campaign.py",
+    "tests/cli/test_long_runs.py",
+    "tests/sim/test_api.py",
 )
 
 
@@ -120,3 +150,5 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.nodeid.startswith(SLOW):
             item.add_marker(pytest.mark.slow)
+        if item.nodeid.startswith(SERIAL):
+            item.add_marker(pytest.mark.serial)
