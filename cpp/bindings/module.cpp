@@ -523,6 +523,16 @@ void bind_control(nb::module_& m) {
                    "(H, g, C, bounds_upper, bounds_lower): writable views in DAQP's layout (the "
                    "bounds on x, then the rows' bounds), for the solver to read in place; "
                    "rewritten by control_qp, never to be written from Python.")
+      .def_prop_rw(
+          "rcm_offset",
+          [](const ControlWorkspace& w) { return Eigen::Vector3d(w.rcm_offset); },
+          [](ControlWorkspace& w, VecIn<3> offset) {
+            const Eigen::Vector3d v = Eigen::Map<const Eigen::Vector3d>(offset.data());
+            if (!v.allFinite()) throw std::invalid_argument("rcm_offset: expected 3 finite numbers (m)");
+            w.rcm_offset = v;
+          },
+          "The pivot's offset from the trocar (m, base frame) that the RCM rows and drive-back "
+          "hold the shaft to (zero by default).")
       .def_prop_ro("A", [](const ControlWorkspace& w) { return view_of(w.A); }, nb::rv_policy::reference_internal)
       .def_prop_ro("b", [](const ControlWorkspace& w) { return view_of(w.b); }, nb::rv_policy::reference_internal);
 

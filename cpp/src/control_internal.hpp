@@ -59,7 +59,8 @@ struct ShaftClearance {
   double pipe = 0;                       // segment-segment distance to the light pipe's axis
   Vector3d pipe_point, pipe_on_axis;     // the closest points
 };
-ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e);
+ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e,
+                               const Vector3d& rcm_offset = Vector3d::Zero());
 
 // The clearances: retina at the snake points (a segment's deepest point inside a sphere is
 // one of its ends), lens and light pipe over the snake's pieces and the shaft.

@@ -183,11 +183,12 @@ void piece_distances(const ControlModel& m, const ToolPoints& tp,
   }
 }
 
-ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e) {
+ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e,
+                               const Vector3d& rcm_offset) {
   const ControlParams& c = m.p;
   ShaftClearance sh;
   sh.b = tp.snake[0];
-  sh.a = m.kin.trocar + e;  // the shaft line's point nearest the trocar
+  sh.a = m.kin.trocar + rcm_offset + e;  // the shaft line's point nearest the pivot
   if (tp.R_base_tool.col(2).dot(sh.b - sh.a) <= 0.0) sh.a = sh.b;
   const SegmentLensDistance lens = segment_lens_distance(m, sh.a, sh.b);
   sh.lens = lens.d.distance;

@@ -130,7 +130,7 @@ QPStatus control_qp(const ControlModel& m, const Vector7d& q, const ControlTarge
   const ControlParams& c = m.p;
   control_detail::tool_points(m, q, ws.points);
   Matrix3x7d J_e;
-  const Vector3d e = rcm_error_vector(m.kin, q, &J_e);
+  const Vector3d e = rcm_error_vector_at(m.kin, q, m.kin.trocar + ws.rcm_offset, &J_e);
   control_detail::constraint_rows(m, e, J_e, ws);
 
   // objective rows

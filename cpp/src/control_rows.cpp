@@ -55,7 +55,7 @@ void constraint_rows(const ControlModel& m, const Vector3d& e, const Matrix3x7d&
 
   snake_distances(m, tp, ws.dist, ws.lens_normal);
   piece_distances(m, tp, ws.dist, ws.lens_normal, ws.pieces);
-  const ShaftClearance shaft = shaft_clearance(m, tp, e);
+  const ShaftClearance shaft = shaft_clearance(m, tp, e, ws.rcm_offset);
   ws.clearances = clearances_of(m, ws.dist, ws.pieces, shaft, e);
 
   const int tip = m.snake_points - 1;

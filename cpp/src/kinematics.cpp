@@ -190,8 +190,13 @@ Matrix5x7d eye_jacobian(const Model& m, const Vector7d& q) {
 }
 
 Eigen::Vector3d rcm_error_vector(const Model& m, const Vector7d& q, Matrix3x7d* jac) {
+  return rcm_error_vector_at(m, q, m.trocar, jac);
+}
+
+Eigen::Vector3d rcm_error_vector_at(const Model& m, const Vector7d& q, const Eigen::Vector3d& pivot,
+                                    Matrix3x7d* jac) {
   const ShaftDerivatives d = shaft_derivatives(m, q);
-  const Eigen::Vector3d w = d.p - m.trocar;
+  const Eigen::Vector3d w = d.p - pivot;
   const double uw = d.u.dot(w);
   if (jac) {
     jac->setZero();

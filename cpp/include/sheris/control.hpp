@@ -118,6 +118,10 @@ struct ControlWorkspace {
   Eigen::Matrix<double, kRows, kJoints, Eigen::RowMajor> A;  // rows in joint speeds: A qd <= b
   Eigen::Matrix<double, kRows, 1> b;
   Clearances clearances;
+  // Where the RCM rows and the drive-back hold the shaft: the trocar plus this offset (m, base
+  // frame; zero by default). Set per cycle by a mode that moves the pivot (the cooperative
+  // mode's sclera-force term follows the port of an eye that turns).
+  Eigen::Vector3d rcm_offset = Eigen::Vector3d::Zero();
   double position_error = 0;   // m
   double direction_error = 0;  // rad, 0 without a target direction
   ToolPoints points;

@@ -44,5 +44,8 @@ Matrix5x7d eye_jacobian(const Model& model, const Vector7d& q);
 
 // RCM error vector e = (I - u u^T)(p_S - trocar) (m, base frame) and its Jacobian d e / d q.
 Eigen::Vector3d rcm_error_vector(const Model& model, const Vector7d& q, Matrix3x7d* jac = nullptr);
+// The same about another pivot point (m, base frame) than the model's trocar.
+Eigen::Vector3d rcm_error_vector_at(const Model& model, const Vector7d& q,
+                                    const Eigen::Vector3d& pivot, Matrix3x7d* jac = nullptr);
 
 }  // namespace sheris

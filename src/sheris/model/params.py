@@ -23,7 +23,7 @@ from .fields import ParameterError, Table
 FORMAT = "sheris.robot/1"
 
 #: Top-level sections that other areas of sheris read and validate themselves.
-EXTENSION_SECTIONS = ("force_sensor", "plant")
+EXTENSION_SECTIONS = ("force_sensor", "plant", "handle_sensor")
 
 
 @dataclass(frozen=True)

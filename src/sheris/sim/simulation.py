@@ -185,6 +185,19 @@ class Simulation:
         if self._stepper.steps % self._sensor_steps == 0:  # the sample of this instant shows it
             self._log.set_latest_command(qd)
 
+    def push_eye(self, force_in_base, point_in_base) -> None:
+        """Push the eye with ``force_in_base`` (3,) N applied at ``point_in_base`` (3,) m (on
+        its wall: a hand or a second instrument loading the sclera), held until changed; it
+        turns the eye about its centre (needs ``SimOptions.eye_rotation``). ``ValueError`` if
+        not finite or the eye cannot turn."""
+        f = checks.vector("force_in_base", force_in_base, 3)
+        p = checks.vector("point_in_base", point_in_base, 3)
+        if not self.options.eye_rotation:
+            raise ValueError("push_eye: the eye is fixed (SimOptions.eye_rotation is False)")
+        d = self._data
+        # the ball joint at the centre takes the force; only its moment turns the eye
+        d.xfrc_applied[self._eye_body, 3:] = np.cross(p - self.robot.eye.centre_in_base, f)
+
     # ---- stepping --------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps with the current command."""
