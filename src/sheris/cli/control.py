@@ -38,6 +38,12 @@ def register(sub) -> None:
     p.add_argument("--config", metavar="TOML", default=None,
                    help="controller configuration (a [control] table)")
     p.add_argument("--seed", type=int, default=0, help="sensor noise seed (default 0)")
+    p.add_argument("--mode", choices=("trajectory", "cooperative"), default="trajectory",
+                   help="trajectory: the controller follows each reference (default); "
+                   "cooperative: a simulated surgeon's hand on the handle, each trajectory with "
+                   "and without the adaptive sclera-force term (table or --json only)")
+    p.add_argument("--cooperative-config", metavar="TOML", default=None,
+                   help="with --mode cooperative: a [cooperative] table of gains and limits")
     p.add_argument("--save-runs", metavar="DIR", default=None,
                    help="also write each trajectory's run to DIR/<name>.npz (recording, "
                    "reference, controller log and configuration; read by `sheris report`)")
@@ -106,6 +112,10 @@ def _controller_config(path):
 
 
 def evaluate(args) -> int:
+    if args.mode == "cooperative":
+        from .cooperative import evaluate_cooperative
+
+        return evaluate_cooperative(args)
     from ..evaluation import run_trajectory, series, summarise
     from ..sim import SimOptions
     from ..trajectories import STANDARD, build

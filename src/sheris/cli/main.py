@@ -34,7 +34,8 @@ INTERRUPTED = 130
 #: (``module:function`` taking the ``RobotParams``): the model layer keeps them unparsed and
 #: must not import those areas; the command line sits above every area and checks them all.
 SECTION_VALIDATORS = {"force_sensor": "sheris.force.params:from_robot_params",
-                      "plant": "sheris.sim.plant_params:from_robot_params"}
+                      "plant": "sheris.sim.plant_params:from_robot_params",
+                      "handle_sensor": "sheris.sim.handle:from_robot_params"}
 
 _ROBOT_HELP = "robot parameter file (default: the shipped nominal robot)"
 

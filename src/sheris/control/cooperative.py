@@ -226,18 +226,27 @@ def dead_band(v: np.ndarray, band: float) -> np.ndarray:
 
 
 def admittance_twist(config: CooperativeConfig, force_in_eye, torque_about_pivot, shaft_axis,
-                     ) -> tuple[np.ndarray, np.ndarray, float]:
-    """The admittance law on a (filtered, dead-banded) wrench: ``(v_pivot, omega,
-    lateral_speed)``: the pivot point's speed along the shaft (m/s), the tool's angular velocity
-    across the shaft (rad/s) and the sideways speed at the pivot the same gain would have given
-    the force across the shaft (m/s; not commanded, the RCM holds it)."""
+                     handle_from_pivot) -> tuple[np.ndarray, np.ndarray, float]:
+    """The admittance law on a (filtered, dead-banded) wrench, the force (N) and its moment
+    about the pivot (N·m) in E: ``(v_pivot, omega, lateral_speed)``: the pivot point's speed
+    along the shaft ``u`` (m/s), the tool's angular velocity across the shaft (rad/s), and the
+    sideways speed at the pivot the force gain would give the part of the force across the
+    shaft that its moment does not explain (m/s; not commanded: the RCM holds it). A hand that
+    pivots the tool pushes the handle, at ``handle_from_pivot`` (m), with a force whose moment
+    is ``r x F``: its sideways part is ``(tau x r) / |r|^2`` and the rest is zero; a hand that
+    translates the tool sideways adds force without moment."""
     f = np.asarray(force_in_eye, dtype=float)
     tau = np.asarray(torque_about_pivot, dtype=float)
     u = np.asarray(shaft_axis, dtype=float)
+    r = np.asarray(handle_from_pivot, dtype=float)
     axial = float(f @ u)
     v = config.force_gain * axial * u
     omega = config.torque_gain * (tau - float(tau @ u) * u)
-    lateral = config.force_gain * float(np.linalg.norm(f - axial * u))
+    r_perp = r - float(r @ u) * u
+    rr = float(r_perp @ r_perp) + float(r @ u) ** 2
+    explained = cross(tau, r) / rr if rr > 0.0 else np.zeros(3)
+    sideways = f - axial * u - (explained - float(explained @ u) * u)
+    lateral = config.force_gain * float(np.linalg.norm(sideways))
     return v, omega, lateral
 
 
@@ -370,13 +379,13 @@ class CooperativeMode:
         u = R[:, 2]
         pivot = self._trocar + self.pivot_offset
         force = R @ reading.force_in_handle
-        torque = R @ reading.torque_in_handle + np.cross(handle - pivot, force)
+        torque = R @ reading.torque_in_handle + cross(handle - pivot, force)
         w = self._filter(np.concatenate((force, torque)))
         force, torque = dead_band(w[:3], c.force_dead_band), dead_band(w[3:], c.torque_dead_band)
-        v_pivot, omega, self._lateral = admittance_twist(c, force, torque, u)
         # the pivot's foot on the shaft: where the tool turns about
         foot = handle + float((pivot - handle) @ u) * u
-        v = v_pivot + np.cross(omega, tip - foot)
+        v_pivot, omega, self._lateral = admittance_twist(c, force, torque, u, handle - pivot)
+        v = v_pivot + cross(omega, tip - foot)
         if self.joystick.any():
             J = self.robot.jacobian(q)
             rates = c.joystick_rate * self.joystick
@@ -460,7 +469,7 @@ def _rotate(d: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     if angle == 0.0:
         return d
     k = rotation / angle
-    out = d * math.cos(angle) + np.cross(k, d) * math.sin(angle) + k * (k @ d) * (1 - math.cos(angle))
+    out = d * math.cos(angle) + cross(k, d) * math.sin(angle) + k * (k @ d) * (1 - math.cos(angle))
     return out / np.linalg.norm(out)
 
 
@@ -468,6 +477,13 @@ def _leash_direction(d: np.ndarray, anchor: np.ndarray, limit: float) -> np.ndar
     angle = math.acos(max(-1.0, min(1.0, float(d @ anchor))))
     if angle <= limit:
         return d
-    axis = np.cross(anchor, d)
+    axis = cross(anchor, d)
     n = float(np.linalg.norm(axis))
     return d if n == 0.0 else _rotate(anchor, axis / n * limit)
+
+
+def cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross costs ~20x more for one pair)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))

@@ -59,8 +59,7 @@ class HandleSensorParams:
     @classmethod
     def from_robot(cls, robot) -> HandleSensorParams:
         """The robot parameter file's ``[handle_sensor]`` table (the defaults without one)."""
-        section = robot.params.sections.get(SECTION)
-        return cls() if section is None else cls.from_dict(section)
+        return from_robot_params(robot.params)
 
 
 @dataclass(frozen=True)
@@ -119,8 +118,12 @@ class HandleSensor:
         return HandleReading(float(t), force, torque, saturated)
 
 
-def check_section(data: Mapping[str, Any]) -> None:
-    """Validate a ``[handle_sensor]`` table (``ParameterError`` naming the field)."""
-    if not isinstance(data, Mapping):
-        raise ParameterError(SECTION, "expected a table", data)
-    HandleSensorParams.from_dict(data)
+def from_robot_params(robot_params) -> HandleSensorParams:
+    """The ``[handle_sensor]`` table of robot parameters, validated (``ParameterError`` naming
+    ``handle_sensor.<field>`` and the value)."""
+    section = robot_params.sections.get(SECTION)
+    if section is None:
+        return HandleSensorParams()
+    if not isinstance(section, Mapping):
+        raise ParameterError(SECTION, "expected a table", section)
+    return HandleSensorParams.from_dict(section)
