@@ -113,6 +113,10 @@ SLOW = (
     "tests/ros2/test_serve.py",
     "tests/ros2/test_teleop.py",
     "tests/view/test_browser.py",
+    "tests/sim/test_cooperative_sim.py::test_adaptive_term_keeps_the_sclera_force_under_the_bound_without_it_exceeds",
+    "tests/sim/test_cooperative_sim.py::test_tremor_attenuation_by_an_independent_fft",
+    "tests/sim/test_cooperative_sim.py::test_a_grating_dying_mid_run_makes_the_term_hold_and_say_why",
+    "tests/cli/test_cooperative_cli.py",
 )
 
 
