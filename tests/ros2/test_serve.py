@@ -78,7 +78,7 @@ def test_the_graph_shows_exactly_the_topics_and_types(server, client):
     assert found["pub"] == {
         ("rt/SHER/measured_js", js), ("rt/SHER/setpoint_js", js), ("rt/SHER/measured_cp", pose),
         ("rt/SHER/measured_cv", twist), ("rt/SHER/measured_cf", wrench),
-        ("rt/SHER/sclera/measured_cf", wrench),
+        ("rt/SHER/sclera/measured_cf", wrench), ("rt/SHER/handle/measured_cf", wrench),
         ("rt/SHER/fbg/measured", "std_msgs::msg::dds_::Float64MultiArray_"),
         ("rt/SHER/operating_state", "crtk_msgs::msg::dds_::OperatingState_"),
         ("rt/SHER/error", string), ("rt/SHER/warning", string), ("rt/SHER/status", string),
@@ -276,3 +276,17 @@ def test_sigterm_shuts_down_cleanly(server, client):
     time.sleep(0.2)
     assert any("stopped cleanly" in line for line in proc.lines), proc.lines
     assert client.state().state == "DISABLED"  # its last word: the robot is disabled
+
+
+def test_the_handle_sensor_reading_is_published(client):
+    """No hand holds the server's handle: its reading is the sensor's bias plus its noise."""
+    from sheris import Robot
+    from sheris.sim.handle import HandleSensorParams
+
+    p = HandleSensorParams.from_robot(Robot.reference())
+    rec = client.listen("handle/measured_cf", m.WrenchStamped)
+    client.wait(lambda: len(rec.since(0.0)) >= 20, timeout=10.0)
+    msgs = rec.since(0.0)
+    force = np.array([[x.wrench.force.x, x.wrench.force.y, x.wrench.force.z] for x in msgs])
+    assert msgs[-1].header.frame_id == "handle"
+    assert np.all(np.abs(force - p.force_bias) < 6 * p.force_noise_std)

@@ -49,10 +49,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
+from .. import _core
 from ..force.status import Status, format_status
 from ..model.fields import ParameterError, Table, check_number
 from .bodies import TOOL_FRAME
@@ -163,8 +164,8 @@ class CooperativeConfig:
                                  .rsplit(" (got", 1)[0], exc.value) from None
 
 
-class CooperativeStatus:
-    """What the cooperative mode did in the latest cycle (read-only attributes).
+class CooperativeStatus(NamedTuple):
+    """What the cooperative mode did in the latest cycle.
 
     level, cue: the sclera force's warning level (:data:`LEVELS`) and its index 0-3.
     sclera_force: |F_s| filtered (N; NaN before the first usable estimate).
@@ -175,17 +176,18 @@ class CooperativeStatus:
     pivot_offset: (3,) m, the pivot's offset from the trocar (base frame).
     resisting: constraint groups holding the tool against the hand this cycle (``rcm``,
         ``retina``, ``lens``, ``light_pipe``, ``joint_box``).
+    handle: why the hand is not followed ("" when it is).
     """
 
-    __slots__ = ("level", "cue", "sclera_force", "insertion_depth", "action", "reason",
-                 "pivot_offset", "resisting", "handle")
-
-    def __init__(self, **values):
-        for k in self.__slots__:
-            object.__setattr__(self, k, values.get(k))
-
-    def __setattr__(self, name, value):
-        raise AttributeError("CooperativeStatus is read-only")
+    level: str
+    cue: int
+    sclera_force: float
+    insertion_depth: float
+    action: str
+    reason: str
+    pivot_offset: np.ndarray
+    resisting: tuple
+    handle: str
 
     def text(self) -> str:
         parts = [f"sclera {self.level}" + ("" if math.isnan(self.sclera_force)
@@ -197,26 +199,26 @@ class CooperativeStatus:
             parts.append("resisting: " + ", ".join(self.resisting))
         return "; ".join(parts)
 
-    def __repr__(self) -> str:
-        return f"CooperativeStatus({self.text()})"
-
 
 class _LowPass:
-    """Two first-order stages in series (critically damped second order) on a vector."""
+    """Two first-order stages in series (critically damped second order) on a 6-vector of
+    floats."""
 
     def __init__(self, cutoff: float, dt: float, size: int):
         self.a = 1.0 - math.exp(-2.0 * math.pi * cutoff * dt)
-        self.s1 = np.zeros(size)
-        self.s2 = np.zeros(size)
+        self.size = size
+        self.reset()
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        self.s1 += self.a * (x - self.s1)
-        self.s2 += self.a * (self.s1 - self.s2)
-        return self.s2
+    def __call__(self, x) -> list:
+        a, s1, s2 = self.a, self.s1, self.s2
+        for i in range(self.size):
+            s1[i] += a * (x[i] - s1[i])
+            s2[i] += a * (s1[i] - s2[i])
+        return s2
 
     def reset(self) -> None:
-        self.s1[:] = 0.0
-        self.s2[:] = 0.0
+        self.s1 = [0.0] * self.size
+        self.s2 = [0.0] * self.size
 
 
 def dead_band(v: np.ndarray, band: float) -> np.ndarray:
@@ -235,19 +237,10 @@ def admittance_twist(config: CooperativeConfig, force_in_eye, torque_about_pivot
     pivots the tool pushes the handle, at ``handle_from_pivot`` (m), with a force whose moment
     is ``r x F``: its sideways part is ``(tau x r) / |r|^2`` and the rest is zero; a hand that
     translates the tool sideways adds force without moment."""
-    f = np.asarray(force_in_eye, dtype=float)
-    tau = np.asarray(torque_about_pivot, dtype=float)
-    u = np.asarray(shaft_axis, dtype=float)
-    r = np.asarray(handle_from_pivot, dtype=float)
-    axial = float(f @ u)
-    v = config.force_gain * axial * u
-    omega = config.torque_gain * (tau - float(tau @ u) * u)
-    r_perp = r - float(r @ u) * u
-    rr = float(r_perp @ r_perp) + float(r @ u) ** 2
-    explained = cross(tau, r) / rr if rr > 0.0 else np.zeros(3)
-    sideways = f - axial * u - (explained - float(explained @ u) * u)
-    lateral = config.force_gain * float(np.linalg.norm(sideways))
-    return v, omega, lateral
+    f, tau, u, r = (np.asarray(x, dtype=float).tolist() for x in (
+        force_in_eye, torque_about_pivot, shaft_axis, handle_from_pivot))
+    v, omega, lateral = _twist(config, f, tau, u, r)
+    return np.array(v), np.array(omega), lateral
 
 
 class CooperativeMode:
@@ -264,9 +257,10 @@ class CooperativeMode:
         if not isinstance(config, CooperativeConfig):
             raise ValueError(f"config: expected a CooperativeConfig (got {config!r})")
         self.robot = robot
+        self._model = robot.model
         self.config = config
-        self._centre = np.array(robot.eye.centre_in_base)
-        self._trocar = np.array(robot.eye.instrument_trocar_in_base)
+        self._centre_list = tuple(float(x) for x in robot.eye.centre_in_base)
+        self._trocar_list = tuple(float(x) for x in robot.eye.instrument_trocar_in_base)
         if monitor is None and config.adaptive:
             from ..force import ForceEstimator, ForceMonitor
 
@@ -290,10 +284,8 @@ class CooperativeMode:
         self._lateral = 0.0
         self._hand_note = ""
         self._q = None
-        self.status = CooperativeStatus(level="ok", cue=0, sclera_force=float("nan"),
-                                        insertion_depth=float("nan"), action=self._action,
-                                        reason="", pivot_offset=self.pivot_offset.copy(),
-                                        resisting=(), handle="")
+        self.status = CooperativeStatus("ok", 0, float("nan"), float("nan"), self._action, "",
+                                        self.pivot_offset, (), "")
 
     # ---- inputs -------------------------------------------------------------------------------
     def set_inputs(self, reading, joystick=(0.0, 0.0)) -> None:
@@ -309,7 +301,10 @@ class CooperativeMode:
     def observe(self, state, data) -> None:
         """Before the controller's step: the FBG sample, the sclera-force term and the pivot
         offset into the controller's workspace."""
-        self._q = np.asarray(state.q, dtype=float)
+        q = np.asarray(state.q, dtype=float)
+        # the kinematics are read without their checks in target(): a q that is not 7
+        # finite numbers is none at all (the controller then refuses it, a safe stop)
+        self._q = q if q.shape == (7,) and math.isfinite(float(q.sum())) else None
         c = self.config
         if c.adaptive:
             self._fbg.append(np.array(state.fbg_shifts))
@@ -351,13 +346,16 @@ class CooperativeMode:
 
     # ---- the mode -----------------------------------------------------------------------------
     def target(self, t: float, tip_pose_in_base) -> TipTarget:
+        # on Python floats: a cycle's few dozen 3-vector operations cost far less than as
+        # numpy calls (each ~1 us of overhead)
         c = self.config
         pose = np.asarray(tip_pose_in_base, dtype=float)
-        tip, direction = pose[:3, 3], pose[:3, 2]
-        q = self._q if self._q is not None else None
+        tip, direction = pose[:3, 3].tolist(), pose[:3, 2].tolist()
+        q = self._q
         reading = self.reading
+        tip_in_eye = _sub(tip, self._centre_list)
         if self._ref is None:
-            self._ref = (tip - self._centre, direction.copy())
+            self._ref = (tip_in_eye, direction)
         note = ""
         if q is None:
             note = "no joint state yet"
@@ -371,61 +369,63 @@ class CooperativeMode:
         if note:  # hold where the tool is, the filter restarts from rest
             self._filter.reset()
             self._lateral = 0.0
-            self._ref = (tip - self._centre, direction.copy())
-            return TipTarget.make(self._ref[0], self._ref[1])
-        frames = self.robot.link_frames(q)
-        tool = frames[TOOL_FRAME]
-        R, handle = tool[:3, :3], tool[:3, 3]
-        u = R[:, 2]
-        pivot = self._trocar + self.pivot_offset
-        force = R @ reading.force_in_handle
-        torque = R @ reading.torque_in_handle + cross(handle - pivot, force)
-        w = self._filter(np.concatenate((force, torque)))
-        force, torque = dead_band(w[:3], c.force_dead_band), dead_band(w[3:], c.torque_dead_band)
+            self._ref = (tip_in_eye, direction)
+            return TipTarget(tip_in_eye, direction)
+        tool = _core.forward_frames(self._model, q)[TOOL_FRAME]  # q: checked in observe
+        R = tool[:3, :3].tolist()
+        handle = tool[:3, 3].tolist()
+        u = (R[0][2], R[1][2], R[2][2])
+        pivot = _add(self._trocar_list, self.pivot_offset.tolist())
+        force = _rotate_by(R, reading.force_in_handle.tolist())
+        r = _sub(handle, pivot)
+        torque = _add(_rotate_by(R, reading.torque_in_handle.tolist()), _cross(r, force))
+        w = self._filter(force + torque)
+        force = _shrink(w[:3], c.force_dead_band)
+        torque = _shrink(w[3:], c.torque_dead_band)
+        v_pivot, omega, self._lateral = _twist(c, force, torque, u, r)
         # the pivot's foot on the shaft: where the tool turns about
-        foot = handle + float((pivot - handle) @ u) * u
-        v_pivot, omega, self._lateral = admittance_twist(c, force, torque, u, handle - pivot)
-        v = v_pivot + cross(omega, tip - foot)
+        along = _dot(_sub(pivot, handle), u)
+        foot = _add(handle, _scale(u, along))
+        v = _add(v_pivot, _cross(omega, _sub(tip, foot)))
         if self.joystick.any():
-            J = self.robot.jacobian(q)
-            rates = c.joystick_rate * self.joystick
-            v = v + J[:3, 5:7] @ rates
-            omega = omega + J[3:, 5:7] @ rates
+            J = _core.jacobian(self._model, q)
+            twist = (J[:, 5:7] @ (c.joystick_rate * self.joystick)).tolist()
+            v, omega = _add(v, twist[:3]), _add(omega, twist[3:])
         v, omega = _cap(v, c.max_tip_speed), _cap(omega, c.max_angular_speed)
         p_ref, d_ref = self._ref
-        p_ref = _leash(p_ref + v * c.timestep, tip - self._centre, c.reference_leash)
-        d_ref = _leash_direction(_rotate(d_ref, omega * c.timestep), direction,
+        p_ref = _leash(_add(p_ref, _scale(v, c.timestep)), tip_in_eye, c.reference_leash)
+        d_ref = _leash_direction(_rotate(d_ref, _scale(omega, c.timestep)), direction,
                                  c.direction_leash)
         self._ref = (p_ref, d_ref)
-        return TipTarget.make(p_ref, d_ref, v, omega)
+        return TipTarget(p_ref, d_ref, v, omega)
 
     def conclude(self, output, data) -> CooperativeStatus:
         """After the controller's step: the status, with the constraints holding the tool."""
         c = self.config
-        resisting = []
+        resisting = ()
         if output is not None and output.status in ("ok", "relaxed"):
             ws = data.workspace
-            rates = ws.A @ output.qd
-            active = rates >= ws.b - ACTIVE_TOLERANCE
-            groups = set(_ROW_GROUP[active].tolist()) | {GROUPS.index(g) for g in output.relaxed}
-            resisting = [GROUPS[g] for g in sorted(groups)]
+            active = (ws.A @ output.qd) >= ws.b - ACTIVE_TOLERANCE
+            if active.any() or output.relaxed:
+                groups = set(_ROW_GROUP[active].tolist())
+                groups.update(GROUPS.index(g) for g in output.relaxed)
+                resisting = tuple(GROUPS[g] for g in sorted(groups))
             if output.saturated:
-                resisting.append("joint_box")
+                resisting += ("joint_box",)
         if self._lateral > c.rcm_push_speed and "rcm" not in resisting:
-            resisting.insert(0, "rcm")
-        magnitude = float(np.linalg.norm(self._sclera)) if np.all(np.isfinite(self._sclera)) \
-            else float("nan")
+            resisting = ("rcm",) + resisting
+        s = self._sclera
+        magnitude = math.sqrt(float(s @ s))  # NaN before the first estimate
         level = 0
-        if not math.isnan(magnitude):
-            for k, fraction in enumerate((c.caution_fraction, c.warning_fraction, 1.0), 1):
-                if magnitude >= fraction * c.sclera_bound:
-                    level = k
-        reason = "; ".join(r for r in (self._reason, self._hand_note) if r)
-        self.status = CooperativeStatus(level=LEVELS[level], cue=level, sclera_force=magnitude,
-                                        insertion_depth=self._depth,
-                                        action=self._action if c.adaptive else "off",
-                                        reason=reason, pivot_offset=self.pivot_offset.copy(),
-                                        resisting=tuple(resisting), handle=self._hand_note)
+        if magnitude == magnitude:
+            bound = c.sclera_bound
+            level = (3 if magnitude >= bound else 2 if magnitude >= c.warning_fraction * bound
+                     else 1 if magnitude >= c.caution_fraction * bound else 0)
+        reason = self._reason if not self._hand_note else (
+            f"{self._reason}; {self._hand_note}" if self._reason else self._hand_note)
+        self.status = CooperativeStatus(LEVELS[level], level, magnitude, self._depth,
+                                        self._action if c.adaptive else "off", reason,
+                                        self.pivot_offset, resisting, self._hand_note)
         return self.status
 
 
@@ -452,38 +452,86 @@ class CooperativeLoop(ControlLoop):
         return qd
 
 
-def _cap(v: np.ndarray, limit: float) -> np.ndarray:
-    n = float(np.linalg.norm(v))
-    return v * (limit / n) if n > limit else v
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-def _leash(p: np.ndarray, anchor: np.ndarray, radius: float) -> np.ndarray:
-    d = p - anchor
-    n = float(np.linalg.norm(d))
-    return anchor + d * (radius / n) if n > radius else p
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-def _rotate(d: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+def _scale(a, k):
+    return (a[0] * k, a[1] * k, a[2] * k)
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _norm(a) -> float:
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def _rotate_by(R, x):
+    """R x for a 3x3 as nested lists."""
+    return (R[0][0] * x[0] + R[0][1] * x[1] + R[0][2] * x[2],
+            R[1][0] * x[0] + R[1][1] * x[1] + R[1][2] * x[2],
+            R[2][0] * x[0] + R[2][1] * x[1] + R[2][2] * x[2])
+
+
+def _shrink(v, band: float):
+    n = _norm(v)
+    return _scale(v, 1.0 - band / n) if n > band else (0.0, 0.0, 0.0)
+
+
+def _twist(c, f, tau, u, r):
+    """:func:`admittance_twist` on float triples."""
+    axial = _dot(f, u)
+    v = _scale(u, c.force_gain * axial)
+    tu = _dot(tau, u)
+    omega = _scale(_sub(tau, _scale(u, tu)), c.torque_gain)
+    rr = _dot(r, r)
+    explained = _scale(_cross(tau, r), 1.0 / rr) if rr > 0.0 else (0.0, 0.0, 0.0)
+    explained = _sub(explained, _scale(u, _dot(explained, u)))
+    sideways = _sub(_sub(f, _scale(u, axial)), explained)
+    return v, omega, c.force_gain * _norm(sideways)
+
+
+def _cap(v, limit: float):
+    n = _norm(v)
+    return _scale(v, limit / n) if n > limit else v
+
+
+def _leash(p, anchor, radius: float):
+    d = _sub(p, anchor)
+    n = _norm(d)
+    return _add(anchor, _scale(d, radius / n)) if n > radius else p
+
+
+def _rotate(d, rotation):
     """``d`` turned by the rotation vector ``rotation`` (Rodrigues), unit length."""
-    angle = float(np.linalg.norm(rotation))
+    angle = _norm(rotation)
     if angle == 0.0:
         return d
-    k = rotation / angle
-    out = d * math.cos(angle) + cross(k, d) * math.sin(angle) + k * (k @ d) * (1 - math.cos(angle))
-    return out / np.linalg.norm(out)
+    k = _scale(rotation, 1.0 / angle)
+    ca, sa = math.cos(angle), math.sin(angle)
+    out = _add(_add(_scale(d, ca), _scale(_cross(k, d), sa)), _scale(k, _dot(k, d) * (1 - ca)))
+    return _scale(out, 1.0 / _norm(out))
 
 
-def _leash_direction(d: np.ndarray, anchor: np.ndarray, limit: float) -> np.ndarray:
-    angle = math.acos(max(-1.0, min(1.0, float(d @ anchor))))
+def _leash_direction(d, anchor, limit: float):
+    angle = math.acos(max(-1.0, min(1.0, _dot(d, anchor))))
     if angle <= limit:
         return d
-    axis = cross(anchor, d)
-    n = float(np.linalg.norm(axis))
-    return d if n == 0.0 else _rotate(anchor, axis / n * limit)
+    axis = _cross(anchor, d)
+    n = _norm(axis)
+    return d if n == 0.0 else _rotate(anchor, _scale(axis, limit / n))
 
 
 def cross(a, b) -> np.ndarray:
-    """a x b of two 3-vectors (np.cross costs ~20x more for one pair)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+    """a x b of two 3-vectors as an array (np.cross costs ~20x more for one pair)."""
+    return np.array(_cross(a, b))

@@ -42,7 +42,7 @@ WATCHDOG = 0.05
 DEFAULT_RATES = {
     "measured_js": 1000.0, "measured_cf": 1000.0, "sclera/measured_cf": 1000.0,
     "setpoint_js": 100.0, "measured_cp": 100.0, "measured_cv": 100.0, "fbg/measured": 100.0,
-    "/joint_states": 100.0, "/tool/wrench": 100.0,
+    "/joint_states": 100.0, "/tool/wrench": 100.0, "handle/measured_cf": 100.0,
 }
 #: The Gazebo face: joint_state_broadcaster, JointGroupVelocityController, the F/T sensor of
 #: ``sheris.description.gazebo`` (its ``<topic>tool/wrench</topic>`` through ros_gz_bridge).
@@ -98,6 +98,9 @@ class RobotNode:
         if getattr(backend, "has_fbg", False):
             from ..force import ForceEstimator
             self._estimator = ForceEstimator.from_robot(robot)
+        from ..sim.handle import HandleSensor
+        # the handle's force/torque sensor; no hand holds it in the server: bias and noise
+        self._handle = HandleSensor(robot)
         self.home_q = home_configuration(robot)
         # FBG read + estimate: the largest part of a cycle (~0.2 ms); every cycle by default
         self._force_every = max(1, round(1.0 / (cmd.check_rate("force", force_rate) * PERIOD))) \
@@ -140,7 +143,7 @@ class RobotNode:
                 "measured_cp": m.PoseStamped, "measured_cv": m.TwistStamped,
                 "measured_cf": m.WrenchStamped, "sclera/measured_cf": m.WrenchStamped,
                 "fbg/measured": m.Float64MultiArray, GAZEBO_JOINT_STATES: m.JointState,
-                GAZEBO_WRENCH: m.WrenchStamped}
+                GAZEBO_WRENCH: m.WrenchStamped, "handle/measured_cf": m.WrenchStamped}
         for name, cls in pubs.items():
             if self.rates[name] > 0 and not (name == "fbg/measured" and self._estimator is None):
                 self._writers[name] = n.publisher(t(name), cls)
@@ -149,6 +152,7 @@ class RobotNode:
         self._packers = {"js": fastcdr.joint_state(names), "pose": fastcdr.stamped_doubles(
             cmd.EYE_FRAME, 7), "eye6": fastcdr.stamped_doubles(cmd.EYE_FRAME, 6),
             "tool": fastcdr.stamped_doubles("tool", 6),
+            "handle": fastcdr.stamped_doubles("handle", 6),
             "fbg": fastcdr.float64_array([("gratings", 9, 9)], 9)}
         self._every = {name: max(1, round(1.0 / (self.rates[name] * PERIOD)))
                        for name in self._writers}
@@ -562,6 +566,9 @@ class RobotNode:
                                    0.0, 0.0))
         elif name == "fbg/measured":
             data = p["fbg"].pack(s.fbg.tolist())
+        elif name == "handle/measured_cf":  # the handle sensor's reading, in its frame H
+            r = self._handle.read(s.wall, s.q, np.zeros(3), np.zeros(3))
+            data = p["handle"].pack((*stamp, *r.wrench.tolist()))
         else:  # GAZEBO_WRENCH
             data = p["tool"].pack((*stamp, *self._tool_wrench(s)))
         fastcdr.write(w, data)
