@@ -116,7 +116,7 @@ SLOW = (
     "tests/sim/test_cooperative_sim.py::test_adaptive_term_keeps_the_sclera_force_under_the_bound_without_it_exceeds",
     "tests/sim/test_cooperative_sim.py::test_tremor_attenuation_by_an_independent_fft",
     "tests/sim/test_cooperative_sim.py::test_a_grating_dying_mid_run_makes_the_term_hold_and_say_why",
-    "tests/cli/test_cooperative_cli.py",
+    "tests/cli/test_cooperative_cli.py::test_json_prints_both_runs_of_a_trajectory",
 )
 
 
