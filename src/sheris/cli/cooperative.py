@@ -4,6 +4,7 @@ surgeon's hand, with and without the adaptive sclera-force term; the table, or `
 from __future__ import annotations
 
 import json
+import sys
 import time
 import tomllib
 
@@ -69,7 +70,9 @@ def evaluate_cooperative(args) -> int:
         print(json.dumps([{k: getattr(m, k) for k in m.__dataclass_fields__} for m in metrics],
                          indent=2))
     else:
-        _print_table(Console(highlight=False), metrics)
+        # one column per run: wider than a terminal's default when not a terminal
+        _print_table(Console(highlight=False, width=None if sys.stdout.isatty() else 200),
+                     metrics)
         console.print(f"sclera bound {coop.sclera_bound * 1e3:.0f} mN; wall time "
                       f"{time.perf_counter() - wall0:.0f} s; targets (adaptive on: above bound "
                       "< 1 %, max <= 1.5x bound; all: attenuation >= 20 dB, RCM max <= 50 um, "
