@@ -128,6 +128,10 @@ SLOW = (
     "tests/kinematics/test_ik.py::test_position_only_matches_scipy[reference]",
     "tests/cli/test_run_files.py::test_fuzzed_run_files_never_give_a_traceback",
     "tests/sim/test_plant_snake.py::test_identification_recovers_known_parameters",
+    "tests/sim/test_cooperative_sim.py::test_adaptive_term_keeps_the_sclera_force_under",
+    "tests/sim/test_cooperative_sim.py::test_tremor_attenuation_by_an_independent_fft",
+    "tests/sim/test_cooperative_sim.py::test_a_grating_dying_mid_run_makes_the_term_hold",
+    "tests/cli/test_cooperative_cli.py::test_json_prints_both_runs_of_a_trajectory",
 )
 
 
