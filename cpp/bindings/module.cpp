@@ -697,6 +697,7 @@ void bind_sim(nb::module_& m) {
              o.trocar_radius = opt("trocar_radius");
              o.eye_rotation = nb::cast<bool>(options["eye_rotation"]);
              o.coupled = nb::cast<bool>(options["coupled"]);
+             if (options.contains("flexural_rigidity")) o.flexural_rigidity = opt("flexural_rigidity");
              auto index = [&](const char* k) { return nb::cast<int>(indices[k]); };
              auto list = [&](const char* k) { return nb::cast<std::vector<int>>(indices[k]); };
              sim::Indices ix;
@@ -1022,6 +1023,8 @@ void bind_fbg(nb::module_& m) {
 // ---- end of the FBG block ----------------------------------------------------------------------
 }  // namespace
 
+void bind_plant(nb::module_& m);  // cpp/src/plant_bindings.cpp
+
 NB_MODULE(_core, m) {
   m.doc() = "sheris C++ core: kinematics of SHER + I²RIS in the eye, the controller's QP data.";
   bind_model(m);
@@ -1030,4 +1033,5 @@ NB_MODULE(_core, m) {
   bind_control(m);
   bind_sim(m);
   bind_fbg(m);
+  bind_plant(m);
 }

@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <utility>
 
+#include "sheris/beam.hpp"
 #include "sheris/kinematics.hpp"
 
 namespace sheris::sim {
@@ -182,8 +183,17 @@ void Stepper::update() {
   const double ux = axis[0], uy = axis[1], uz = axis[2];
   const double s = ux * (tx - ox) + uy * (ty - oy) + uz * (tz - oz);
   const Vector3d point(ox + s * ux, oy + s * uy, oz + s * uz);
-  const double ex = point[0] - tx, ey = point[1] - ty, ez = point[2] - tz;
-  rcm_error = std::sqrt(ex * ex + ey * ey + ez * ez);
+  double ex = point[0] - tx, ey = point[1] - ty, ez = point[2] - tz;
+  const bool bending = opt_.flexural_rigidity > 0.0;
+  const Vector3d tip_force_before(tip_force[0], tip_force[1], tip_force[2]);
+  double compliance = 0.0;  // the shaft at the trocar under a lateral force there (m/N)
+  if (bending) {  // the shaft at the trocar bent by the last step's tip force (quasi-static)
+    const double EI = opt_.flexural_rigidity;
+    const beam::Deflection d =
+        beam::deflection(s, EI, origin, axis, tip, tip_force_before, s, Vector3d::Zero());
+    ex += d.u[0], ey += d.u[1], ez += d.u[2];
+    compliance = s > 0.0 ? s * s * s / (3.0 * EI) : 0.0;
+  }
   const bool held = shaft_in_port(origin, axis, trocar, model_.shaft_length, opt_.trocar_radius);
   Vector3d sclera = Vector3d::Zero();
   if (held) {
@@ -193,8 +203,32 @@ void Stepper::update() {
     const double lx = ax - along * ux, ly = ay - along * uy, lz = az - along * uz;
     const double k = opt_.sclera_stiffness, c = opt_.sclera_damping;
     sclera = Vector3d(-k * ex - c * lx, -k * ey - c * ly, -k * ez - c * lz);
+    if (bending) {  // the shaft yields too: the sclera spring in series with the beam
+      sclera /= 1.0 + k * compliance;
+      ex += compliance * sclera[0], ey += compliance * sclera[1], ez += compliance * sclera[2];
+    }
     apply(idx_.tool_dofs, idx_.tool, sclera, point);
     if (opt_.eye_rotation) apply(idx_.eye_dofs, idx_.eye_body, -sclera, trocar);
+  }
+  rcm_error = std::sqrt(ex * ex + ey * ey + ez * ez);
+  if (bending) {  // the tip moves with the shaft's bending (and the snake turns with its end)
+    const double L = model_.shaft_length;
+    const beam::Deflection d = beam::deflection(L, opt_.flexural_rigidity, origin, axis, tip,
+                                                tip_force_before, s, sclera);
+    const Vector3d rotation = axis.cross(d.slope);
+    const Vector3d moved = d.u + rotation.cross(tip - (origin + L * axis));
+    const double angle = rotation.norm();
+    Eigen::Matrix3d turn = Eigen::Matrix3d::Identity();
+    if (angle > 0.0) turn = Eigen::AngleAxisd(angle, rotation / angle).toRotationMatrix();
+    Eigen::Matrix3d Rt;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) Rt(i, j) = tip_pose[4 * i + j];
+    Rt = turn * Rt;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) tip_pose[4 * i + j] = Rt(i, j);
+      tip_pose[4 * i + 3] += moved[i];
+    }
+    tip += moved;
   }
 
   // Retina (tool in the eye, tip beyond the sphere) or outer wall (tip in, tool not).

@@ -36,6 +36,9 @@ struct Options {
   double trocar_radius = 0;   // m, the port
   bool eye_rotation = false;  // the eye turns: the trocar moves, the eye takes the reactions
   bool coupled = false;       // the tip is a simulated body (else placed by the core)
+  // The shaft's E I (N m^2, sheris/beam.hpp): the sclera and tip forces bend it, the shaft at
+  // the trocar and the tip move with the bending. 0: a rigid shaft.
+  double flexural_rigidity = 0;
 };
 
 // Pointers into MjData (row-major, MuJoCo's layouts). qfrc_applied is written.

@@ -23,8 +23,9 @@ import numpy as np
 
 from .. import _core
 from ..kinematics import checks
+from .beam import section_moment
 from .geometry import Columns, ShaftGeometry, ShaftKinematics
-from .ops import columns, cross3, matmul3, matTvec3, matvec3
+from .ops import columns, matmul3, matTvec3, matvec3
 from .params import GRATINGS, SEGMENT_GRATINGS, Calibration, SensorParams, from_robot_params
 
 
@@ -104,16 +105,9 @@ def load_columns(a, lever_I: float, c: Columns, f_tip_in_tip, f_sclera_in_base):
     out = []
     for j, a_j in enumerate(a):
         section = (s[0] - a_j * z0, s[1] - a_j * z1, s[2] - a_j * z2)
-        m = cross3((tip[0] - section[0], tip[1] - section[1], tip[2] - section[2]), f)
-        ms = cross3((contact[0] - section[0], contact[1] - section[1],
-                     contact[2] - section[2]), f_sclera_in_base)
-        loaded = a_j > dist  # the sclera force only loads sections proximal to it
-        if loaded is True or loaded is False:  # one configuration: a bool
-            m = (m[0] + ms[0], m[1] + ms[1], m[2] + ms[2]) if loaded else \
-                (m[0] + 0.0, m[1] + 0.0, m[2] + 0.0)
-        else:
-            m = (m[0] + np.where(loaded, ms[0], 0.0), m[1] + np.where(loaded, ms[1], 0.0),
-                 m[2] + np.where(loaded, ms[2], 0.0))
+        # the shaft beam's moment (the one its bending integrates, sheris.force.beam); the
+        # sclera force only loads sections proximal to it
+        m = section_moment(section, tip, f, contact, f_sclera_in_base, a_j > dist)
         m_x, m_y, _ = matTvec3(R_bs, m)  # in S
         out.append((m_y / lever_I, -m_x / lever_I) if j == 0 else (m_x, m_y))
     return out

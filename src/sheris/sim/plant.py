@@ -93,6 +93,7 @@ class Plant:
         self._count = np.array(e.steps) if e is not None else None
         self._noise = np.array(params.noise_std) if params.noise_std is not None else None
         self._snake = Hysteresis(params.snake) if params.snake is not None else None
+        self._compliance = params.snake.compliance if params.snake is not None else 0.0
         self.reset(np.zeros(7), np.zeros(7), np.random.default_rng(0))
 
     def reset(self, q, qd, rng: np.random.Generator) -> None:
@@ -127,9 +128,10 @@ class Plant:
         """A new velocity command (7,) (m/s, rad/s), arriving ``latency`` from now."""
         self._pending.append((self._steps + self._latency, [float(x) for x in qd]))
 
-    def drive(self, q, qd) -> list:
+    def drive(self, q, qd, load=None) -> list:
         """One physics step from the true joints ``q``, ``qd`` (7,): the actuator velocities
-        (7,) (m/s, rad/s) for MuJoCo during it."""
+        (7,) (m/s, rad/s) for MuJoCo during it. ``load`` (2,) (N m): the tip load's torque on
+        the two bend joints (with ``SnakeActuation.stiffness`` the bend yields to it)."""
         k = self._steps
         if self._delay:
             self._record(k, q, qd)
@@ -148,6 +150,9 @@ class Plant:
         motor = [self._motor[0] + v[5] * dt, self._motor[1] + v[6] * dt]
         self._motor = motor
         bend = self._snake.update_floats(motor) if self._snake is not None else motor
+        if self._compliance and load is not None:  # the tip load bends the snake further
+            bend = [bend[0] + self._compliance * float(load[0]),
+                    bend[1] + self._compliance * float(load[1])]
         out[5] = (bend[0] - self._bend[0]) / dt
         out[6] = (bend[1] - self._bend[1]) / dt
         self._bend = bend

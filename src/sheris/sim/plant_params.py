@@ -22,7 +22,7 @@ JOINTS = 7
 STAGES = 3
 #: The imperfections, in the order of the one-at-a-time table.
 COMPONENTS = ("latency", "hold", "actuators", "friction", "encoders", "measurement_delay",
-              "noise", "snake")
+              "noise", "snake", "shaft", "eye_rotation")
 
 
 @dataclass(frozen=True)
@@ -69,13 +69,40 @@ class SnakeActuation:
     ``bend = linear_weight * b + sum_i weights[i] * play(b, thresholds[i])``
     of ``b = play(motor, backlash)`` (a Prandtl–Ishlinskii operator after the cables' backlash,
     half-widths in rad), the same for yaw and pitch. ``compensate``: the controller's inverse
-    model feedforward is on in the preset."""
+    model feedforward is on in the preset. ``stiffness`` (N m/rad, None: rigid): the tip-load
+    dependence, the cables and the snake yield to the load torque on each bend joint
+    (the tip force's moment about the joint's axis) by ``torque / stiffness``."""
 
     backlash: float
     linear_weight: float
     thresholds: tuple[float, ...]
     weights: tuple[float, ...]
     compensate: bool = False
+    stiffness: float | None = None
+
+    @property
+    def compliance(self) -> float:
+        """rad per N m of load torque (0.0 when rigid)."""
+        return 0.0 if self.stiffness is None else 1.0 / self.stiffness
+
+
+@dataclass(frozen=True)
+class ShaftParams:
+    """The tool's shaft as an elastic beam (:class:`sheris.force.beam.ShaftBeam`, clamped at
+    the tool holder S0, the robot file's ``shaft_length`` to the snake base): a tube of
+    ``outer_diameter`` and ``inner_diameter`` (m; 0 for a rod) of ``material`` with
+    ``youngs_modulus`` (Pa, from ``source``)."""
+
+    material: str
+    outer_diameter: float
+    inner_diameter: float
+    youngs_modulus: float
+    source: str
+
+    def beam(self, length: float):
+        """The :class:`~sheris.force.beam.ShaftBeam` of a shaft ``length`` m long."""
+        from ..force.beam import ShaftBeam
+        return ShaftBeam(length, self.outer_diameter, self.inner_diameter, self.youngs_modulus)
 
 
 @dataclass(frozen=True)
@@ -90,6 +117,8 @@ class PlantParams:
     encoders: EncoderParams | None = None
     noise_std: tuple[float, ...] | None = None  # measurement noise per joint (m, rad), 7
     snake: SnakeActuation | None = None
+    shaft: ShaftParams | None = None   # None: a rigid shaft
+    eye_rotation: bool = False         # the eye turns in its orbit under the sclera force
 
     def only(self, component: str) -> PlantParams:
         """These parameters with every imperfection but ``component`` switched off."""
@@ -99,9 +128,11 @@ class PlantParams:
         keep = {"latency": ("latency",), "hold": ("hold_rate",), "actuators": ("actuators",),
                 "friction": ("friction",), "encoders": ("encoders",),
                 "measurement_delay": ("measurement_delay",), "noise": ("noise_std",),
-                "snake": ("snake",)}[component]
+                "snake": ("snake",), "shaft": ("shaft",),
+                "eye_rotation": ("eye_rotation",)}[component]
         off = {"latency": 0.0, "hold_rate": None, "measurement_delay": 0.0, "actuators": None,
-               "friction": None, "encoders": None, "noise_std": None, "snake": None}
+               "friction": None, "encoders": None, "noise_std": None, "snake": None,
+               "shaft": None, "eye_rotation": False}
         return replace(self, **{k: v for k, v in off.items() if k not in keep})
 
     def to_dict(self) -> dict:
@@ -178,9 +209,31 @@ def _snake(t: Table) -> SnakeActuation:
     compensate = t.raw("compensate", False)
     if not isinstance(compensate, bool):
         raise ParameterError(f"{t.path}.compensate", "expected true or false", compensate)
+    stiffness = t.number("stiffness", None, positive=True) if t.has("stiffness") else None
     out = SnakeActuation(backlash=t.number("backlash", nonnegative=True),
                          linear_weight=t.number("linear_weight", positive=True),
-                         thresholds=thresholds, weights=weights, compensate=compensate)
+                         thresholds=thresholds, weights=weights, compensate=compensate,
+                         stiffness=stiffness)
+    t.finish()
+    return out
+
+
+def _flag(t: Table, key: str) -> bool:
+    value = t.raw(key, False)
+    if not isinstance(value, bool):
+        raise ParameterError(f"{t.path}.{key}", "expected true or false", value)
+    return value
+
+
+def _shaft(t: Table) -> ShaftParams:
+    out = ShaftParams(material=t.string("material"),
+                      outer_diameter=t.number("outer_diameter", positive=True),
+                      inner_diameter=t.number("inner_diameter", 0.0, nonnegative=True),
+                      youngs_modulus=t.number("youngs_modulus", positive=True),
+                      source=t.string("source"))
+    if out.inner_diameter >= out.outer_diameter:
+        raise ParameterError(f"{t.path}.inner_diameter", f"must be < outer_diameter "
+                             f"({out.outer_diameter!r})", out.inner_diameter)
     t.finish()
     return out
 
@@ -198,7 +251,9 @@ def from_section(data: Any, path: str = SECTION) -> PlantParams:
         encoders=_encoders(t.table("encoders")) if t.has("encoders") else None,
         noise_std=_per_joint(t, "noise_std", JOINTS, nonnegative=True)
         if t.has("noise_std") else None,
-        snake=_snake(t.table("snake")) if t.has("snake") else None)
+        snake=_snake(t.table("snake")) if t.has("snake") else None,
+        shaft=_shaft(t.table("shaft")) if t.has("shaft") else None,
+        eye_rotation=_flag(t, "eye_rotation"))
     t.finish()
     return params
 

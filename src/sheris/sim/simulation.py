@@ -35,7 +35,7 @@ from ..kinematics import checks
 from ..kinematics.robot import Robot
 from .mjcf import to_mjcf
 from .options import SimOptions
-from .plant import Plant
+from .plant_core import CorePlant
 from .plant_snake import SnakeCompensator
 from .recording import Recording, SimState
 from .sensors import SensorLog
@@ -81,6 +81,8 @@ class Simulation:
         options = SimOptions() if options is None else options
         if not isinstance(options, SimOptions):
             raise ValueError(f"options: expected SimOptions (got {type(options).__name__})")
+        if options.plant is not None and options.plant.eye_rotation and not options.eye_rotation:
+            options = replace(options, eye_rotation=True)  # the realistic preset's eye moves
         self.robot = robot
         self.options = options
         self.mjcf = to_mjcf(robot, options)
@@ -112,13 +114,17 @@ class Simulation:
                                    + [m.body_mocapid[self._tip_body]])
         snake = robot.frame_names[7:-1]  # the virtual snake joints, S to the tip
         self._snake_bodies = np.array([m.body(f"{name}_link").id for name in snake])
-        self._plant = (Plant(options.plant, robot, options.timestep)
+        self._plant = (CorePlant(options.plant, robot, options.timestep)
                        if options.plant is not None else None)
         snake = options.plant.snake if options.plant is not None else None
         period = options.control_steps * options.timestep
         self._compensator = (SnakeCompensator(snake, robot, period)
                              if snake is not None and snake.compensate else None)
         self._bind_views()
+        if self._plant is not None:  # the plant reads the true joints, writes MuJoCo's ctrl
+            b = int(self._dadr[0])
+            self._plant.bind(self._q, self._qd, self._data.qfrc_applied[b + 5:b + 7],
+                             self._data.ctrl)
         self._stepper = self._make_stepper()
         self._sensor_steps = options.sensor_steps
         self._control_steps = options.control_steps
@@ -204,11 +210,11 @@ class Simulation:
     def _step_plant(self, n: int) -> None:
         m, d = self.model, self._data
         advance, step1, step2 = self._stepper.advance, mujoco.mj_step1, mujoco.mj_step2
-        drive, q, qd, ctrl = self._plant.drive, self._q, self._qd, d.ctrl
+        drive = self._plant.step  # MuJoCo's true joints in, its ctrl out (one core call)
         plant, samples, every = self._plant, self._gaps, self._sensor_steps
         k = self._stepper.steps
         for _ in range(n):
-            ctrl[:] = drive(q, qd)
+            drive()
             step2(m, d)
             step1(m, d)
             if advance():
@@ -396,6 +402,9 @@ class Simulation:
                    "retina_stiffness": opt.retina_stiffness, "retina_damping": opt.retina_damping,
                    "trocar_radius": opt.trocar_radius, "eye_rotation": opt.eye_rotation,
                    "coupled": self._coupled}
+        if opt.plant is not None and opt.plant.shaft is not None:  # the elastic shaft
+            beam = opt.plant.shaft.beam(self.robot.params.tool.shaft_length)
+            options["flexural_rigidity"] = beam.flexural_rigidity
         views = {name: getattr(d, name) for name in (
             "qpos", "qvel", "ctrl", "xpos", "xmat", "site_xpos", "site_xmat", "cvel", "cdof",
             "subtree_com", "qfrc_applied")}
