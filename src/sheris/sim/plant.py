@@ -18,10 +18,10 @@ With :class:`PlantParams` all off, every stage is a pass-through; ``SimOptions.p
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
-from scipy.linalg import expm
 
 from ..model.fields import ParameterError
 from .plant_params import STAGES, PlantParams
@@ -40,18 +40,39 @@ def whole_steps(field: str, seconds: float, timestep: float) -> int:
     return n
 
 
+def _matmul3(X: list, Y: list) -> list:
+    return [[sum(X[i][k] * Y[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def _expm3(M: list) -> list:
+    """The matrix exponential of a 3x3 (nested lists): scaling and squaring around a Taylor
+    series, on Python floats. (scipy's expm woke BLAS threads that then spun beside the
+    simulation for the rest of the run, halving its speed on a 2-core host.)"""
+    norm = max(sum(abs(x) for x in row) for row in M)
+    squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    scale = 0.5 ** squarings
+    A = [[x * scale for x in row] for row in M]
+    E = [[float(i == j) for j in range(3)] for i in range(3)]
+    term = [row[:] for row in E]
+    for n in range(1, 25):  # |A| <= 1/4: the 25th term is below 1e-30
+        term = [[x / n for x in row] for row in _matmul3(term, A)]
+        E = [[e + t for e, t in zip(er, tr)] for er, tr in zip(E, term)]
+    for _ in range(squarings):
+        E = _matmul3(E, E)
+    return E
+
+
 def second_order_zoh(bandwidth, damping, timestep: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretisation (input held over a step) of ``v'' = w² (u - v) - 2 zeta w v'``,
     ``w = 2 pi bandwidth``, per axis: ``A`` (n, 2, 2) and ``B`` (n, 2) on the state (v, v')."""
     A, B = [], []
     for f, z in zip(bandwidth, damping):
-        w = 2.0 * np.pi * f
-        M = np.zeros((3, 3))
-        M[0, 1] = 1.0
-        M[1] = [-w * w, -2.0 * z * w, w * w]
-        E = expm(M * timestep)
-        A.append(E[:2, :2])
-        B.append(E[:2, 2])
+        w = 2.0 * math.pi * f
+        E = _expm3([[0.0, timestep, 0.0],
+                    [-w * w * timestep, -2.0 * z * w * timestep, w * w * timestep],
+                    [0.0, 0.0, 0.0]])
+        A.append([E[0][:2], E[1][:2]])
+        B.append([E[0][2], E[1][2]])
     return np.array(A), np.array(B)
 
 
