@@ -75,36 +75,48 @@ class Hysteresis:
     @property
     def bend(self) -> np.ndarray:
         """The bend of the current state (rad)."""
-        return self._w0 * self._b + self._p @ self._w
+        return np.array(self.bend_floats())
+
+    def bend_floats(self) -> list:
+        """:attr:`bend` as a list of floats (the compensator's per-cycle path)."""
+        w0, w = self._w0, self._plays
+        return [w0 * b + sum(wi * pi for (_, wi), pi in zip(w, p))
+                for b, p in zip(self._bs, self._ps)]
 
     def inverse(self, bend, motor) -> np.ndarray:
         """The motor angles (channels,) that bring the bend to ``bend`` from the current state
         with the motor now at ``motor``, by one monotone move (no state change)."""
-        bend = np.asarray(bend, dtype=float)
-        out = np.array(motor, dtype=float)
-        now = self.bend
+        return np.array(self.inverse_floats([float(x) for x in bend],
+                                            [float(m) for m in motor]))
+
+    def inverse_floats(self, bend: list, motor: list) -> list:
+        """:meth:`inverse` on lists of floats."""
+        out = list(motor)
+        now = self.bend_floats()
         for k in range(self._channels):
+            b, p = self._bs[k], self._ps[k]
             if bend[k] > now[k]:
-                out[k] = self._up(bend[k], self._b[k], self._p[k], self._c)
+                out[k] = self._up(bend[k], b, p, self._c)
             elif bend[k] < now[k]:
-                out[k] = -self._up(-bend[k], -self._b[k], -self._p[k], self._c)
+                out[k] = -self._up(-bend[k], -b, [-x for x in p], self._c)
         return out
 
-    def _up(self, target: float, b: float, p: np.ndarray, c: float) -> float:
+    def _up(self, target: float, b: float, p: list, c: float) -> float:
         """The motor angle that raises the bend to ``target``: the output of b' >= b is
         ``w0 b' + sum w_i max(p_i, b' - r_i)``, piecewise linear; then motor = b' + c."""
-        knees = p + self._r            # where play i starts to move
-        order = np.argsort(knees)
-        x, y = b, self._w0 * b + p @ self._w
-        slope = self._w0 + self._w[knees <= b].sum()
-        for i in order:
+        plays = self._plays
+        knees = [pi + r for pi, (r, _) in zip(p, plays)]  # where play i starts to move
+        x = b
+        y = self._w0 * b + sum(wi * pi for (_, wi), pi in zip(plays, p))
+        slope = self._w0 + sum(wi for (_, wi), knee in zip(plays, knees) if knee <= b)
+        for i in sorted(range(len(knees)), key=knees.__getitem__):
             if knees[i] <= b:
                 continue
             y_knee = y + slope * (knees[i] - x)
             if y_knee >= target:
                 break
             x, y = knees[i], y_knee
-            slope += self._w[i]
+            slope += plays[i][1]
         return x + (target - y) / slope + c
 
     def run(self, motor) -> np.ndarray:
@@ -177,38 +189,43 @@ class SnakeCompensator:
         self._commanded = Hysteresis(model)  # on the commanded motor path
         self._robot = robot
         self._period = float(period)
-        self._vmax = np.asarray(robot.velocity_limit[5:7], dtype=float)
-        self._lower = np.asarray(robot.lower[5:7], dtype=float)
-        self._upper = np.asarray(robot.upper[5:7], dtype=float)
+        self._vmax = np.asarray(robot.velocity_limit[5:7], dtype=float).tolist()
+        self._lower = np.asarray(robot.lower[5:7], dtype=float).tolist()
+        self._upper = np.asarray(robot.upper[5:7], dtype=float).tolist()
         self._started = False
-        self._motor = np.zeros(2)
-        self._velocity = np.zeros(2)
+        self._motor = [0.0, 0.0]
+        self._velocity = [0.0, 0.0]
 
     def reset(self) -> None:
         """Relax the model at the next measured motor angles (the plant at rest)."""
         self._started = False
 
-    def bend(self, motor) -> np.ndarray:
+    def bend(self, motor) -> list:
         """Advance the model to the measured ``motor`` (2,) angles; the modelled bend (rad)."""
+        motor = [float(motor[0]), float(motor[1])]
         if not self._started:
             for h in (self._seen, self._commanded):
                 h.reset(motor)
-            self._motor = np.array(motor, dtype=float)
-            self._velocity = np.zeros(2)
+            self._motor = motor
+            self._velocity = [0.0, 0.0]
             self._started = True
-            return self._seen.bend
-        return self._seen.update(motor)
+            return self._seen.bend_floats()
+        return self._seen.update_floats(motor)
 
-    def motor_velocity(self, bend_rate, elapsed: float) -> np.ndarray:
+    def motor_velocity(self, bend_rate, elapsed: float) -> list:
         """The motor velocities (2,) (rad/s) that move the commanded bend at ``bend_rate``
         (rad/s), looking one period ahead; the commanded motor path first advances by the
         previous velocities over ``elapsed`` s (the time since the previous command)."""
         T = self._period
+        lower, upper, vmax = self._lower, self._upper, self._vmax
         if elapsed > 0.0:
-            self._motor = np.clip(self._motor + self._velocity * elapsed, self._lower, self._upper)
-            self._commanded.update(self._motor)
-        target = np.clip(self._commanded.bend + np.asarray(bend_rate) * T, self._lower,
-                         self._upper)
-        motor = np.clip(self._commanded.inverse(target, self._motor), self._lower, self._upper)
-        self._velocity = np.clip((motor - self._motor) / T, -self._vmax, self._vmax)
-        return self._velocity.copy()
+            self._motor = [min(max(m + v * elapsed, lo), hi) for m, v, lo, hi in
+                           zip(self._motor, self._velocity, lower, upper)]
+            self._commanded.update_floats(self._motor)
+        target = [min(max(b + float(r) * T, lo), hi) for b, r, lo, hi in
+                  zip(self._commanded.bend_floats(), bend_rate, lower, upper)]
+        motor = [min(max(m, lo), hi) for m, lo, hi in
+                 zip(self._commanded.inverse_floats(target, self._motor), lower, upper)]
+        self._velocity = [min(max((m - m0) / T, -v), v) for m, m0, v in
+                          zip(motor, self._motor, vmax)]
+        return list(self._velocity)
