@@ -160,10 +160,20 @@ void Plant::drive() {
       bend[1] = bend[1] + c_.compliance * v_.load[1];
     }
   }
+  // MuJoCo's joint follows the bend at most at its speed limit (its ctrlrange).
   for (int i = 0; i < 2; ++i) {
-    out[5 + i] = (bend[i] - bend_[i]) / dt;
-    bend_[i] = bend[i];
-    gap[i] = motor[i] - bend[i];
+    double rate = (bend[i] - bend_[i]) / dt;
+    const double vmax = c_.snake_vmax[i];
+    if (rate > vmax) {
+      rate = vmax;
+    } else if (rate < -vmax) {
+      rate = -vmax;
+    }
+    out[5 + i] = rate;
+  }
+  for (int i = 0; i < 2; ++i) {
+    bend_[i] = bend_[i] + out[5 + i] * dt;
+    gap[i] = motor[i] - bend_[i];
     gap_rate[i] = v[5 + i] - out[5 + i];
   }
   steps = k + 1;

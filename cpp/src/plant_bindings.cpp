@@ -39,13 +39,14 @@ void bind_plant(nb::module_& m) {
   nb::class_<PlantCore>(m, "PlantCore", "The realistic plant's per-step work (sheris/plant.hpp).")
       .def("__init__",
            [](PlantCore* self, double timestep, int latency_steps, int delay_steps,
-              int hold_steps, std::optional<ArrayIn> coefficients,
+              int hold_steps, double yaw_vmax, double pitch_vmax, std::optional<ArrayIn> coefficients,
               std::optional<ArrayIn> friction, std::optional<ArrayIn> snake,
               std::vector<double> thresholds, std::vector<double> weights,
               std::optional<ArrayIn> count, std::optional<ArrayIn> noise_std) {
              sheris::plant::Config c;
              c.timestep = timestep, c.latency_steps = latency_steps;
              c.delay_steps = delay_steps, c.hold_steps = hold_steps;
+             c.snake_vmax[0] = yaw_vmax, c.snake_vmax[1] = pitch_vmax;
              if (coefficients) {
                need("coefficients", coefficients->size(), 7 * 9);
                c.actuators = true;
@@ -78,7 +79,8 @@ void bind_plant(nb::module_& m) {
              new (self) PlantCore();
              self->core.emplace(std::move(c));
            },
-           "timestep"_a, "latency_steps"_a, "delay_steps"_a, "hold_steps"_a,
+           "timestep"_a, "latency_steps"_a, "delay_steps"_a, "hold_steps"_a, "yaw_vmax"_a,
+           "pitch_vmax"_a,
            "coefficients"_a.none(), "friction"_a.none(), "snake"_a.none(), "thresholds"_a,
            "weights"_a, "count"_a.none(), "noise_std"_a.none())
       .def("bind",

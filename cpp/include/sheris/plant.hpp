@@ -35,6 +35,7 @@ struct Config {
   double backlash = 0, linear_weight = 1;
   std::vector<double> thresholds, weights;
   double compliance = 0;    // rad per N m of load torque on a snake joint (0: none)
+  double snake_vmax[2] = {0, 0};  // rad/s: MuJoCo's bend joints follow at most this fast
   bool encoders = false;
   std::array<double, kJoints> count{};   // one count per joint (m, rad)
   bool noise = false;

@@ -14,6 +14,7 @@ import html
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +132,7 @@ def evaluate(args) -> int:
     mcap_dir = mcap_path(args, directory=True)
     console = Console(highlight=False, stderr=args.json)
     runs, all_series, metrics = [], [], []
+    ideal_metrics = [] if plant is not None else None  # beside a realistic plant's runs
     view = open_view(args, robot, controller_config=config)
     wall0 = time.perf_counter()
     jobs = [(n, None) for n in names] + ([(planned.name, planned)] if planned else [])
@@ -159,6 +161,12 @@ def evaluate(args) -> int:
                 runs.append(run)
                 all_series.append(s)
                 metrics.append(summarise(robot, run, s))
+                if plant is not None:  # the same on the ideal plant, for the side by side
+                    progress.update(task, description=f"{name}: ideal plant", completed=0.0)
+                    ideal = run_trajectory(
+                        robot, traj, config, sim_options=replace(options, plant=None),
+                        progress=lambda f, task=task: progress.update(task, completed=f))
+                    ideal_metrics.append(summarise(robot, ideal))
                 progress.update(task, description=f"{name}: done", completed=1.0)
     except KeyboardInterrupt:
         names = tuple(name for name, _ in jobs)
@@ -173,7 +181,8 @@ def evaluate(args) -> int:
              "are wall-clock per cycle on this machine, from Python.")
     if runs_dir is not None:
         console.print(f"runs: {runs_dir.resolve()} ({len(runs)} files)")
-    return _conclude(args, console, [robot] * len(runs), runs, all_series, metrics, notes)
+    return _conclude(args, console, [robot] * len(runs), runs, all_series, metrics, notes,
+                     ideal_metrics)
 
 
 def _observer(view):
@@ -264,22 +273,28 @@ def report(args) -> int:
     return _conclude(args, console, robots, runs, all_series, metrics, notes)
 
 
-def _conclude(args, console, robots, runs, all_series, metrics, notes) -> int:
-    """Write the report (unless ``--no-report``), print the table or the JSON; the exit code."""
+def _conclude(args, console, robots, runs, all_series, metrics, notes,
+              ideal_metrics=None) -> int:
+    """Write the report (unless ``--no-report``), print the table or the JSON; the exit code.
+    ``ideal_metrics``: the same trajectories on the ideal plant, when ``metrics`` ran on
+    ``--plant`` (shown side by side; the goals are checked on the ``--plant`` runs)."""
     from ..evaluation.report import write_report
 
+    plant = getattr(args, "plant", "ideal")
     if not args.no_report:
         write_report(args.output, robots, runs, all_series, metrics,
                      title="sheris: constrained control on the standard trajectories",
-                     notes=html.escape(notes))
+                     notes=html.escape(notes), ideal_metrics=ideal_metrics, plant=plant)
     met = all(m.position_rms <= GOALS["tip RMS [um]"] * 1e-6 and
               m.rcm_max <= GOALS["RCM max [um]"] * 1e-6 and m.violations_total == 0
               for m in metrics)
     if args.json:
-        print(json.dumps([{k: getattr(m, k) for k in m.__dataclass_fields__} for m in metrics],
-                         indent=2))
+        out = [_fields(m) for m in metrics]
+        if ideal_metrics is not None:  # each entry: the --plant run, and the ideal one beside
+            out = [{**m, "plant": plant, "ideal": _fields(i)} for m, i in zip(out, ideal_metrics)]
+        print(json.dumps(out, indent=2))
     else:
-        _print_table(console, metrics)
+        _print_table(console, metrics, ideal_metrics, plant)
         if not args.no_report:
             console.print(f"report: {Path(args.output).resolve()}")
         console.print("performance goals (tip RMS <= 20 um, RCM max <= 50 um, no violations): "
@@ -287,10 +302,19 @@ def _conclude(args, console, robots, runs, all_series, metrics, notes) -> int:
     return 0 if met or not args.check else 1
 
 
-def _print_table(console, metrics) -> None:
-    """One column per trajectory (fits a terminal), one row per metric."""
+def _fields(m) -> dict:
+    return {k: getattr(m, k) for k in m.__dataclass_fields__}
+
+
+def _print_table(console, metrics, ideal_metrics=None, plant: str = "ideal") -> None:
+    """One column per trajectory (fits a terminal), one row per metric; with
+    ``ideal_metrics``, each cell is ``ideal / plant``."""
     rows = [m.row() for m in metrics]
-    table = Table(title="constrained control on the standard trajectories (simulation)")
+    ideal_rows = None if ideal_metrics is None else [m.row() for m in ideal_metrics]
+    title = "constrained control on the standard trajectories (simulation)"
+    if ideal_rows is not None:
+        title += f": ideal / {plant} plant"
+    table = Table(title=title)
     table.add_column("metric")
     for r in rows:
         table.add_column(r["trajectory"].replace("_", " "), justify="right")
@@ -298,15 +322,21 @@ def _print_table(console, metrics) -> None:
         if key == "trajectory":
             continue
         cells = []
-        for r in rows:
-            v = r[key]
-            text = str(v) if isinstance(v, int) else f"{v:.3g}"
-            goal = GOALS.get(key)
-            if goal is not None:
-                text = f"[{'green' if v <= goal else 'red'}]{text}[/]"
+        for i, r in enumerate(rows):
+            text = _table_cell(key, r[key])
+            if ideal_rows is not None:
+                text = f"{_table_cell(key, ideal_rows[i][key])} / {text}"
             cells.append(text)
         table.add_row(escape(key), *cells)
     console.print(table)
+
+
+def _table_cell(key: str, v) -> str:
+    text = str(v) if isinstance(v, int) else f"{v:.3g}"
+    goal = GOALS.get(key)
+    if goal is not None:
+        text = f"[{'green' if v <= goal else 'red'}]{text}[/]"
+    return text
 
 
 # ---- teleop ----------------------------------------------------------------------------------------

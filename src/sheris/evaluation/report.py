@@ -188,10 +188,33 @@ def summary_table(rows: list[dict]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+#: The metrics the ideal / plant comparison shows side by side.
+COMPARED = ("tip RMS [um]", "tip max [um]", "dir RMS [mrad]", "RCM max [um]", "retina min [mm]",
+            "lens min [mm]", "sclera F max [mN]", "tip F max [mN]", "violations")
+
+
+def comparison_table(ideal_rows: list[dict], plant_rows: list[dict], plant: str) -> str:
+    """The ideal and the ``plant`` runs of the same trajectories side by side (HTML): per
+    metric of :data:`COMPARED` two columns, ideal then plant, each goal's cell marked."""
+    if [r["trajectory"] for r in ideal_rows] != [r["trajectory"] for r in plant_rows]:
+        raise ValueError("ideal_rows: expected the plant rows' trajectories in their order")
+    label = html.escape(plant)
+    head = ("<tr><th rowspan='2'>trajectory</th>"
+            + "".join(f"<th colspan='2'>{html.escape(k)}</th>" for k in COMPARED) + "</tr><tr>"
+            + f"<th>ideal</th><th>{label}</th>" * len(COMPARED) + "</tr>")
+    body = "".join(
+        f"<tr><td>{html.escape(a['trajectory'])}</td>"
+        + "".join(f"<td>{_cell(k, a[k])}</td><td>{_cell(k, b[k])}</td>" for k in COMPARED)
+        + "</tr>" for a, b in zip(ideal_rows, plant_rows))
+    return f"<table>{head}{body}</table>"
+
+
 def write_report(path, robots, runs, series_list, metrics_list, *, title: str,
-                 notes: str = "") -> Path:
+                 notes: str = "", ideal_metrics=None, plant: str = "ideal") -> Path:
     """Write the HTML report of ``runs`` to ``path``; returns the path. ``robots``: one robot
-    for all runs, or a sequence of one per run (each run's eye is drawn)."""
+    for all runs, or a sequence of one per run (each run's eye is drawn). ``ideal_metrics``:
+    the same trajectories on the ideal plant when ``runs`` ran on ``plant`` (a realistic one):
+    the summary then shows both side by side."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -203,6 +226,14 @@ def write_report(path, robots, runs, series_list, metrics_list, *, title: str,
                          f"{len(robots)}, {len(series_list)}, {len(metrics_list)} for "
                          f"{len(runs)} runs)")
     rows = [m.row() for m in metrics_list]
+    comparison = ""
+    if ideal_metrics is not None:
+        ideal_rows = [m.row() for m in ideal_metrics]
+        comparison = (f"<h2>Ideal and {html.escape(plant)} plant side by side</h2><p>The same "
+                      f"trajectories, controller and seed on the ideal plant (perfect, "
+                      f"docs/plant.md) and on the {html.escape(plant)} plant; the figures "
+                      f"below are the {html.escape(plant)} runs.</p>"
+                      + comparison_table(ideal_rows, rows, plant))
     sections = []
     for robot, res, s, m in zip(robots, runs, series_list, metrics_list):
         traj = res.trajectory
@@ -221,7 +252,8 @@ def write_report(path, robots, runs, series_list, metrics_list, *, title: str,
     goals = ", ".join(f"{k} &le; {v}" for k, v in GOALS.items())
     doc = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
            f"</title><style>{style}</style></head><body><h1>{html.escape(title)}</h1>"
-           f"<p>{notes}</p><h2>Summary</h2><p>Goals: {goals} (green: met).</p>"
-           f"{summary_table(rows)}{''.join(sections)}</body></html>")
+           f"<p>{notes}</p><h2>Summary{'' if ideal_metrics is None else ': ' + html.escape(plant) + ' plant'}</h2>"
+           f"<p>Goals: {goals} (green: met).</p>"
+           f"{summary_table(rows)}{comparison}{''.join(sections)}</body></html>")
     path.write_text(doc, encoding="utf-8")
     return path

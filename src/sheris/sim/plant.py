@@ -99,6 +99,7 @@ class Plant:
                 raise ParameterError("plant.hold_rate", f"1/rate must be a whole number of "
                                      f"timesteps ({timestep!r} s)", rate) from None
         self._vmax = np.asarray(robot.velocity_limit, dtype=float)
+        self._vmax_snake = self._vmax[5:7].tolist()
         self._amax = np.array([lim.acceleration for lim in robot.params.limits])
         a = params.actuators
         if a is not None:
@@ -174,8 +175,18 @@ class Plant:
         if self._compliance and load is not None:  # the tip load bends the snake further
             bend = [bend[0] + self._compliance * float(load[0]),
                     bend[1] + self._compliance * float(load[1])]
-        out[5] = (bend[0] - self._bend[0]) / dt
-        out[6] = (bend[1] - self._bend[1]) / dt
+        # MuJoCo's joint follows the bend at most at its speed limit (its ctrlrange): a sudden
+        # yield to the tip load reaches it over a few steps, none of it lost.
+        handed = self._bend
+        for i in (0, 1):
+            rate = (bend[i] - handed[i]) / dt
+            vmax = self._vmax_snake[i]
+            if rate > vmax:
+                rate = vmax
+            elif rate < -vmax:
+                rate = -vmax
+            out[5 + i] = rate
+        bend = [handed[0] + out[5] * dt, handed[1] + out[6] * dt]
         self._bend = bend
         # What the motors' encoders read beyond the bend MuJoCo has (MuJoCo's velocity loop
         # lags motor and bend alike): the cables' gap, and its rate.

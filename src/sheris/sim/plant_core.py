@@ -32,7 +32,8 @@ class CorePlant(Plant):
         weights = list(p.snake.weights) if p.snake is not None else []
         self._noise_std = None if self._noise is None else np.array(self._noise, dtype=float)
         self._core = _core.PlantCore(
-            float(timestep), self._latency, self._delay, self._hold, coefficients, friction,
+            float(timestep), self._latency, self._delay, self._hold, *self._vmax_snake,
+            coefficients, friction,
             snake, thresholds, weights,
             None if self._count is None else np.array(self._count, dtype=float),
             self._noise_std)
