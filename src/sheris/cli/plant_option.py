@@ -4,8 +4,9 @@
 from __future__ import annotations
 
 PLANT_HELP = ("simulated plant: ideal (perfect, the default), realistic (the robot file's "
-              "[plant] section: latency, actuator dynamics, friction, encoders, snake cables) "
-              "or a TOML file with a [plant] table")
+              "[plant] section: latency, actuator dynamics, friction, encoders, snake cables "
+              "and tip-load yield, a bending shaft, eye motion; evaluate runs the ideal plant "
+              "beside it) or a TOML file with a [plant] table")
 
 
 def add_plant_option(parser) -> None:
