@@ -1,5 +1,7 @@
 // The simulation's per-step work (sheris/sim.hpp): the same arithmetic, in the same order, as
-// sheris.sim.contact and the Python step it replaces (kept in tests/sim as the oracle).
+// sheris.sim.contact and the Python step it replaces (kept in tests/sim as the oracle). With an
+// elastic shaft (Options::flexural_rigidity > 0) the bending is sheris/beam.hpp's, tested
+// against sheris.force.beam (tests/sim/test_shaft_beam.py).
 #include "sheris/sim.hpp"
 
 #include <algorithm>
