@@ -13,9 +13,10 @@ scene / old Python path, full scene / coupled baseline), the per-step wall time 
 over 10-step blocks) of the full scene and of bare mj_step, and the load average.
 
 The plant column: the same scene on the realistic plant (``--plant realistic``: latency, hold,
-actuator dynamics, friction, encoders, the snake's cables; ``sheris.sim.plant``) beside the
-ideal one, its real-time factor, per-step median and p99, and the paired ratio ideal /
-realistic (target: the realistic plant >= 20x real time).
+actuator dynamics, friction, encoders, the snake's cables and tip-load yield, the bending shaft,
+eye motion; its per-step work in the core, ``sheris.sim.plant_core``) beside the ideal one, its
+real-time factor, per-step median and p99, and the paired ratio ideal / realistic (target: the
+realistic plant >= 20x real time).
 
     .venv/bin/python benchmarks/sim.py [--repeats 9] [--duration 1] [--json]
 """
