@@ -71,6 +71,7 @@ def test_evaluate_on_a_realistic_plant_shows_the_ideal_beside_it(robot, short_st
     assert re.search(r"tip RMS \[um\]\s*│\s*" + re.escape(rms), out)
 
 
+@pytest.mark.slow  # one short run (IK, the controller's first cycles): ~10 s
 def test_on_the_ideal_plant_the_output_is_unchanged(robot, short_standard, capsys):
     from sheris.cli.main import main
 
