@@ -198,6 +198,9 @@ def main() -> int:
     speedup, speedup_cpu = paired(full, old, wall), paired(full, old, cpu)
     real = "full scene, realistic plant"
     plant_cost, plant_cost_cpu = paired(full, real, wall), paired(full, real, cpu)
+    # the preset turns the eye: against the ideal plant with the eye on, the plant's own cost
+    eye = "full scene, eye rotation on"
+    plant_own, plant_own_cpu = paired(eye, real, wall), paired(eye, real, cpu)
     per_step = {"full_median_us": _p(full_steps, 50) * 1e6, "full_p99_us": _p(full_steps, 99) * 1e6,
                 "bare_median_us": _p(bare_steps, 50) * 1e6, "bare_p99_us": _p(bare_steps, 99) * 1e6,
                 "realistic_median_us": _p(plant_steps, 50) * 1e6,
@@ -211,6 +214,8 @@ def main() -> int:
               "speedup_full_vs_old_python_step_cpu": speedup_cpu, "per_step": per_step,
               "ratio_ideal_over_realistic_plant": plant_cost,
               "ratio_ideal_over_realistic_plant_cpu": plant_cost_cpu,
+              "ratio_ideal_eye_on_over_realistic_plant": plant_own,
+              "ratio_ideal_eye_on_over_realistic_plant_cpu": plant_own_cpu,
               "realistic_plant_meets_20x": med[real] >= 20.0,
               "load_average_start": load_start, "load_average_end": load_end,
               "targets": {"slowdown_vs_bare_max": 2.0, "real_time_factor_min": 50.0},
@@ -245,6 +250,8 @@ def main() -> int:
           f"step median {per_step['realistic_median_us']:.2f} us, p99 "
           f"{per_step['realistic_p99_us']:.2f} us (ideal {per_step['full_median_us']:.2f}, "
           f"{per_step['full_p99_us']:.2f} us)")
+    print(f"  plant's own cost (the preset turns the eye): ideal with the eye on / realistic "
+          f"{plant_own:.2f}x wall, {plant_own_cpu:.2f}x CPU (median of paired ratios)")
     info = checks[full]
     print(f"  (scene check: {info['samples']} samples/run, tip force >= "
           f"{info['tip_force_min'] * 1e3:.1f} mN, sclera force >= "
