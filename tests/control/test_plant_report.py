@@ -89,3 +89,16 @@ def test_the_comparison_table_pairs_rows_by_trajectory():
     assert '<span class="pass">1</span>' in table
     with pytest.raises(ValueError, match="ideal_rows"):
         comparison_table([row], [{**bad, "trajectory": "b"}], "realistic")
+
+
+def test_the_ablation_table_has_a_row_per_plant_and_a_column_per_trajectory():
+    from sheris.evaluation.plant_ablation import markdown
+
+    rows = [{"plant": p, "trajectory": t, "tip_rms": rms, "rcm_max": 2e-9, "violations": v}
+            for t in ("circle", "cannulation")
+            for p, rms, v in (("ideal", 1.2e-7, 0), ("latency", 1.6e-7, 0), ("snake", 2e-5, 3))]
+    lines = markdown(rows).splitlines()
+    assert lines[0] == "| plant | circle | cannulation |"
+    assert lines[2] == "| ideal | 0.12 / 0.00 | 0.12 / 0.00 |"
+    assert lines[4] == "| snake | 20.00 / 0.00 (3 viol.) | 20.00 / 0.00 (3 viol.) |"
+    assert len(lines) == 5
