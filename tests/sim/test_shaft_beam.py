@@ -6,7 +6,6 @@ bent tip and RCM point follow the beam."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -152,7 +151,6 @@ def test_the_simulated_tip_and_rcm_point_follow_the_beam(robot, q_start):
     trocar = np.asarray(robot.eye.instrument_trocar_in_base)
     for k in range(1, len(rec), 7):
         frames = robot.link_frames(rec.q[k])
-        S0 = frames[robot.frame_names.index("tool")] if "tool" in robot.frame_names else None
         T = robot.forward(rec.q[k])
         S = frames[robot.frame_names.index("snake_base")]
         z = S[:3, 2]
@@ -167,7 +165,6 @@ def test_the_simulated_tip_and_rcm_point_follow_the_beam(robot, q_start):
         f = rec.sclera_force_in_base[k]
         bent = point + u + x_c ** 3 / (3 * beam.flexural_rigidity) * f
         assert rec.rcm_error[k] == pytest.approx(np.linalg.norm(bent - trocar), rel=1e-9)
-        del S0
     # the shaft yields: with the same stages the sclera force is smaller than on a rigid one
     assert np.linalg.norm(rec.sclera_force_in_base[-1]) < np.linalg.norm(
         rigid.sclera_force_in_base[-1])
