@@ -18,10 +18,10 @@ With :class:`PlantParams` all off, every stage is a pass-through; ``SimOptions.p
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
-from scipy.linalg import expm
 
 from ..model.fields import ParameterError
 from .plant_params import STAGES, PlantParams
@@ -40,18 +40,39 @@ def whole_steps(field: str, seconds: float, timestep: float) -> int:
     return n
 
 
+def _matmul3(X: list, Y: list) -> list:
+    return [[sum(X[i][k] * Y[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def _expm3(M: list) -> list:
+    """The matrix exponential of a 3x3 (nested lists): scaling and squaring around a Taylor
+    series, on Python floats. (scipy's expm woke BLAS threads that then spun beside the
+    simulation for the rest of the run, halving its speed on a 2-core host.)"""
+    norm = max(sum(abs(x) for x in row) for row in M)
+    squarings = max(0, math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    scale = 0.5 ** squarings
+    A = [[x * scale for x in row] for row in M]
+    E = [[float(i == j) for j in range(3)] for i in range(3)]
+    term = [row[:] for row in E]
+    for n in range(1, 25):  # |A| <= 1/4: the 25th term is below 1e-30
+        term = [[x / n for x in row] for row in _matmul3(term, A)]
+        E = [[e + t for e, t in zip(er, tr)] for er, tr in zip(E, term)]
+    for _ in range(squarings):
+        E = _matmul3(E, E)
+    return E
+
+
 def second_order_zoh(bandwidth, damping, timestep: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretisation (input held over a step) of ``v'' = w² (u - v) - 2 zeta w v'``,
     ``w = 2 pi bandwidth``, per axis: ``A`` (n, 2, 2) and ``B`` (n, 2) on the state (v, v')."""
     A, B = [], []
     for f, z in zip(bandwidth, damping):
-        w = 2.0 * np.pi * f
-        M = np.zeros((3, 3))
-        M[0, 1] = 1.0
-        M[1] = [-w * w, -2.0 * z * w, w * w]
-        E = expm(M * timestep)
-        A.append(E[:2, :2])
-        B.append(E[:2, 2])
+        w = 2.0 * math.pi * f
+        E = _expm3([[0.0, timestep, 0.0],
+                    [-w * w * timestep, -2.0 * z * w * timestep, w * w * timestep],
+                    [0.0, 0.0, 0.0]])
+        A.append([E[0][:2], E[1][:2]])
+        B.append([E[0][2], E[1][2]])
     return np.array(A), np.array(B)
 
 
@@ -78,6 +99,7 @@ class Plant:
                 raise ParameterError("plant.hold_rate", f"1/rate must be a whole number of "
                                      f"timesteps ({timestep!r} s)", rate) from None
         self._vmax = np.asarray(robot.velocity_limit, dtype=float)
+        self._vmax_snake = self._vmax[5:7].tolist()
         self._amax = np.array([lim.acceleration for lim in robot.params.limits])
         a = params.actuators
         if a is not None:
@@ -93,6 +115,7 @@ class Plant:
         self._count = np.array(e.steps) if e is not None else None
         self._noise = np.array(params.noise_std) if params.noise_std is not None else None
         self._snake = Hysteresis(params.snake) if params.snake is not None else None
+        self._compliance = params.snake.compliance if params.snake is not None else 0.0
         self.reset(np.zeros(7), np.zeros(7), np.random.default_rng(0))
 
     def reset(self, q, qd, rng: np.random.Generator) -> None:
@@ -127,9 +150,10 @@ class Plant:
         """A new velocity command (7,) (m/s, rad/s), arriving ``latency`` from now."""
         self._pending.append((self._steps + self._latency, [float(x) for x in qd]))
 
-    def drive(self, q, qd) -> list:
+    def drive(self, q, qd, load=None) -> list:
         """One physics step from the true joints ``q``, ``qd`` (7,): the actuator velocities
-        (7,) (m/s, rad/s) for MuJoCo during it."""
+        (7,) (m/s, rad/s) for MuJoCo during it. ``load`` (2,) (N m): the tip load's torque on
+        the two bend joints (with ``SnakeActuation.stiffness`` the bend yields to it)."""
         k = self._steps
         if self._delay:
             self._record(k, q, qd)
@@ -148,8 +172,21 @@ class Plant:
         motor = [self._motor[0] + v[5] * dt, self._motor[1] + v[6] * dt]
         self._motor = motor
         bend = self._snake.update_floats(motor) if self._snake is not None else motor
-        out[5] = (bend[0] - self._bend[0]) / dt
-        out[6] = (bend[1] - self._bend[1]) / dt
+        if self._compliance and load is not None:  # the tip load bends the snake further
+            bend = [bend[0] + self._compliance * float(load[0]),
+                    bend[1] + self._compliance * float(load[1])]
+        # MuJoCo's joint follows the bend at most at its speed limit (its ctrlrange): a sudden
+        # yield to the tip load reaches it over a few steps, none of it lost.
+        handed = self._bend
+        for i in (0, 1):
+            rate = (bend[i] - handed[i]) / dt
+            vmax = self._vmax_snake[i]
+            if rate > vmax:
+                rate = vmax
+            elif rate < -vmax:
+                rate = -vmax
+            out[5 + i] = rate
+        bend = [handed[0] + out[5] * dt, handed[1] + out[6] * dt]
         self._bend = bend
         # What the motors' encoders read beyond the bend MuJoCo has (MuJoCo's velocity loop
         # lags motor and bend alike): the cables' gap, and its rate.
