@@ -9,12 +9,14 @@
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
+#include <cstring>
 #include <cstdint>
 #include <optional>
 #include <stdexcept>
 #include <string>
 #include <utility>
 
+#include "fast_array.hpp"
 #include "sheris/control.hpp"
 #include "sheris/fbg.hpp"
 #include "sheris/ik.hpp"
@@ -256,9 +258,10 @@ nb::tuple result_tuple(const IKResult& r) {
                         r.direction_error);
 }
 
-// Small fixed-size inputs as ndarrays: much cheaper to accept than Eigen's type caster.
+// Small fixed-size inputs: numpy arrays read in place (fast_array.hpp), much cheaper to accept
+// than Eigen's or nanobind's ndarray caster.
 template <int N>
-using VecIn = nb::ndarray<const double, nb::numpy, nb::shape<N>, nb::c_contig, nb::device::cpu>;
+using VecIn = Array<const double, N>;
 
 PositionObjective objective_of(const Vector5d& weights, const Vector5d& reference,
                                const Eigen::Vector3d& preferred_direction, double direction_weight) {
@@ -479,7 +482,7 @@ nb::tuple clearance_tuple(const Clearances& c) {
   return nb::make_tuple(c.rcm_error, c.retina, c.lens, c.light_pipe);
 }
 
-using QIn = nb::ndarray<const double, nb::numpy, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using QIn = Array<const double>;
 
 void check_workspace(const ControlModel& model, const ControlWorkspace& ws) {
   if (ws.model != &model) throw std::invalid_argument("workspace: made for another ControlModel");
@@ -809,8 +812,8 @@ void bind_sim(nb::module_& m) {
 // go into arrays the caller made: cheaper than handing new arrays out.
 
 template <int N>
-using FbgOut = nb::ndarray<double, nb::numpy, nb::shape<N>, nb::c_contig, nb::device::cpu>;
-using FbgFlags = nb::ndarray<bool, nb::numpy, nb::shape<1 + fbg::kGratings>, nb::c_contig, nb::device::cpu>;
+using FbgOut = Array<double, N>;
+using FbgFlags = Array<bool, 1 + fbg::kGratings>;
 
 struct FbgSensorCore {
   const Model* model;
@@ -832,6 +835,46 @@ void shaft_of(fbg::Shaft& k, const Model& model, const Eigen::Matrix3d& R0_t,
 }
 
 using FbgMatrices = std::vector<Eigen::Matrix<double, 3, 2>>;
+
+using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
+using Out2 = nb::ndarray<nb::numpy, double, nb::ndim<2>>;
+
+// fbg_estimate's work on given buffers: the estimate of shifts x at q (finite), geometry g.
+std::int64_t estimate_into(const FbgEstimatorCore& c, const double* x, const fbg::ShaftColumns& g,
+                           const Eigen::Map<const Vector7d>& q, double variance, int dead,
+                           double* values, bool* flags) {
+  bool dead_mask[fbg::kGratings];
+  for (int k = 0; k < fbg::kGratings; ++k) dead_mask[k] = (dead >> k) & 1;
+  fbg::Estimate e;
+  fbg::solve(c.e, x, g, variance, dead_mask, e);
+  if (!fbg::within_limits(c.e, q)) fbg::mark_out_of_limits(e);
+  std::copy(e.values, e.values + fbg::kEstimateValues, values);
+  flags[0] = e.observable;
+  std::copy(e.bad, e.bad + fbg::kGratings, flags + 1);
+  return e.status;
+}
+
+struct FbgReadout {
+  const FbgSensorCore* sensor;
+  const FbgEstimatorCore* estimator;
+  bool same_shaft;  // one geometry serves both (the same robot's numbers)
+  double shifts[fbg::kGratings];
+  double values[fbg::kEstimateValues];
+  bool flags[1 + fbg::kGratings];
+};
+
+bool same_shaft(const FbgSensorCore& s, const FbgEstimatorCore& e) {
+  const fbg::Shaft &a = s.s.shaft, &b = e.e.shaft;
+  return s.model == e.model && std::memcmp(a.R0_t, b.R0_t, sizeof a.R0_t) == 0 &&
+         std::memcmp(a.p0, b.p0, sizeof a.p0) == 0 &&
+         std::memcmp(a.trocar, b.trocar, sizeof a.trocar) == 0 &&
+         a.snake_base_zero.matrix() == b.snake_base_zero.matrix();
+}
+
+struct FbgMonitorStepper {
+  fbg::MonitorSettings s;
+  fbg::MonitorState st;
+};
 
 void bind_fbg(nb::module_& m) {
   nb::class_<FbgSensorCore>(m, "FbgSensorCore",
@@ -1018,11 +1061,138 @@ void bind_fbg(nb::module_& m) {
         "warm: bit j when segment j's baseline is trusted; pred, n_eff: its prediction (m) and "
         "sample count. False if q is not finite, every grating is bad, or the common modes' "
         "covariance is not positive definite.");
+
+  // ---- the lean one-sample path: sensor and estimate in one call, into buffers made once
+  nb::class_<FbgReadout>(m, "FbgReadout",
+                         "A sensor and an estimator (made from the same robot) with the buffers "
+                         "of one sample: shifts (9,), values (23,), flags (10,), as for "
+                         "fbg_shifts and fbg_estimate; rewritten by every fbg_readout.")
+      .def("__init__",
+           [](FbgReadout* self, const FbgSensorCore& s, const FbgEstimatorCore& e) {
+             new (self) FbgReadout{&s, &e, same_shaft(s, e), {}, {}, {}};
+           },
+           "sensor"_a, "estimator"_a, nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>())
+      .def_prop_ro("shifts", [](FbgReadout& r) { return Out1(r.shifts, {fbg::kGratings}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("values", [](FbgReadout& r) { return Out1(r.values, {fbg::kEstimateValues}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("flags",
+                   [](FbgReadout& r) {
+                     return nb::ndarray<nb::numpy, bool, nb::ndim<1>>(r.flags, {1 + fbg::kGratings});
+                   },
+                   nb::rv_policy::reference_internal);
+
+  m.def("fbg_readout",
+        [](FbgReadout& r, VecIn<7> q, VecIn<3> f_tip, VecIn<3> f_sclera, double variance, int dead,
+           double t0, double t1, double t2, std::optional<VecIn<fbg::kGratings>> noise)
+            -> std::int64_t {
+          if (!finite(q.data(), 7) || !finite(f_tip.data(), 3) || !finite(f_sclera.data(), 3))
+            return -1;
+          const Eigen::Map<const Vector7d> qv(q.data());
+          const double dT[3] = {t0, t1, t2};
+          const fbg::ShaftColumns g = fbg::shaft_columns(*r.sensor->model, r.sensor->s.shaft, qv);
+          fbg::wavelength_shifts(r.sensor->s, g, f_tip.data(), f_sclera.data(), dT, r.shifts);
+          if (noise)  // sensor.py's _finish: the noise, then the band edge
+            for (int k = 0; k < fbg::kGratings; ++k) r.shifts[k] += noise->data()[k];
+          fbg::clamp_to_band(r.sensor->s.saturation, r.shifts);
+          const fbg::ShaftColumns g2 =
+              r.same_shaft ? g : fbg::shaft_columns(*r.estimator->model, r.estimator->e.shaft, qv);
+          return estimate_into(*r.estimator, r.shifts, g2, qv, variance, dead, r.values, r.flags);
+        },
+        "readout"_a, "q"_a, "tip_force_in_tip"_a, "sclera_force_in_base"_a, "variance"_a,
+        "dead"_a, "t0"_a = 0.0, "t1"_a = 0.0, "t2"_a = 0.0, "noise"_a = nb::none(),
+        "One sample's shifts (fbg_shifts, clamped; noise (9,) m added before the band edge) and "
+        "their estimate (fbg_estimate) into the readout's buffers, the geometry computed once: "
+        "the status, or -1 (buffers untouched) unless q and both forces are finite.");
+
+  // ---- ForceMonitor's step on its state
+  nb::class_<FbgMonitorStepper>(m, "FbgMonitorState",
+                                "ForceMonitor's settings and mutable state; the arrays are views "
+                                "of the state (ForceMonitor's _A, _C, _level, ...).")
+      .def("__init__",
+           [](FbgMonitorStepper* self, double forgetting, double threshold, double isolation,
+              double level_gain, double trend_gain, double baseline, double max_trend,
+              double saturation, int stuck_samples, int warmup, int dead) {
+             fbg::MonitorSettings s{forgetting, threshold, isolation, level_gain, trend_gain,
+                                    baseline, max_trend, saturation, stuck_samples, warmup, {}};
+             for (int k = 0; k < fbg::kGratings; ++k) s.declared_dead[k] = (dead >> k) & 1;
+             new (self) FbgMonitorStepper{s, {}};
+             fbg::monitor_reset(self->s, self->st);
+           },
+           "forgetting"_a, "threshold"_a, "isolation"_a, "level_gain"_a, "trend_gain"_a,
+           "baseline"_a, "max_trend"_a, "saturation"_a, "stuck_samples"_a, "warmup"_a,
+           "declared_dead"_a)
+      .def("reset", [](FbgMonitorStepper& m) { fbg::monitor_reset(m.s, m.st); })
+      .def_prop_ro("A", [](FbgMonitorStepper& m) { return Out2(&m.st.A[0][0], {2, fbg::kGratings}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("C", [](FbgMonitorStepper& m) { return Out2(&m.st.C[0][0], {2, fbg::kGratings}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("level", [](FbgMonitorStepper& m) { return Out1(m.st.level, {3}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("trend", [](FbgMonitorStepper& m) { return Out1(m.st.trend, {3}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("sums", [](FbgMonitorStepper& m) { return Out2(&m.st.sums[0][0], {3, 5}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("previous", [](FbgMonitorStepper& m) { return Out1(m.st.previous, {fbg::kGratings}); },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("seen",
+                   [](FbgMonitorStepper& m) {
+                     return nb::ndarray<nb::numpy, std::int64_t, nb::ndim<1>>(m.st.seen, {3});
+                   },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("repeats",
+                   [](FbgMonitorStepper& m) {
+                     return nb::ndarray<nb::numpy, std::int64_t, nb::ndim<1>>(m.st.repeats,
+                                                                              {fbg::kGratings});
+                   },
+                   nb::rv_policy::reference_internal)
+      .def_prop_ro("faulty",
+                   [](FbgMonitorStepper& m) {
+                     return nb::ndarray<nb::numpy, bool, nb::ndim<1>>(m.st.faulty, {fbg::kGratings});
+                   },
+                   nb::rv_policy::reference_internal)
+      .def_prop_rw("has_previous", [](const FbgMonitorStepper& m) { return m.st.has_previous; },
+                   [](FbgMonitorStepper& m, bool v) { m.st.has_previous = v; })
+      .def_prop_rw("samples", [](const FbgMonitorStepper& m) { return m.st.samples; },
+                   [](FbgMonitorStepper& m, std::int64_t v) { m.st.samples = v; })
+      .def_prop_ro("faults", [](const FbgMonitorStepper& m) { return m.st.faults; },
+                   "Faults the core's steps declared since the reset.")
+      .def("fault",
+           [](const FbgMonitorStepper& m, int i) {
+             if (i < 0 || i >= m.st.faults) throw std::out_of_range("fault: no such index");
+             return nb::make_tuple(m.st.fault_grating[i], m.st.fault_kind[i],
+                                   m.st.fault_sample[i], m.st.fault_statistic[i]);
+           },
+           "i"_a, "The i-th declared fault: (grating, kind 0 dead / 1 stuck / 2 inconsistent, "
+           "sample, statistic).");
+
+  m.def("fbg_monitor_step",
+        [](FbgMonitorStepper& m, const FbgEstimatorCore& c, const fbg::MonitorModel& mm,
+           FbgOut<fbg::kEstimateValues> values, FbgFlags flags, VecIn<fbg::kGratings> x,
+           VecIn<7> q, double sigma, double variance) -> std::int64_t {
+          fbg::Estimate e;
+          const fbg::MonitorStep r = fbg::monitor_step(*c.model, c.e, mm, m.s, m.st, x.data(),
+                                                       Eigen::Map<const Vector7d>(q.data()),
+                                                       sigma, variance, e);
+          if (r == fbg::MonitorStep::QNotFinite) return -1;
+          std::copy(e.values, e.values + fbg::kEstimateValues, values.data());
+          bool* f = flags.data();
+          f[0] = e.observable;
+          std::copy(e.bad, e.bad + fbg::kGratings, f + 1);
+          return r == fbg::MonitorStep::EvidenceRefused ? -2 : e.status;
+        },
+        "state"_a, "estimator"_a, "monitor"_a, "values"_a, "flags"_a, "shifts"_a, "q"_a,
+        "sigma"_a, "variance"_a,
+        "ForceMonitor's step of one sample: the estimate into values (23,) and flags (10,) as "
+        "fbg_estimate's, the status returned; -1 (nothing done) unless q is finite; -2 when the "
+        "evidence was refused after the time checks and the first estimate (in the buffers): "
+        "the caller finishes the step.");
 }
 // ---- end of the FBG block ----------------------------------------------------------------------
 }  // namespace
 
 NB_MODULE(_core, m) {
+  fast_array::init();
   m.doc() = "sheris C++ core: kinematics of SHER + I²RIS in the eye, the controller's QP data.";
   bind_model(m);
   bind_kinematics(m);

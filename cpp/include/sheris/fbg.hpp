@@ -134,5 +134,53 @@ bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const do
                       const double pred[3], const double n_eff[3], double dA[kGratings],
                       double dC[kGratings], double c[3], bool usable[3]);
 
+// ForceMonitor's whole step (monitor.py's step, _time_checks, _update, _follow, _declare, _mark)
+// on its state: the same arithmetic in the same order as the Python, so the same numbers.
+struct MonitorSettings {
+  double forgetting;   // of the window's memory, 1 - 1/window
+  double threshold, isolation;
+  double level_gain, trend_gain;  // 1 - ω², (1 - ω)² (as Python computes them)
+  double baseline;     // n_eff's cap
+  double max_trend;    // m per step
+  double saturation;   // the band edge (m): a reading at or past it is flagged per sample
+  int stuck_samples, warmup;
+  bool declared_dead[kGratings];
+};
+
+// The kinds of GratingFault.kind, in this order: "dead", "stuck", "inconsistent".
+enum FaultKind : int { kFaultDead = 0, kFaultStuck = 1, kFaultInconsistent = 2 };
+
+// The monitor's state (ForceMonitor's arrays are views of it), and the faults it declared,
+// in order, with the sample and statistic of each (at most one per grating between resets).
+struct MonitorState {
+  double A[2][kGratings], C[2][kGratings];  // the likelihood ratios' sums: window, this sample
+  double level[3], trend[3];                // common-mode baseline (m), trend (m per step)
+  std::int64_t seen[3];                     // steps the baseline has followed
+  double sums[3][5];                        // warm-up line: count, Σt, Σt², Σc, Σtc
+  std::int64_t repeats[kGratings];
+  bool faulty[kGratings];
+  double previous[kGratings];
+  bool has_previous;
+  std::int64_t samples;
+  int faults;
+  int fault_grating[kGratings], fault_kind[kGratings];
+  std::int64_t fault_sample[kGratings];
+  double fault_statistic[kGratings];
+};
+
+void monitor_reset(const MonitorSettings& s, MonitorState& state);
+
+enum class MonitorStep {
+  Done,             // out holds the step's estimate; the state moved on
+  QNotFinite,       // nothing done
+  EvidenceRefused,  // monitor_evidence refused the sample after the time checks and the first
+                    // estimate (in out): the caller finishes the step (numpy's evidence)
+};
+// One step: shifts x (9, NaN/inf allowed), joints q (finite), the noise std sigma and its
+// variance (m, m²).
+MonitorStep monitor_step(const Model& model, const EstimatorModel& e, const MonitorModel& m,
+                         const MonitorSettings& s, MonitorState& state, const double x[kGratings],
+                         const Vector7d& q, double sigma, double variance, Estimate& out);
+
 }  // namespace fbg
 }  // namespace sheris

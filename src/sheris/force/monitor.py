@@ -30,6 +30,11 @@ grating is latched (until :meth:`ForceMonitor.reset`) and from then on treated a
 outputs that depend on its segment are NaN and the status carries ``GRATING_FAULT``.
 
 See docs/force.md for what one sample can and cannot reveal and the measured fault table.
+
+The step runs in the C++ core, one call per sample (cpp/src/fbg_monitor_step.cpp: the Python
+methods below, operation for operation; the monitor's arrays are views of the core's state).
+The Python methods stay as the oracle (:class:`PythonStepMonitor`, the same numbers bit for
+bit, tests/force/test_monitor_step.py), and run whenever a subclass overrides one of them.
 """
 
 from __future__ import annotations
@@ -41,7 +46,8 @@ import numpy as np
 
 from .. import _core
 from ..kinematics import checks
-from .estimator import SIGMA_FLOOR, ForceEstimate, ForceEstimator, _shifts, dead_bits
+from .estimator import (SIGMA_FLOOR, VALUES, ForceEstimate, ForceEstimator, OneSampleEstimate,
+                        _shifts, dead_bits)
 from .params import GRATINGS, SEGMENT_GRATINGS
 from .status import Status, dead_mask
 
@@ -53,6 +59,11 @@ SIGNATURE_FLOOR = 1e-12
 #: segment of each grating, and its row in the segment's matrix
 _SEGMENT = [next(j for j, g in enumerate(SEGMENT_GRATINGS) if k in g) for k in range(GRATINGS)]
 _ROW = [SEGMENT_GRATINGS[_SEGMENT[k]].index(k) for k in range(GRATINGS)]
+#: GratingFault.kind of the core's fault codes
+_KINDS = ("dead", "stuck", "inconsistent")
+#: The methods of one step: a subclass that overrides one runs the Python step
+_STEP_METHODS = ("_time_checks", "_evidence", "_update", "_follow", "_declare", "_mark",
+                 "_ratio", "evidence_numpy", "_model")
 
 
 @dataclass(frozen=True)
@@ -142,24 +153,56 @@ class ForceMonitor:
         self._core = _core.FbgMonitorCore(self._K, np.array(self._a), self._lever_I,
                                           self._bias)
         self._out = np.empty(24)  # the core's evidence of one sample
+        w = self.discount
+        # the state lives in the core; the arrays below are views of it
+        self._state = st = _core.FbgMonitorState(
+            self.forgetting, self.threshold, self.isolation, 1.0 - w * w, (1.0 - w) ** 2,
+            self.baseline, self.max_trend, float(estimator.params.saturation),
+            self.stuck_samples, self.warmup, dead_bits(self.declared_dead))
+        self._A, self._C, self._level, self._trend = st.A, st.C, st.level, st.trend
+        self._seen, self._sums, self._repeats, self._faulty = st.seen, st.sums, st.repeats, \
+            st.faulty
+        self._native = self.native_step and all(
+            getattr(type(self), name) is getattr(ForceMonitor, name) for name in _STEP_METHODS)
+        self._noise: dict[int, tuple[float, float]] = {}  # n_averaged -> (sigma, variance)
         self.reset()
+
+    #: Whether :meth:`step` runs in the C++ core (False: the Python methods, the oracle).
+    native_step = True
 
     def reset(self) -> None:
         """Forget everything learnt: faults, baselines, statistics."""
-        self.samples = 0
+        # in the core: the faulty gratings (the declared dead), the previous sample, the
+        # repeats, the common-mode baseline per segment (level m, trend m per step, steps
+        # followed, the warm-up line's sums: count, Σt, Σt², Σc, Σtc), the likelihood ratios'
+        # sums (A, C) per memory (the window, this sample), the sample count
+        self._state.reset()
         self.faults: dict[int, GratingFault] = {}
-        self._faulty = self.declared_dead.copy()
-        self._previous = None
-        self._repeats = np.zeros(GRATINGS, dtype=int)
-        self._level = np.zeros(3)    # common-mode baseline (m) per segment
-        self._trend = np.zeros(3)    # m per step
-        self._seen = np.zeros(3, dtype=int)  # steps the baseline has followed
-        self._sums = np.zeros((3, 5))  # warm-up line: count, Σt, Σt², Σc, Σtc
-        self._reset_statistics()
+        self._synced = 0  # the core's faults already in self.faults
 
     def _reset_statistics(self) -> None:
-        self._A = np.zeros((2, GRATINGS))  # per memory (the window, this sample)
-        self._C = np.zeros((2, GRATINGS))
+        self._A[...] = 0.0
+        self._C[...] = 0.0
+
+    @property
+    def samples(self) -> int:
+        """Steps since construction or :meth:`reset`."""
+        return self._state.samples
+
+    @samples.setter
+    def samples(self, n: int) -> None:
+        self._state.samples = n
+
+    @property
+    def _previous(self) -> list | None:
+        """The previous sample's 9 shifts (m), None before the first."""
+        return self._state.previous.tolist() if self._state.has_previous else None
+
+    @_previous.setter
+    def _previous(self, values) -> None:
+        self._state.has_previous = values is not None
+        if values is not None:
+            self._state.previous[:] = values
 
     @property
     def faulty_gratings(self) -> np.ndarray:
@@ -182,7 +225,17 @@ class ForceMonitor:
     # ---- one step --------------------------------------------------------------------------
     def step(self, shifts, q, n_averaged: int = 1) -> ForceEstimate:
         """The estimate of one sample: shifts (9,) m (interrogator order; NaN/inf flagged),
-        joints q (7,) m, rad; ``n_averaged`` interrogator samples averaged in this one."""
+        joints q (7,) m, rad; ``n_averaged`` interrogator samples averaged in this one.
+
+        One call into the C++ core (arrays of 9 and 7 floats and an ``n_averaged`` seen
+        before go straight to it); other input is checked first, the checks naming the bad
+        field."""
+        noise = self._noise.get(n_averaged) if type(n_averaged) is int else None
+        if noise is not None and self._native:
+            e = self._step_core(shifts, q, *noise)
+            if e is not None:
+                return e
+        # the checks (in this order) name the bad field
         x = _shifts(shifts)
         if len(x) != 1:
             raise ValueError(f"shifts: expected one sample, (9,) (got {len(x)} rows)")
@@ -191,7 +244,43 @@ class ForceMonitor:
         est = self.estimator
         sigma = max(est.params.averaged_noise_std(n_averaged), SIGMA_FLOOR)
         variance = est._variance(n_averaged, sigma)
+        self._noise[int(n_averaged)] = (sigma, variance)
+        if self._native:
+            return self._step_core(x, q, sigma, variance)  # checked: the core takes them
         self._time_checks(x.tolist())
+        return self._step_python(x, q, sigma, variance)
+
+    def _step_core(self, x, q, sigma: float, variance: float) -> ForceEstimate | None:
+        """The step in the core; None (nothing done) if x, q are not arrays of 9 and 7
+        numbers with q finite."""
+        values, flags = np.empty(VALUES), np.empty(1 + GRATINGS, dtype=bool)
+        try:
+            status = _core.fbg_monitor_step(self._state, self.estimator._core, self._core,
+                                            values, flags, x, q, sigma, variance)
+        except TypeError:
+            return None
+        if self._state.faults > self._synced:
+            self._sync()
+        if status >= 0:
+            e = object.__new__(OneSampleEstimate)
+            e.__dict__.update(_values=values, _flags=flags, _status=status)
+            return e
+        if status == -1:  # q not finite
+            return None
+        # the core's evidence refused the sample after the time checks: numpy's, in Python
+        return self._step_python(x, q, sigma, variance)
+
+    def _sync(self) -> None:
+        """The faults the core declared, into :attr:`faults` (in their order)."""
+        st = self._state
+        for i in range(self._synced, st.faults):
+            k, kind, sample, statistic = st.fault(i)
+            self.faults[k] = GratingFault(k, _KINDS[kind], sample, statistic)
+        self._synced = st.faults
+
+    def _step_python(self, x, q, sigma: float, variance: float) -> ForceEstimate:
+        """The step after its time checks, in Python (the oracle of the core's)."""
+        est = self.estimator
         known = len(self.faults)
         e = est.estimate_one(x, q, variance, dead_bits(self._faulty))
         if not e._status & _OUT_OF_LIMITS:  # outside the model does not hold: no evidence
@@ -371,3 +460,10 @@ class ForceMonitor:
         if found.any():
             e.status[0] |= _GRATING_FAULT
             e.bad_gratings[0] |= found
+
+
+class PythonStepMonitor(ForceMonitor):
+    """:class:`ForceMonitor` with its step in Python (the path before the C++ core's): the
+    same numbers; kept as an oracle and as the benchmark's baseline."""
+
+    native_step = False
