@@ -7,7 +7,9 @@ on the standard trajectories.
    in this thread's CPU time (``time.thread_time_ns``) and in wall time: median, p99, p99.9,
    max. Solvers:
    * ``daqp``: DAQP, warm started from the previous active set (the default), reading the
-     core's QP buffers in place;
+     core's QP buffers in place, called from the core (daqp's own C functions, no Python glue);
+   * ``daqp_python``: the same through daqp's Python interface (the path before the direct
+     calls: the baseline of this change, the same iterations and commands bit for bit);
    * ``daqp_copying``: the same with the former glue, the QP copied from the core's read-only
      views into DAQP's own buffers every cycle (the baseline of the glue);
    * ``proxqp``: ProxQP dense, warm started, outer and inner iterations capped;
@@ -55,7 +57,8 @@ from sheris.control.qp import DaqpQP
 
 GOALS = {"median_us": 30.0, "p99_us": 80.0, "cpu_max_us": 1000.0, "cpu_p999_us": 250.0,
          "tip_rms_um": 20.0, "rcm_max_um": 50.0, "violations": 0}
-SOLVERS = ("daqp", "daqp_copying", "proxqp", "proxqp_today", "quadprog", "qpsolvers")
+SOLVERS = ("daqp", "daqp_python", "daqp_copying", "proxqp", "proxqp_today", "quadprog",
+           "qpsolvers")
 CASES = ("standard", "shuffled", "random_jumps", "infeasible", "switching")
 
 
@@ -122,10 +125,12 @@ def controllers(robot):
     """name -> (controller, data) for each solver."""
     out = {}
     for name in SOLVERS:
-        solver = {"proxqp_today": "proxqp", "qpsolvers": "proxqp",
-                  "daqp_copying": "daqp"}.get(name, name)
+        solver = {"proxqp_today": "proxqp", "qpsolvers": "proxqp", "daqp_copying": "daqp",
+                  "daqp_python": "daqp"}.get(name, name)
         c = Controller(robot, ControllerConfig(solver=solver))
         data = c.new_data()
+        if name == "daqp_python":  # bound, but through daqp's Python interface
+            data.qp._direct = None
         if name == "daqp_copying":  # not bound to the workspace: copies every cycle
             cfg = c.config
             data.qp = DaqpQP(data.qp.n, data.qp.m, cfg.solver_tolerance,
@@ -249,6 +254,10 @@ def controller_cycle(stride: int, n_random: int) -> dict:
     out["ratio_proxqp_over_daqp"] = s["proxqp"]["wall_us"]["median"] / s["daqp"]["wall_us"]["median"]
     out["ratio_copying_over_daqp"] = (s["daqp_copying"]["wall_us"]["median"]
                                       / s["daqp"]["wall_us"]["median"])
+    out["ratio_python_over_daqp"] = (s["daqp_python"]["wall_us"]["median"]
+                                     / s["daqp"]["wall_us"]["median"])
+    out["ratio_python_over_daqp_cpu"] = (s["daqp_python"]["cpu_us"]["median"]
+                                         / s["daqp"]["cpu_us"]["median"])
     # issue 9's bound, over every case: thread CPU p99.9 and max of the default solver
     cpu = np.concatenate([case["daqp_cpu_ns"] for case in out["cases"].values()]) * 1e-3
     out["daqp_cpu_over_cases_us"] = {"p999": float(np.percentile(cpu, 99.9)),
@@ -344,6 +353,9 @@ def main() -> int:
           f" ({c['cpu_max_us_over_cases']['daqp']:.0f}), p99.9 <= {GOALS['cpu_p999_us']:.0f} us "
           f"({c['daqp_cpu_over_cases_us']['p999']:.0f}, {c['daqp_cpu_over_cases_us']['cycles']} "
           f"cycles of all cases)")
+    print(f"  ratios of medians (standard): daqp_python / daqp = "
+          f"{c['ratio_python_over_daqp']:.2f} wall, {c['ratio_python_over_daqp_cpu']:.2f} thread "
+          f"CPU (the direct calls against daqp's Python interface)")
     print(f"  ratios of medians (standard, wall): daqp_copying / daqp = "
           f"{c['ratio_copying_over_daqp']:.2f}, qpsolvers / daqp = "
           f"{c['ratio_qpsolvers_over_daqp']:.1f}, proxqp / daqp = {c['ratio_proxqp_over_daqp']:.2f}")

@@ -32,10 +32,13 @@ The C++ core's one-sample path against the Python float path it replaced
 (``wavelength_shifts_floats``, ``estimate_floats``), side by side in this process: sensor,
 estimate, and both (the target: <= 3 µs together, >= 10x faster), median of interleaved
 repeats of a loop of single calls, and the p99 of single calls timed one by one; the core's
-estimate also with the fields a loop reads (tip and sclera force, status) and all 14.
+estimate also with the fields a loop reads (tip and sclera force, status) and all 14; and the
+lean path (``sheris.force.readout.OneSampleReadout``: sensor and estimate in one core call,
+into buffers made once), whose time is the target's.
 
 ForceMonitor: ``ForceMonitor.step`` per sample (a stream at one configuration, as a 1 kHz
-loop calls it) beside the one-sample ``estimate`` of the same samples, interleaved; and with
+loop calls it; the step in the core) beside the Python step it replaced (``PythonStepMonitor``,
+the baseline) and the one-sample ``estimate`` of the same samples, interleaved; and with
 ``--faults R`` the fault campaign of docs/force.md: R runs of 300 samples for each grating and
 fault kind (dead, stuck, jump, drift; onset uniform in samples 30-150, random configuration,
 loads, temperature ramp), plus healthy runs for the false-alarm rate: latency to the flag
@@ -63,6 +66,8 @@ from sheris import Robot  # noqa: E402
 from sheris.force import FbgSensor, ForceEstimator, ForceMonitor  # noqa: E402
 from sheris.force.campaign import (FAULT_KINDS, fault_run, random_configurations,  # noqa: E402
                                    random_loads, run_monitor)
+from sheris.force.monitor import PythonStepMonitor  # noqa: E402
+from sheris.force.readout import OneSampleReadout  # noqa: E402
 from sheris.sim.sensors import SMALL_BLOCK  # noqa: E402
 
 AVERAGED = 200
@@ -295,6 +300,10 @@ def core_speed(robot, sensor, estimator, repeats, rng, n=2000) -> dict:
         paths[f"{name}_estimate"] = lambda i, f=estimate_of: f(shifts[i], q[i])
         paths[f"{name}_pair"] = lambda i, f=shifts_of, g=estimate_of: g(
             f(q[i], tip[i], sclera[i]), q[i])
+    readout = OneSampleReadout(sensor, estimator)  # the lean path: one call, buffers made once
+    paths["readout_pair"] = lambda i: readout(q[i], tip[i], sclera[i])
+    paths["readout_pair_read3"] = lambda i: (readout(q[i], tip[i], sclera[i]),
+                                             readout.tip_force_in_tip, readout.sclera_force_in_base)
     paths["core_estimate_read3"] = lambda i: read3(estimator.estimate(shifts[i], q[i]))
     paths["core_estimate_read_all"] = lambda i: read_all(estimator.estimate(shifts[i], q[i]))
     paths["python_estimate_read3"] = lambda i: read3(estimator.estimate_floats(shifts[i], q[i]))
@@ -321,6 +330,10 @@ def core_speed(robot, sensor, estimator, repeats, rng, n=2000) -> dict:
         out[f"ratio_{k}"] = out[f"python_{k}"] / out[f"core_{k}"]
         out[f"ratio_{k}_cpu"] = out[f"python_{k}_cpu"] / out[f"core_{k}_cpu"]
     out["ratio_estimate_read3"] = out["python_estimate_read3"] / out["core_estimate_read3"]
+    for k in ("readout_pair", "readout_pair_read3"):
+        out[f"ratio_python_pair_over_{k}"] = out["python_pair"] / out[k]
+        out[f"ratio_python_pair_over_{k}_cpu"] = out["python_pair_cpu"] / out[k + "_cpu"]
+    out["ratio_core_pair_over_readout"] = out["core_pair"] / out["readout_pair"]
     out["calls"] = n
     return out
 
@@ -349,6 +362,12 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
             estimator.estimate(run.shifts[i], run.q)
 
     numpy_monitor = NumpyEvidenceMonitor(estimator)
+    python_monitor = PythonStepMonitor(estimator)  # the step in Python: the path before
+
+    def python_steps():
+        python_monitor.reset()
+        for i in range(n):
+            python_monitor.step(run.shifts[i], run.q)
 
     def numpy_steps():
         numpy_monitor.reset()
@@ -356,14 +375,17 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
             numpy_monitor.step(run.shifts[i], run.q)
 
     per = {"monitor_step": [], "estimate_one_call": [], "monitor_step_cpu": [],
-           "estimate_one_call_cpu": [], "numpy_evidence_monitor_step": []}
+           "estimate_one_call_cpu": [], "numpy_evidence_monitor_step": [],
+           "python_monitor_step": [], "python_monitor_step_cpu": []}
     single = []
     for _ in range(repeats):
         per["monitor_step"].append(timed(steps, 1) / n * 1e6)
         per["estimate_one_call"].append(timed(estimates, 1) / n * 1e6)
         per["numpy_evidence_monitor_step"].append(timed(numpy_steps, 1) / n * 1e6)
+        per["python_monitor_step"].append(timed(python_steps, 1) / n * 1e6)
         # thread CPU time too: on the shared machine it moves less with the load
-        for key, f in (("monitor_step_cpu", steps), ("estimate_one_call_cpu", estimates)):
+        for key, f in (("monitor_step_cpu", steps), ("estimate_one_call_cpu", estimates),
+                       ("python_monitor_step_cpu", python_steps)):
             t0 = time.thread_time()
             f()
             per[key].append((time.thread_time() - t0) / n * 1e6)
@@ -376,6 +398,9 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
     out["monitor_step_p99"] = float(np.percentile(single, 99))
     out["monitor_step_max"] = float(np.max(single))
     out["ratio_monitor_over_estimate"] = out["monitor_step"] / out["estimate_one_call"]
+    out["ratio_python_step_over_core"] = out["python_monitor_step"] / out["monitor_step"]
+    out["ratio_python_step_over_core_cpu"] = out["python_monitor_step_cpu"] / out[
+        "monitor_step_cpu"]
     out["ratio_numpy_evidence_over_core"] = out["numpy_evidence_monitor_step"] / out[
         "monitor_step"]
     out["ratio_monitor_over_estimate_cpu"] = out["monitor_step_cpu"] / out[
@@ -516,10 +541,22 @@ def main() -> None:
               f"{core['ratio_' + key]:5.1f}x{cpu}")
     print(f"  {'estimate + read all 14':<28} {core['core_estimate_read_all']:9.2f} "
           f"{core['core_estimate_read_all_p99']:7.2f}")
-    ok = core["core_pair"] <= TARGETS["core_pair_us"] and core["ratio_pair"] >= TARGETS[
-        "core_ratio"]
-    print(f"  target: sensor + estimate <= {TARGETS['core_pair_us']} µs and >= "
+    for name, key in (("readout (lean): both, 1 call", "readout_pair"),
+                      ("  + read tip and sclera", "readout_pair_read3")):
+        print(f"  {name:<28} {core[key]:9.2f} {core[key + '_p99']:7.2f}   "
+              f"{core['python_pair']:8.2f} {core['python_pair_p99']:7.2f}   "
+              f"{core['ratio_python_pair_over_' + key]:5.1f}x   {core[key + '_cpu']:6.2f} "
+              f"{core['python_pair_cpu']:7.2f} {core['ratio_python_pair_over_' + key + '_cpu']:5.1f}x")
+    print(f"  the API pair (wavelength_shifts + estimate) over the readout: "
+          f"{core['ratio_core_pair_over_readout']:.2f}x")
+    ok = core["readout_pair"] <= TARGETS["core_pair_us"] and core[
+        "ratio_python_pair_over_readout_pair"] >= TARGETS["core_ratio"]
+    print(f"  target: sensor + estimate <= {TARGETS['core_pair_us']} µs (the readout) and >= "
           f"{TARGETS['core_ratio']:.0f}x the Python path: {'ok' if ok else 'MISSED'}")
+    print(f"  {'monitor, ForceMonitor.step':<28} {mon['monitor_step']:9.2f}  Python step "
+          f"{mon['python_monitor_step']:6.1f}  ratio {mon['ratio_python_step_over_core']:5.1f}x"
+          f"  (thread CPU {mon['monitor_step_cpu']:.2f} / {mon['python_monitor_step_cpu']:.1f}, "
+          f"{mon['ratio_python_step_over_core_cpu']:.1f}x)")
     print(f"  {'monitor, ForceMonitor.step':<28} {mon['monitor_step']:9.2f}  numpy evidence "
           f"{mon['numpy_evidence_monitor_step']:6.1f}  ratio "
           f"{mon['ratio_numpy_evidence_over_core']:5.1f}x")

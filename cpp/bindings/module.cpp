@@ -6,6 +6,7 @@
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
@@ -16,6 +17,7 @@
 #include <string>
 #include <utility>
 
+#include "daqp_direct.hpp"
 #include "fast_array.hpp"
 #include "sheris/control.hpp"
 #include "sheris/fbg.hpp"
@@ -583,6 +585,57 @@ void bind_control(nb::module_& m) {
         "joint, saturated_mask); status 0 ok, 1 relaxed, 2 x not finite, 3 speed fault, 4 "
         "position fault (qd then the offending command, never to be sent); saturated_mask bit j "
         "when joint j's command is at its box.");
+
+  m.def("control_command_into",
+        [](const ControlModel& model, QIn q, QIn x, Array<double, kJoints> qd,
+           Array<double, kGroups> slack) {
+          if (q.shape(0) != kJoints) throw std::invalid_argument("q");
+          const Eigen::Map<const Vector7d> qv(q.data());
+          const Command c = control_command(model, qv, x.data(), static_cast<int>(x.shape(0)));
+          int saturated = 0;  // as control_command's
+          if (c.status == CommandStatus::Ok || c.status == CommandStatus::Relaxed) {
+            Vector7d lo, hi;
+            velocity_bounds(model, qv, lo, hi);
+            for (int j = 0; j < kJoints; ++j) {
+              const double tol = 1e-6 * model.speed[j];
+              if (c.qd[j] >= hi[j] - tol || c.qd[j] <= lo[j] + tol) saturated |= 1 << j;
+            }
+          }
+          Eigen::Map<Vector7d>{qd.data()} = c.qd;
+          Eigen::Map<Eigen::Vector4d>{slack.data()} = c.slack;
+          return nb::make_tuple(static_cast<int>(c.status), c.relaxed_mask, c.joint, saturated);
+        },
+        "model"_a, "q"_a, "x"_a, "qd"_a, "slack"_a,
+        "control_command into the caller's qd (7,) and slack (4,): (status, relaxed_mask, joint, "
+        "saturated_mask).");
+
+  // DAQP from C++ on the workspace's buffers (daqp_direct.hpp)
+  using ControlDaqp = daqp_direct::Solver<kQPVars, kQPVars + kRows>;
+  nb::class_<ControlDaqp>(m, "DaqpDirect",
+                          "A DAQP workspace (the daqp wheel's own solver, called from C++) reading "
+                          "a ControlWorkspace's QP in place; x: the last solution (view).")
+      .def("__init__",
+           [](ControlDaqp* self, ControlWorkspace& w, const std::string& library,
+              double primal_tol, int iter_limit, double time_limit) {
+             new (self) ControlDaqp(library, w.H.data(), w.g.data(), w.C.data(),
+                                    w.bounds_upper.data(), w.bounds_lower.data(), primal_tol,
+                                    iter_limit, time_limit);
+           },
+           "workspace"_a, "library"_a, "primal_tol"_a, "iter_limit"_a, "time_limit"_a,
+           nb::keep_alive<1, 2>())
+      .def_prop_ro("x",
+                   [](ControlDaqp& s) {
+                     return nb::ndarray<nb::numpy, double, nb::ndim<1>>(s.x, {size_t(kQPVars)});
+                   },
+                   nb::rv_policy::reference_internal);
+  m.def("daqp_direct_solve",
+        [](ControlDaqp& s, bool warm) {
+          const auto r = s.solve(warm);
+          return nb::make_tuple(r.first, r.second);
+        },
+        "solver"_a, "warm"_a,
+        "DaqpQP.solve's update and solve: (exitflag, iterations), the solution in solver.x; "
+        "warm: from the previous solve's active set, else from the cold sense.");
 
   m.def("control_velocity_bounds",
         [](const ControlModel& model, const Vector7d& q) {

@@ -96,3 +96,47 @@ def test_the_bound_buffers_are_the_workspace_s_qp(robot):
     assert np.all(lower[11:] == -1e20)  # the rows have no lower bound
     with pytest.raises(ValueError, match=r"buffers: expected H \(11, 11\)"):
         data.qp.bind(data.problem, (np.eye(3), g, C, upper, lower))
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_daqp_called_from_the_core_equals_its_python_interface(robot, golden, name):
+    """The default solver calls daqp's C functions from the core; the same solver through
+    daqp's Python interface (the path before) gives the same statuses, iterations, commands
+    and slacks bit for bit on every recorded cycle (the jumping states' cold restarts and the
+    infeasible targets' relaxed cycles included), and the same solution x of each solve."""
+    rec = {k.split("/", 1)[1]: v for k, v in golden.items() if k.startswith(name + "/")}
+    controller = Controller(robot, CONFIGS[name])
+    direct, interface = controller.new_data(), controller.new_data()
+    if direct.qp.name != "daqp":
+        pytest.skip("not a DAQP configuration")
+    assert direct.qp._direct is not None  # the installed daqp is the one the core knows
+    interface.qp._direct = None
+    statuses = set()
+    for q, row in zip(rec["q"], rec["target"]):
+        t = target_of(row)
+        a, b = controller.step(direct, q, t), controller.step(interface, q, t)
+        assert (a.status, a.iterations, a.message) == (b.status, b.iterations, b.message)
+        assert a.qd.tobytes() == b.qd.tobytes() and a.slack.tobytes() == b.slack.tobytes()
+        statuses.add(a.status)
+        xa, sa, ia = direct.qp.solve(*direct.problem)  # the same QP again, warm
+        xb, sb, ib = interface.qp.solve(*interface.problem)
+        assert (sa, ia) == (sb, ib) and xa.tobytes() == xb.tobytes()
+    assert "ok" in statuses
+
+
+def test_another_daqp_release_goes_through_its_python_interface(robot, monkeypatch):
+    """The core knows DAQP 0.11.0's C structures only: with any other release installed the
+    solver takes daqp's Python interface (still bound to the workspace) and still solves."""
+    from importlib import metadata
+
+    from sheris.control import qp as qp_module
+
+    real = metadata.version
+    monkeypatch.setattr(metadata, "version",
+                        lambda name: "0.12.0" if name == "daqp" else real(name))
+    assert qp_module.direct_daqp_library() is None
+    controller = Controller(robot)
+    data = controller.new_data()
+    assert data.qp.bound and data.qp._direct is None
+    monkeypatch.undo()
+    assert qp_module.direct_daqp_library() is not None

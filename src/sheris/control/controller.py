@@ -115,7 +115,7 @@ class ControllerData:
                               c.solver_max_iterations,
                               c.cycle_budget if c.cycle_clock == "wall" else 0.0)
         if hasattr(self.qp, "bind"):  # DAQP reads the core's QP in place: no copies per cycle
-            self.qp.bind(self.problem, ws.solver_buffers)
+            self.qp.bind(self.problem, ws.solver_buffers, ws)
         self.fault: str = ""
         #: The last command sent that came from a solution (zero after a stop), m/s and rad/s.
         self.last_qd = np.zeros(7)
@@ -218,7 +218,9 @@ class Controller:
             x, solved, cold = qp.solve(*data.problem)
             iterations += cold
         if solved:
-            code, qd, slack, mask, joint, saturated = _core.control_command(self._model, q, x)
+            qd, slack = np.empty(7), np.empty(len(GROUPS))
+            code, mask, joint, saturated = _core.control_command_into(self._model, q, x, qd,
+                                                                      slack)
             if code <= 1:
                 return self._command(data, qd, code, slack, mask, saturated, clear, err_p, err_d,
                                      iterations)

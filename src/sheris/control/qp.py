@@ -28,7 +28,26 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import _core
+
 _INF = 1e20  # "no bound" for ProxQP and DAQP
+#: The daqp release whose C structures the core's direct calls know (cpp/third_party/daqp)
+DIRECT_DAQP_VERSION = "0.11.0"
+
+
+def direct_daqp_library() -> str | None:
+    """The path of the loaded daqp extension when the core can call its C API directly (the
+    version it was written for), else None (DaqpQP then goes through daqp's Python
+    interface)."""
+    from importlib import metadata
+
+    import daqp
+
+    try:
+        version = metadata.version("daqp")
+    except metadata.PackageNotFoundError:
+        return None
+    return daqp.__file__ if version == DIRECT_DAQP_VERSION else None
 
 
 class DaqpQP:
@@ -59,6 +78,7 @@ class DaqpQP:
                           "time_limit": float(time_limit)}
         self._model.settings = self._settings
         self._source = None  # the H of the problem DAQP reads in place (bind)
+        self._direct = None  # DAQP called from the core on a bound workspace (bind)
         self.warm = False
 
     @property
@@ -66,12 +86,15 @@ class DaqpQP:
         """True when DAQP reads a workspace's buffers in place (:meth:`bind`)."""
         return self._source is not None
 
-    def bind(self, problem, buffers) -> None:
+    def bind(self, problem, buffers, workspace=None) -> None:
         """Read ``problem`` (the core workspace's read-only views H, g, C, u, lower, upper) in
         place: ``buffers`` are writable views of the same memory in DAQP's layout (H, g, C,
         the bounds on x then the rows' upper bounds, the same for the lower bounds; the
         workspace's ``solver_buffers``). A solve of exactly these views then copies nothing;
-        any other arrays are still copied in."""
+        any other arrays are still copied in. With the ``workspace`` itself (a
+        ``_core.ControlWorkspace``) and the daqp release the core knows, the solve is one call
+        into the core, which calls daqp's own C functions as its Python interface would (the
+        same iterations and solutions, without ~40 µs of glue)."""
         H, g, C, upper, lower = buffers
         if H.shape != (self.n, self.n) or upper.shape != (self.n + self.m,):
             raise ValueError(f"buffers: expected H ({self.n}, {self.n}) and bounds "
@@ -82,11 +105,21 @@ class DaqpQP:
         self._model.settings = self._settings
         self._source = problem[0]
         self.warm = False
+        library = direct_daqp_library() if workspace is not None else None
+        if library is not None:
+            s = self._settings
+            self._direct = _core.DaqpDirect(workspace, library, s["primal_tol"],
+                                            s["iter_limit"], s["time_limit"])
+            self._direct_x = self._direct.x
 
     def solve(self, H, g, C, u, lower, upper) -> tuple[np.ndarray, bool, int]:
         """``(x, solved, iterations)``; ``solved`` is False when DAQP stopped short of an optimum
         (its iteration cap or time limit, cycling, a singular warm start): the caller must then
         not use x."""
+        if self._direct is not None and H is self._source:  # in the core
+            exitflag, iterations = _core.daqp_direct_solve(self._direct, self.warm)
+            self.warm = solved = exitflag == 1
+            return self._direct_x.copy(), solved, iterations
         if H is not self._source:  # not the bound workspace's views: copied in
             n = self.n
             self._H[...] = H
