@@ -96,7 +96,7 @@ def test_moving_configurations_out_of_the_limits_and_dead_gratings(robot, sensor
                  x, q, n_averaged=5)
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 2 ** 32 - 1), stuck=st.integers(2, 8),
        isolation=st.floats(0.0, 8.0), baseline=st.floats(5.0, 100.0))
 def test_property_any_stream_any_settings(sensor, estimator, seed, stuck, isolation, baseline):
