@@ -3,6 +3,7 @@
 // common modes' pseudo-inverse and covariance), so they agree with numpy's to round-off.
 #include <Eigen/Cholesky>
 #include <Eigen/SVD>
+#include <cstring>
 
 #include "sheris/fbg.hpp"
 
@@ -17,10 +18,22 @@ using Small = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, Rows, Col
 using Column = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kGratings, 1>;
 }  // namespace
 
-bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const double p[3],
-                      double d, double sigma, const bool bad[kGratings], const bool warm[3],
-                      const double pred[3], const double n_eff[3], double dA[kGratings],
-                      double dC[kGratings], double c[3], bool usable[3]) {
+namespace {
+
+bool same_basis(const EvidenceBasis& b, const double p[3], double d, double sigma,
+                const bool bad[kGratings]) {
+  // bit for bit (a -0.0 is not a 0.0 here)
+  if (!b.valid || std::memcmp(b.p, p, sizeof b.p) != 0 || std::memcmp(&b.d, &d, sizeof d) != 0 ||
+      std::memcmp(&b.sigma, &sigma, sizeof sigma) != 0)
+    return false;
+  for (int k = 0; k < kGratings; ++k)
+    if (b.bad[k] != bad[k]) return false;
+  return true;
+}
+
+// The part of the evidence that depends on the geometry, sigma and the bad gratings only
+bool make_basis(const MonitorModel& m, const double p[3], double d, double sigma,
+                const bool bad[kGratings], EvidenceBasis& b) {
   // H: dM/dθ per segment (rows M_x, M_y), through its matrix into its three shifts
   Eigen::Matrix<double, kGratings, kUnknowns> H = Eigen::Matrix<double, kGratings, kUnknowns>::Zero();
   for (int j = 0; j < 3; ++j) {
@@ -43,16 +56,15 @@ bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const do
       H(row, 5 + j) = 1.0;
     }
   }
-  int good[kGratings], n = 0;
+  b.valid = false;
+  int* good = b.good;
+  int n = 0;
   for (int k = 0; k < kGratings; ++k)
     if (!bad[k]) good[n++] = k;
+  b.n = n;
   if (n == 0) return false;
   Small<kGratings, kUnknowns> Hg(n, kUnknowns);
-  Column xg(n);
-  for (int i = 0; i < n; ++i) {
-    Hg.row(i) = H.row(good[i]);
-    xg[i] = (x[good[i]] - m.bias[good[i]]) / sigma;
-  }
+  for (int i = 0; i < n; ++i) Hg.row(i) = H.row(good[i]);
   Eigen::JacobiSVD<Small<kGratings, kUnknowns>> svd(Hg, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const auto& S = svd.singularValues();
   int rank = 0;
@@ -60,12 +72,37 @@ bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const do
   const auto& U = svd.matrixU();
   const auto& V = svd.matrixV();
   // parity: the left null space N = U[:, rank:] (noise only if the model holds)
-  const Small<kGratings, kGratings> N = U.rightCols(n - rank);
-  const Column z_parity = N.transpose() * xg;
+  b.N = U.rightCols(n - rank);
   // common modes: c = (H⁺ x)[5:] and its covariance
   const Small<kUnknowns, kUnknowns> Vs = V.leftCols(rank) * S.head(rank).cwiseInverse().asDiagonal();
-  const Small<3, kGratings> G = Vs.bottomRows(3) * U.leftCols(rank).transpose();  // (3, n)
-  const Eigen::Matrix3d cov = Vs.bottomRows(3) * Vs.bottomRows(3).transpose();
+  b.G = Vs.bottomRows(3) * U.leftCols(rank).transpose();  // (3, n)
+  b.cov = Vs.bottomRows(3) * Vs.bottomRows(3).transpose();
+  for (int i = 0; i < 3; ++i) b.p[i] = p[i];
+  b.d = d, b.sigma = sigma;
+  for (int k = 0; k < kGratings; ++k) b.bad[k] = bad[k];
+  b.valid = true;
+  return true;
+}
+
+}  // namespace
+
+bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const double p[3],
+                      double d, double sigma, const bool bad[kGratings], const bool warm[3],
+                      const double pred[3], const double n_eff[3], double dA[kGratings],
+                      double dC[kGratings], double c[3], bool usable[3], EvidenceBasis* cache) {
+  // the basis of the previous sample when its inputs are the same (a held configuration):
+  // the same numbers as computing it again
+  EvidenceBasis local;
+  EvidenceBasis& b = cache != nullptr ? *cache : local;
+  if (!same_basis(b, p, d, sigma, bad) && !make_basis(m, p, d, sigma, bad, b)) return false;
+  const int n = b.n;
+  const int* good = b.good;
+  const Small<kGratings, kGratings>& N = b.N;
+  const Small<3, kGratings>& G = b.G;
+  const Eigen::Matrix3d& cov = b.cov;
+  Column xg(n);
+  for (int i = 0; i < n; ++i) xg[i] = (x[good[i]] - m.bias[good[i]]) / sigma;
+  const Column z_parity = N.transpose() * xg;
   const Eigen::Vector3d cm = G * xg * sigma;
   int ready[3], r = 0;
   for (int j = 0; j < 3; ++j) {

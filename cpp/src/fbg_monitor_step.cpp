@@ -188,7 +188,7 @@ MonitorStep monitor_step(const Model& model, const EstimatorModel& e, const Moni
       double dA[kGratings], dC[kGratings], c[3];
       bool usable[3];
       if (!monitor_evidence(m, x, g.p, g.dist, sigma, bad, warm, pred, n_eff, dA, dC, c,
-                            usable))
+                            usable, &st.basis))
         return MonitorStep::EvidenceRefused;
       update(s, st, bad, dA, dC, c, usable);
     }

@@ -129,10 +129,26 @@ struct MonitorModel {
 // ratio's sums (dA: signature . evidence, dC: |signature|^2; 0 for bad gratings), the common
 // modes c (m) and which segments are usable. False if the common modes' covariance is not
 // positive definite (nothing else is meaningful then).
+// The part of the evidence that depends only on the geometry (p, d), sigma and the bad
+// gratings: the parity's basis N (good x redundancy), the common modes' pseudo-inverse rows G
+// (3 x good) and covariance. A sample with the same inputs (a held configuration) reuses it.
+struct EvidenceBasis {
+  bool valid = false;
+  double p[3] = {}, d = 0.0, sigma = 0.0;
+  bool bad[kGratings] = {};
+  int n = 0, good[kGratings] = {};
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kGratings, kGratings> N;
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 3, kGratings> G;
+  Eigen::Matrix3d cov;
+};
+
+// cache: the previous sample's basis, reused when its inputs are the same bit for bit, else
+// recomputed into it (nullptr: computed afresh): the same numbers either way.
 bool monitor_evidence(const MonitorModel& m, const double x[kGratings], const double p[3],
                       double d, double sigma, const bool bad[kGratings], const bool warm[3],
                       const double pred[3], const double n_eff[3], double dA[kGratings],
-                      double dC[kGratings], double c[3], bool usable[3]);
+                      double dC[kGratings], double c[3], bool usable[3],
+                      EvidenceBasis* cache = nullptr);
 
 // ForceMonitor's whole step (monitor.py's step, _time_checks, _update, _follow, _declare, _mark)
 // on its state: the same arithmetic in the same order as the Python, so the same numbers.
@@ -166,6 +182,7 @@ struct MonitorState {
   int fault_grating[kGratings], fault_kind[kGratings];
   std::int64_t fault_sample[kGratings];
   double fault_statistic[kGratings];
+  EvidenceBasis basis;  // the last sample's (monitor_evidence's cache)
 };
 
 void monitor_reset(const MonitorSettings& s, MonitorState& state);
