@@ -369,6 +369,19 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
         for i in range(n):
             python_monitor.step(run.shifts[i], run.q)
 
+    # a moving configuration (a new q every sample: the evidence's basis is computed anew)
+    moving = run.q + rng.normal(0.0, 1e-5, (n, 7))
+
+    def steps_moving():
+        monitor.reset()
+        for i in range(n):
+            monitor.step(run.shifts[i], moving[i])
+
+    def python_steps_moving():
+        python_monitor.reset()
+        for i in range(n):
+            python_monitor.step(run.shifts[i], moving[i])
+
     def numpy_steps():
         numpy_monitor.reset()
         for i in range(n):
@@ -376,7 +389,8 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
 
     per = {"monitor_step": [], "estimate_one_call": [], "monitor_step_cpu": [],
            "estimate_one_call_cpu": [], "numpy_evidence_monitor_step": [],
-           "python_monitor_step": [], "python_monitor_step_cpu": []}
+           "python_monitor_step": [], "python_monitor_step_cpu": [],
+           "monitor_step_moving_cpu": [], "python_monitor_step_moving_cpu": []}
     single = []
     for _ in range(repeats):
         per["monitor_step"].append(timed(steps, 1) / n * 1e6)
@@ -385,7 +399,9 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
         per["python_monitor_step"].append(timed(python_steps, 1) / n * 1e6)
         # thread CPU time too: on the shared machine it moves less with the load
         for key, f in (("monitor_step_cpu", steps), ("estimate_one_call_cpu", estimates),
-                       ("python_monitor_step_cpu", python_steps)):
+                       ("python_monitor_step_cpu", python_steps),
+                       ("monitor_step_moving_cpu", steps_moving),
+                       ("python_monitor_step_moving_cpu", python_steps_moving)):
             t0 = time.thread_time()
             f()
             per[key].append((time.thread_time() - t0) / n * 1e6)
@@ -401,6 +417,8 @@ def monitor_speed(sensor, estimator, repeats, rng, n=2000) -> dict:
     out["ratio_python_step_over_core"] = out["python_monitor_step"] / out["monitor_step"]
     out["ratio_python_step_over_core_cpu"] = out["python_monitor_step_cpu"] / out[
         "monitor_step_cpu"]
+    out["ratio_python_step_over_core_moving_cpu"] = out["python_monitor_step_moving_cpu"] / out[
+        "monitor_step_moving_cpu"]
     out["ratio_numpy_evidence_over_core"] = out["numpy_evidence_monitor_step"] / out[
         "monitor_step"]
     out["ratio_monitor_over_estimate_cpu"] = out["monitor_step_cpu"] / out[
@@ -557,6 +575,9 @@ def main() -> None:
           f"{mon['python_monitor_step']:6.1f}  ratio {mon['ratio_python_step_over_core']:5.1f}x"
           f"  (thread CPU {mon['monitor_step_cpu']:.2f} / {mon['python_monitor_step_cpu']:.1f}, "
           f"{mon['ratio_python_step_over_core_cpu']:.1f}x)")
+    print(f"  {'  moving configuration':<28} thread CPU {mon['monitor_step_moving_cpu']:.2f} / "
+          f"{mon['python_monitor_step_moving_cpu']:.1f} (Python step), "
+          f"{mon['ratio_python_step_over_core_moving_cpu']:.1f}x")
     print(f"  {'monitor, ForceMonitor.step':<28} {mon['monitor_step']:9.2f}  numpy evidence "
           f"{mon['numpy_evidence_monitor_step']:6.1f}  ratio "
           f"{mon['ratio_numpy_evidence_over_core']:5.1f}x")
