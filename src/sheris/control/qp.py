@@ -108,9 +108,13 @@ class DaqpQP:
         library = direct_daqp_library() if workspace is not None else None
         if library is not None:
             s = self._settings
-            self._direct = _core.DaqpDirect(workspace, library, s["primal_tol"],
-                                            s["iter_limit"], s["time_limit"])
-            self._direct_x = self._direct.x
+            try:
+                self._direct = _core.DaqpDirect(workspace, library, s["primal_tol"],
+                                                s["iter_limit"], s["time_limit"])
+            except (ValueError, RuntimeError):  # a build without DAQP's C symbols: Python
+                self._direct = None
+            else:
+                self._direct_x = self._direct.x
 
     def solve(self, H, g, C, u, lower, upper) -> tuple[np.ndarray, bool, int]:
         """``(x, solved, iterations)``; ``solved`` is False when DAQP stopped short of an optimum
