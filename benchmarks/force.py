@@ -564,7 +564,8 @@ def main() -> None:
         print(f"  {name:<28} {core[key]:9.2f} {core[key + '_p99']:7.2f}   "
               f"{core['python_pair']:8.2f} {core['python_pair_p99']:7.2f}   "
               f"{core['ratio_python_pair_over_' + key]:5.1f}x   {core[key + '_cpu']:6.2f} "
-              f"{core['python_pair_cpu']:7.2f} {core['ratio_python_pair_over_' + key + '_cpu']:5.1f}x")
+              f"{core['python_pair_cpu']:7.2f} "
+              f"{core['ratio_python_pair_over_' + key + '_cpu']:5.1f}x")
     print(f"  the API pair (wavelength_shifts + estimate) over the readout: "
           f"{core['ratio_core_pair_over_readout']:.2f}x")
     ok = core["readout_pair"] <= TARGETS["core_pair_us"] and core[
