@@ -25,6 +25,7 @@ AREAS = (
     "fuzz",
     "ros2",
     "view",
+    "study",
 )
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as the shells report it).
