@@ -70,8 +70,22 @@ class Sample:
     config: object
 
 
-def _where(study, field: str) -> str:
-    return next(v.where for v in study.vary if v.field == field)
+#: How each domain's own validation names its fields (the prefix before the path).
+_PREFIXES = {"robot": "", "plant": "plant.", "sim": "SimOptions.", "control": "control."}
+
+
+def _culprits(study, domain: str, exc: ValueError) -> list:
+    """The varied fields of ``domain`` that ``exc`` names (all of them if it names none)."""
+    mine = [v for v in study.vary if v.domain == domain]
+    named = getattr(exc, "field", None)
+    prefix = _PREFIXES[domain]
+    if isinstance(named, str) and named.startswith(prefix):
+        named = named[len(prefix):]
+        hits = [v for v in mine if named.startswith(paths.text(v.keys))
+                or paths.text(v.keys).startswith(named)]
+        if hits:
+            return hits
+    return mine
 
 
 def build(study, k: int) -> Sample:
@@ -91,13 +105,12 @@ def build(study, k: int) -> Sample:
         try:
             return make()
         except ValueError as exc:
-            changed = [f for f in values if f.startswith(domain + ".")]
+            changed = _culprits(study, domain, exc)
             if not changed:
                 raise
-            raise ParameterError(f"{_where(study, changed[0])}.field", f"sample {k} of "
-                                 f"{', '.join(changed)} draws "
-                                 f"{', '.join(repr(values[f]) for f in changed)}, which the "
-                                 f"{domain} refuses: {exc}", changed[0]) from None
+            drawn = ", ".join(f"{v.field} = {values[v.field]!r}" for v in changed)
+            raise ParameterError(f"{changed[0].where}.field", f"sample {k} draws {drawn}, "
+                                 f"which the {domain} refuses: {exc}", has_value=False) from None
 
     robot_text = dumps(tables["robot"]) if any(v.domain == "robot" for v in study.vary) \
         else study.robot_text

@@ -12,8 +12,13 @@ import json
 import math
 
 
+def _string(s: str) -> str:
+    # JSON escapes the C0 controls as TOML does; TOML also refuses a bare DEL
+    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
 def _key(k: str) -> str:
-    return k if k.replace("_", "").replace("-", "").isalnum() else json.dumps(k)
+    return k if k.isascii() and k.replace("_", "").replace("-", "").isalnum() else _string(k)
 
 
 def _value(v) -> str:
@@ -26,7 +31,7 @@ def _value(v) -> str:
             raise ValueError(f"a parameter must be finite (got {v!r})")
         return repr(v)
     if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
+        return _string(v)
     if isinstance(v, list):
         return "[" + ", ".join(_value(x) for x in v) + "]"
     if isinstance(v, dict):
