@@ -19,6 +19,9 @@ from sheris.study.runner import run_study
 
 from .conftest import behaviour
 
+#: Each test simulates a few runs (seconds on 2 cores); `make test-fast` leaves them out.
+pytestmark = pytest.mark.slow
+
 
 def test_the_serial_run_is_complete_and_every_run_ran(small_reference):
     study, records, directory = small_reference
