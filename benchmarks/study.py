@@ -4,7 +4,8 @@
    the tool mount drawn per sample) run directly (``run_trajectory`` with the drawn robot built
    beforehand, ``summarise``, ``EvaluationRun.save``) and as a study task (the sample built
    from the study file, the robot built, the run, its metrics, its run file and record written
-   atomically), interleaved run by run in this process; CPU seconds (``time.process_time``:
+   atomically), interleaved run by run in this process (the direct run is given the drawn
+   parameters and builds the robot); CPU seconds (``time.process_time``:
    the machine is shared), median and p99, the ratio of the medians (target <= 1.05).
 2. Scaling: a study of ``--runs`` such runs (a new directory each time) on 1 worker (this
    process), on 2 local processes and on Ray's local cluster of 2 CPUs (skipped without Ray);
@@ -13,6 +14,7 @@
    before and after each.
 
     .venv/bin/python benchmarks/study.py [--runs 200] [--pairs 10] [--seconds 1.0] [--no-ray]
+        [--only overhead|scaling]
 """
 
 from __future__ import annotations
@@ -72,11 +74,11 @@ def overhead(tmp: Path, pairs: int, seconds: float) -> None:
     run_task(study, "circle", 0)  # warm: the trajectory cache, the imports
     direct, task = [], []
     for k in range(pairs):
-        sample = build(study, k)  # outside the timing: what the direct run is given
-        robot = Robot(sample.robot_params)
+        sample = build(study, k)  # outside the timing: the drawn parameters, given
         noise, _ = run_seeds(study.seed, k, 0)
         options = SimOptions(timestep=config.timestep, seed=noise, plant=sample.plant)
         t0 = time.process_time()
+        robot = Robot(sample.robot_params)  # a drawn robot is built to be run
         # settle 0.5 s as the study's case; the cap below is the study's duration
         short = _capped(traj, seconds - 0.5)
         run = run_trajectory(robot, short, config, sim_options=options, settle=0.5)
@@ -137,12 +139,15 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=10, help="direct/task pairs of the overhead")
     ap.add_argument("--seconds", type=float, default=1.0, help="simulated time per run (s)")
     ap.add_argument("--no-ray", action="store_true")
+    ap.add_argument("--only", choices=("overhead", "scaling"), default=None)
     args = ap.parse_args()
     print(f"load average {_load()} (1 min) on {os.cpu_count()} CPUs")
     with tempfile.TemporaryDirectory(prefix="sheris-bench-study-") as tmp:
-        overhead(Path(tmp), args.pairs, args.seconds)
+        if args.only in (None, "overhead"):
+            overhead(Path(tmp), args.pairs, args.seconds)
         ray = not args.no_ray and importlib.util.find_spec("ray") is not None
-        scaling(Path(tmp), args.runs, args.seconds, ray)
+        if args.only in (None, "scaling"):
+            scaling(Path(tmp), args.runs, args.seconds, ray)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -166,3 +168,21 @@ def test_toml_text_reads_back_as_the_table(table):
                 min_size=1, max_size=5).filter(lambda k: isinstance(k[0], str)))
 def test_paths_parse_their_own_text(keys):
     assert paths.parse(paths.text(tuple(keys))) == tuple(keys)
+
+
+def test_bad_options_are_refused_before_any_run(small_study, tmp_path, cli_error,
+                                                monkeypatch):
+    out = str(tmp_path / "out")
+    assert "--workers: expected an integer >= 1 (got 0)" in cli_error(
+        "study", str(small_study), "-o", out, "--workers", "0")
+    assert "--samples: expected an integer >= 1 (got 0)" in cli_error(
+        "study", str(small_study), "-o", out, "--samples", "0")
+    (tmp_path / "file").write_text("x", encoding="utf-8")
+    assert "-o: cannot create the directory (a file is in the way)" in cli_error(
+        "study", str(small_study), "-o", str(tmp_path / "file"), "--workers", "1")
+    monkeypatch.setitem(sys.modules, "ray", None)  # as where Ray is not installed
+    assert "--ray: Ray is not installed (pip install 'sheris[ray]')" in cli_error(
+        "study", str(small_study), "-o", out, "--ray", "local")
+    assert "study file: cannot read" in cli_error("study", str(tmp_path / "none.toml"),
+                                                  "-o", out)
+    assert not (tmp_path / "out" / "runs").exists()

@@ -85,7 +85,7 @@ def _load(args):
 
 
 def _check_engine(args) -> int:
-    workers = os.cpu_count() or 1 if args.workers is None else args.workers
+    workers = (os.cpu_count() or 1) if args.workers is None else args.workers
     if isinstance(workers, bool) or workers < 1:
         raise ValueError(f"--workers: expected an integer >= 1 (got {args.workers!r})")
     if args.ray is not None:

@@ -44,8 +44,8 @@ def _histograms(records) -> str:
             if metric == name:
                 ax.axvline(limit * scale, color="k", linestyle=":", label=f"goal: {limit * scale:g}")
                 ax.legend(fontsize=7)
-        ax.set_title(f"{name}: {text}", fontsize=8)
-        ax.set_xlabel(f"[{shown}]", fontsize=8)
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel(f"{text} [{shown}]", fontsize=7)
         ax.set_ylabel("runs", fontsize=8)
     fig.tight_layout()
     return _figure_png(fig)

@@ -42,17 +42,25 @@ def draw(study, k: int) -> dict:
             for v in study.vary}
 
 
+#: The nominal tables of the studies this process has seen, by digest (parsed once).
+_NOMINAL: dict = {}
+
+
 def nominal_tables(study) -> dict:
-    """The tables the study varies, as the files and the fixed tables give them."""
+    """The tables the study varies, as the files and the fixed tables give them (shared:
+    read them, replace them with :func:`paths.put` copies, do not edit them in place)."""
     import tomllib
 
     from ..control import ControllerConfig
 
-    control = ControllerConfig.from_dict(study.control, "control")
-    return {"robot": tomllib.loads(study.robot_text), "plant": study.plant_table,
-            "sim": dict(study.sim),
-            "control": {f.name: getattr(control, f.name)
-                        for f in dataclasses.fields(control)}}
+    key = study.digest
+    if key not in _NOMINAL:
+        control = ControllerConfig.from_dict(study.control, "control")
+        _NOMINAL[key] = {"robot": tomllib.loads(study.robot_text), "plant": study.plant_table,
+                         "sim": dict(study.sim),
+                         "control": {f.name: getattr(control, f.name)
+                                     for f in dataclasses.fields(control)}}
+    return dict(_NOMINAL[key])
 
 
 @dataclass(frozen=True)
