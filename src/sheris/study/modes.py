@@ -21,6 +21,7 @@ import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -220,6 +221,22 @@ class PlannedCase:
         return track(ctx, ctx.cache[key], self.settle)
 
 
-#: The modes a case may name.
-MODES = {"trajectory": TrajectoryCase, "teleop": TeleopCase, "planned": PlannedCase}
-Case = TrajectoryCase | TeleopCase | PlannedCase
+class Case(Protocol):
+    """What a mode's class provides (each of :data:`MODES`)."""
+
+    mode: str
+
+    @classmethod
+    def from_table(cls, t: Table, base: Path) -> Case: ...
+
+    @property
+    def labels(self) -> tuple[str, ...]: ...
+
+    def digest(self) -> str: ...
+
+    def run(self, ctx: RunContext, label: str): ...
+
+
+#: The modes a case may name: adding one (``"cooperative": CooperativeCase``) is an entry here.
+MODES: dict[str, type] = {"trajectory": TrajectoryCase, "teleop": TeleopCase,
+                          "planned": PlannedCase}

@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from ..evaluation.report import GOALS as _REPORT_GOALS
+
 FORMAT = "sheris.study-run/1"
 
 #: The metrics of a run: name -> (unit, which way is worse: "high" or "low", description).
@@ -29,8 +31,11 @@ METRICS = {
 }
 #: Metrics that are this host's timing, not the run's behaviour (not compared across engines).
 TIMING = ("controller_p99", "wall_seconds")
-#: The goals (issue 5's performance goals): name -> (metric, largest value that passes).
-GOALS = {"tip_rms": ("tip_rms", 20e-6), "rcm": ("rcm_max", 50e-6), "violations": ("violations", 0)}
+#: The goals: the evaluation's performance goals (``sheris.evaluation.report.GOALS``) as
+#: name -> (metric, largest value that passes, SI).
+GOALS = {"tip_rms": ("tip_rms", _REPORT_GOALS["tip RMS [um]"] / 1e6),
+         "rcm": ("rcm_max", _REPORT_GOALS["RCM max [um]"] / 1e6),
+         "violations": ("violations", _REPORT_GOALS["violations"])}
 
 
 def _finite(x) -> float | None:
