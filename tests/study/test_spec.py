@@ -186,3 +186,18 @@ def test_bad_options_are_refused_before_any_run(small_study, tmp_path, cli_error
     assert "study file: cannot read" in cli_error("study", str(tmp_path / "none.toml"),
                                                   "-o", out)
     assert not (tmp_path / "out" / "runs").exists()
+
+
+def test_the_study_names_its_robot_or_the_command_does(small_study, tmp_path, cli_error,
+                                                       reference_text):
+    robot = tmp_path / "robot.toml"
+    robot.write_text(reference_text.replace("radius = 0.012", "radius = 0.0121"),
+                     encoding="utf-8")
+    assert load(small_study, robot=robot).robot_source == str(robot)
+    named = tmp_path / "named.toml"
+    named.write_text(SMALL.replace('name = "small"', 'name = "small"\nrobot = "robot.toml"'),
+                     encoding="utf-8")
+    study = load(named)
+    assert study.robot_source == str(robot) and "0.0121" in study.robot_text
+    assert "robot: the study names its robot file; leave out --robot" in cli_error(
+        "study", str(named), "-o", str(tmp_path / "out"), "--robot", str(robot))

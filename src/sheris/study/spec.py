@@ -142,6 +142,9 @@ def loads(text: str, source: str = "<string>", robot: str | Path | None = None) 
     duration = top.number("duration", positive=True) if top.has("duration") else None
     controller_model = top.string("controller_model", "nominal", choices=CONTROLLER_MODELS)
     robot_file = top.string("robot") if top.has("robot") else None
+    if robot_file and robot:
+        raise ParameterError("robot", f"the study names its robot file; leave out --robot "
+                             f"({str(robot)!r})", robot_file)
     robot_path = (base / robot_file) if robot_file else (Path(robot) if robot else
                                                          model_params.reference_path())
     try:
