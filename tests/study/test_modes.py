@@ -58,3 +58,21 @@ def test_an_offset_the_controller_does_not_know_costs_the_rcm(model, tmp_path):
         assert rcm > 0.3 * size
     else:  # calibrated: the controller keeps the real shaft on the trocar
         assert rcm < 0.05 * size
+
+
+def test_keep_runs_failures_keeps_the_files_of_the_failing_runs_only(tmp_path):
+    study = loads(
+        'format = "sheris.study/1"\nname = "k"\nsamples = 4\nseed = 2\nduration = 0.05\n'
+        'keep_runs = "failures"\n[[cases]]\nmode = "teleop"\nstream = "still"\n'
+        '[[vary]]\nfield = "robot.tool.mount.xyz"\ndistribution = "choice"\n'
+        'values = [[0.0, 0.0, 0.0], [300e-6, -200e-6, 0.0]]\n')
+    outcome = run_study(study, tmp_path / "out", workers=1)
+    kinds = set()
+    for rid, r in outcome.records.items():
+        offset = r["values"]["robot.tool.mount.xyz"] != [0.0, 0.0, 0.0]
+        kinds.add(offset)
+        assert (r["file"] is not None) == offset  # the offset one fails the RCM goal
+        assert (tmp_path / "out" / "runs" / f"{rid}.npz").exists() == offset
+    assert kinds == {False, True}
+    again = run_study(study, tmp_path / "out", workers=1)  # a run without a file is done too
+    assert again.computed == 0

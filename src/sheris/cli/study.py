@@ -150,6 +150,8 @@ def _worst_commands(study, summary, directory) -> dict:
         rid = d["worst_run"]
         seen.add(rid)
         run_file = directory.run_file(rid)
+        if not run_file.exists():  # a run that met every goal, not kept (keep_runs)
+            continue
         robot_file = directory.path / "robots" / f"{rid}.toml"
         try:
             text = EvaluationRun.load(run_file).robot_info.parameters

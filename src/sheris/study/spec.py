@@ -11,7 +11,8 @@ file's ``[plant]``, or a plant file), ``controller_model`` (``"nominal"``: the c
 planner and the force estimator know the robot file as it is while the simulated robot is the
 drawn one: a calibration error; ``"perturbed"``: they know the drawn robot), ``robot`` (a
 parameter file; default: the command's ``--robot``, else the shipped one), ``duration`` (a cap
-on each run's simulated time, s). Tables: ``[sim]`` and ``[control]`` fix simulation options
+on each run's simulated time, s), ``keep_runs`` (``"all"``, the default, or ``"failures"``:
+only the runs that fail a goal keep their run file). Tables: ``[sim]`` and ``[control]`` fix simulation options
 and controller settings for every run; ``[[cases]]`` (:mod:`sheris.study.modes`);
 ``[[vary]]``: ``field`` and a distribution (:mod:`sheris.study.distributions`).
 
@@ -43,6 +44,9 @@ from .modes import MODES, Case
 FORMAT = "sheris.study/1"
 DOMAINS = ("robot", "plant", "sim", "control")
 CONTROLLER_MODELS = ("nominal", "perturbed")
+#: Which runs keep their run file: every one, or those that fail a goal (a standard trajectory's
+#: file is some 7 MB: a 1000-run study's are 7 GB; the records are always kept).
+KEEP_RUNS = ("all", "failures")
 #: SimOptions fields a study does not set: its own (the step follows the controller, the seed
 #: is drawn per run, the plant is ``plant``) and the wall-clock pacing.
 SIM_FIXED = ("timestep", "seed", "realtime", "plant")
@@ -78,6 +82,7 @@ class Study:
     plant: str
     controller_model: str
     duration: float | None
+    keep_runs: str
     cases: tuple[Case, ...]
     vary: tuple[Vary, ...]
     robot_text: str
@@ -141,6 +146,7 @@ def loads(text: str, source: str = "<string>", robot: str | Path | None = None) 
     seed = top.integer("seed", minimum=0)
     duration = top.number("duration", positive=True) if top.has("duration") else None
     controller_model = top.string("controller_model", "nominal", choices=CONTROLLER_MODELS)
+    keep_runs = top.string("keep_runs", "all", choices=KEEP_RUNS)
     robot_file = top.string("robot") if top.has("robot") else None
     if robot_file and robot:
         raise ParameterError("robot", f"the study names its robot file; leave out --robot "
@@ -180,7 +186,8 @@ def loads(text: str, source: str = "<string>", robot: str | Path | None = None) 
                                          or w.keys[:len(v.keys)] == v.keys):
                 raise ParameterError(f"{v.where}.field", f"overlaps {w.where}.field "
                                      f"({w.field!r})", v.field)
-    return Study(name, samples, seed, plant_choice, controller_model, duration, cases, vary,
+    return Study(name, samples, seed, plant_choice, controller_model, duration, keep_runs,
+                 cases, vary,
                  robot_text, str(robot_path), plant_table, sim, control, text, source)
 
 

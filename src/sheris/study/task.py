@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .record import FORMAT, plain, run_metrics
+from .record import FORMAT, passed, plain, run_metrics
 from .sample import build, robot_info, run_seeds
 
 #: What a worker process keeps between its tasks, per study digest: the nominal robot and the
@@ -74,6 +74,9 @@ def run_task(study, label: str, k: int) -> RunResult:
                          robot_info(sample))
         run = study.case(label).run(ctx, label)
         record["metrics"] = plain(run_metrics(true_robot, model, run))
+        if study.keep_runs == "failures" and all(passed(record).values()):
+            record["wall_seconds"] = time.perf_counter() - wall0
+            return RunResult(record, None)
         meta = dict(run.recording.meta)
         meta["study"] = {"name": study.name, "digest": study.digest, "id": rid,
                          "label": label, "sample": k, "values": record["values"]}
