@@ -30,7 +30,7 @@ def test_the_command_reports_and_the_worst_run_opens(small_reference, tmp_path, 
     want = aggregate(study, list(records.values()))
     assert summary["failure_rates"] == want["failure_rates"]
     assert summary["sensitivity"] == want["sensitivity"]
-    assert "6 run now" not in printed and "0 run now" in printed and "6 done before" in printed
+    assert "0 of them run now" in printed and "6 done before" in printed
     html = (out / "report.html").read_text()
     assert html.count("<img src=\"data:image/png;base64,") == 3
     worst = summary["metrics"]["tip_rms"]["worst_run"]

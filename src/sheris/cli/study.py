@@ -132,8 +132,8 @@ def study_command(args) -> int:
         return INTERRUPTED
     notes = (f"{study.name}: {study.samples} samples x {len(study.labels)} runs = {total} runs "
              f"(seed {study.seed}, plant {study.plant}, controller model "
-             f"{study.controller_model}, robot {study.robot_source}); {outcome.computed} run "
-             f"now on {engine} in {outcome.seconds:.0f} s, {outcome.skipped} done before.")
+             f"{study.controller_model}, robot {study.robot_source}); {outcome.computed} of them "
+             f"run now on {engine} in {outcome.seconds:.0f} s, {outcome.skipped} done before.")
     return _conclude(args, console, study, outcome, notes)
 
 

@@ -57,9 +57,7 @@ def nominal_tables(study) -> dict:
     if key not in _NOMINAL:
         control = ControllerConfig.from_dict(study.control, "control")
         _NOMINAL[key] = {"robot": tomllib.loads(study.robot_text), "plant": study.plant_table,
-                         "sim": dict(study.sim),
-                         "control": {f.name: getattr(control, f.name)
-                                     for f in dataclasses.fields(control)}}
+                         "sim": dict(study.sim), "control": dataclasses.asdict(control)}
     return dict(_NOMINAL[key])
 
 

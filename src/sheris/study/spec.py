@@ -175,9 +175,8 @@ def loads(text: str, source: str = "<string>", robot: str | Path | None = None) 
     if samples * len(labels) > MAX_RUNS:
         raise ParameterError("samples", f"{samples} x {len(labels)} runs per sample is more "
                              f"than {MAX_RUNS}", samples)
-    nominal = {"robot": _robot_table(robot_text), "plant": plant_table, "sim": sim,
-               "control": {f.name: getattr(_controller(control), f.name)
-                           for f in dataclasses.fields(_controller(control))}}
+    nominal = {"robot": tomllib.loads(robot_text), "plant": plant_table, "sim": sim,
+               "control": dataclasses.asdict(_controller(control))}
     vary = tuple(_vary(Table(v, f"vary[{i}]"), nominal, plant_choice)
                  for i, v in enumerate(vary_tables))
     for i, v in enumerate(vary):
@@ -189,10 +188,6 @@ def loads(text: str, source: str = "<string>", robot: str | Path | None = None) 
     return Study(name, samples, seed, plant_choice, controller_model, duration, keep_runs,
                  cases, vary,
                  robot_text, str(robot_path), plant_table, sim, control, text, source)
-
-
-def _robot_table(text: str) -> dict:
-    return tomllib.loads(text)
 
 
 def _controller(control: dict):
