@@ -56,7 +56,7 @@ BAD = [
     (_edit('values = [false, true]', 'values = [false, true]\nweights = [1.0]'),
      "vary[2].weights: expected 2 numbers (one per value) (got [1.0])"),
     (_edit('values = [false, true]', 'values = [0, 1]'),
-     "vary[2].field: sample 0 draws sim.eye_rotation = 1, which the sim refuses"),  # any sample: each is checked
+     "vary[2].field: sample 0 draws sim.eye_rotation = 1, which the sim refuses"),
     (_edit("low = 75.0", "low = -300.0"), "vary[1].field: sample 0 draws sim.sclera_stiffness = "),
     (_edit('names = ["circle"]', 'names = ["circel"]'),
      "cases[1].names[0]: expected one of ['circle', "),

@@ -42,7 +42,8 @@ def _histograms(records) -> str:
             ax.hist(x * scale, bins=min(40, max(5, len(x) // 5)), color="tab:blue", alpha=0.8)
         for goal, (metric, limit) in GOALS.items():
             if metric == name:
-                ax.axvline(limit * scale, color="k", linestyle=":", label=f"goal: {limit * scale:g}")
+                ax.axvline(limit * scale, color="k", linestyle=":",
+                           label=f"goal: {limit * scale:g}")
                 ax.legend(fontsize=7)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel(f"{text} [{shown}]", fontsize=7)

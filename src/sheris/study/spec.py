@@ -12,8 +12,8 @@ planner and the force estimator know the robot file as it is while the simulated
 drawn one: a calibration error; ``"perturbed"``: they know the drawn robot), ``robot`` (a
 parameter file; default: the command's ``--robot``, else the shipped one), ``duration`` (a cap
 on each run's simulated time, s), ``keep_runs`` (``"all"``, the default, or ``"failures"``:
-only the runs that fail a goal keep their run file). Tables: ``[sim]`` and ``[control]`` fix simulation options
-and controller settings for every run; ``[[cases]]`` (:mod:`sheris.study.modes`);
+only the runs that fail a goal keep their run file). Tables: ``[sim]`` and ``[control]`` fix
+simulation options and controller settings for every run; ``[[cases]]`` (:mod:`sheris.study.modes`);
 ``[[vary]]``: ``field`` and a distribution (:mod:`sheris.study.distributions`).
 
 A ``field`` is a domain and a path in it (:mod:`sheris.study.paths`):
