@@ -147,6 +147,7 @@ SERIAL = (
     "tests/control/test_fault_campaign.py",
     "tests/cli/test_long_runs.py",
     "tests/sim/test_api.py",
+    "tests/study/test_engines.py",
 )
 
 
