@@ -31,6 +31,9 @@ def register(sub) -> None:
     p.add_argument("--force-rate", type=float, default=1000.0, metavar="HZ",
                    help="FBG read and force estimate rate (default 1000: every cycle; lower it "
                    "on a loaded host; 0: off)")
+    p.add_argument("--publisher", choices=("process", "thread"), default="process",
+                   help="where the streamed topics are written: a separate process (default: "
+                   "its own GIL, off the loop's core) or a thread of this one (the old way)")
     p.add_argument("--no-gazebo", action="store_true",
                    help="without the Gazebo topics (/joint_states, /velocity_controller/commands,"
                    " /tool/wrench)")

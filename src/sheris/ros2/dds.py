@@ -21,13 +21,16 @@ import os
 import re
 import threading
 
-from cyclonedds.core import Listener, Policy, Qos
+from cyclonedds._clayer import ddspy_take
+from cyclonedds.core import DDSException, InstanceState, Listener, Policy, Qos, SampleState, \
+    ViewState
 from cyclonedds.domain import Domain, DomainParticipant
-from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
+
+from . import fastcdr
 
 #: DDS domain ids ROS 2 allows (the RTPS port formula leaves 0..232).
 MAX_DOMAIN_ID = 232
@@ -41,6 +44,7 @@ LATCHED = Qos(_RELIABLE, Policy.Durability.TransientLocal, Policy.History.KeepLa
 SENSOR = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile,
              Policy.History.KeepLast(5), _XCDR1)
 
+_ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -154,12 +158,19 @@ class Node:
 
     def subscribe(self, name: str, cls, callback, qos: Qos = DEFAULT) -> DataReader:
         """A reader calling ``callback(sample)`` for each valid sample received (in Cyclone's
-        thread)."""
+        thread), decoded by :func:`.fastcdr.decoder` (what ``reader.take`` does, faster)."""
+        decode = fastcdr.decoder(cls)
+
         def on_data(reader):
             if reader is None:  # (called while the reader is being deleted)
                 return
-            for sample in reader.take(64):
-                if not isinstance(sample, InvalidSample):  # (a writer that went away)
+            ret = ddspy_take(reader._ref, _ANY, 64)
+            if type(ret) is int:
+                raise DDSException(ret, f"Occurred while taking data in {reader!r}")
+            for data, info in ret:
+                if info.valid_data:  # (else a writer that went away)
+                    sample = decode(data)
+                    sample.sample_info = info
                     callback(sample)
 
         reader = DataReader(self.participant, self._topic(name, cls), qos=qos,

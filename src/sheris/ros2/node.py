@@ -1,12 +1,17 @@
 """``RobotNode``: the robot as a ROS 2 node with CRTK topics and the Gazebo velocity interface.
 
-Two threads. The control thread runs at 1 kHz paced to the wall clock: it applies the commands
-received since the last cycle, reads the robot (simulation step, FBG read), estimates the
-forces, runs the constrained controller on the current mode's tip target and commands the
-robot. It never writes to DDS: it leaves a snapshot for the publisher thread, which writes each
-topic at its own rate (a slow write delays only the next publication, never the loop). Cyclone's
-receive threads parse and check each message (:mod:`.commands`) and queue it; a refused one
-gets a line on ``error`` and is never applied.
+The control thread runs at 1 kHz paced to the wall clock: it applies the commands received
+since the last cycle, reads the robot (simulation step, FBG read), estimates the forces, runs
+the constrained controller on the current mode's tip target and commands the robot. It never
+writes to DDS: it puts the cycle's state into a shared-memory ring and rings a doorbell
+(:mod:`.ring`, :mod:`.publisher`); the streamed topics are packed and written from there by a
+separate process (the default; its own GIL) or a thread (``publisher="thread"``, the baseline),
+each at its own rate. A thread of this process writes the rare lines (``error``, ``warning``,
+``status``, ``operating_state``) and the extra topics (teleop feedback, the MCAP recorder).
+Cyclone's receive threads parse and check each message (:mod:`.commands`) and queue it; the
+loop takes the queue once per cycle; a refused one gets a line on ``error`` and is never
+applied. The state published for a cycle is the one read after its step, so a command is seen
+on ``measured_js`` the cycle it is applied.
 
 CRTK state machine: DISABLED (zero velocity) --enable--> ENABLED (obeys commands, holds
 between them) --pause--> PAUSED (holds, refuses commands) --resume--> ENABLED; disable from
@@ -23,17 +28,16 @@ import collections
 import math
 import threading
 import time
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..control import Controller, ControllerConfig, TipTarget
 from ..control.modes import HoldMode, TrajectoryMode
 from . import commands as cmd
-from . import fastcdr
+from . import publisher as topics
 from . import messages as m
 from .dds import LATCHED, Node
 from .modes import CartesianServo, JointServo
+from .ring import RowBuilder, Snapshot, StateRing, snapshot
 from .robot import home_configuration
 
 PERIOD = 1e-3
@@ -52,34 +56,17 @@ GAZEBO_WRENCH = "/tool/wrench"
 STATES = ("DISABLED", "ENABLED", "PAUSED", "FAULT")
 
 
-@dataclass
-class Snapshot:
-    """What the control thread leaves for the publisher (SI units, base frame unless named)."""
-
-    cycle: int
-    wall: float
-    q: np.ndarray
-    qd: np.ndarray
-    qd_cmd: np.ndarray
-    tip_pose: np.ndarray
-    tip_force: np.ndarray  # estimated, on the tip
-    sclera_force: np.ndarray  # estimated, on the shaft
-    force_valid: bool
-    fbg: np.ndarray | None
-    true_tip_force: np.ndarray | None
-    true_sclera_force: np.ndarray | None
-
-
 class RobotNode:
     """The ROS 2 node of one robot (mutable; ``start()``, ``stop()``)."""
 
     def __init__(self, robot, backend, node: Node, *, namespace: str = "/SHER", rates=None,
                  controller_config: ControllerConfig | None = None, gazebo: bool = True,
-                 force_rate: float = 1000.0):
+                 force_rate: float = 1000.0, publisher: str = "process"):
         self.robot = robot
         self.backend = backend
         self.node = node
         self.ns = namespace
+        self.publisher_mode = topics.check_mode(publisher)
         self.rates = dict(DEFAULT_RATES)
         for name, rate in (rates or {}).items():
             if name not in DEFAULT_RATES:
@@ -118,7 +105,11 @@ class RobotNode:
 
         self._inbox: collections.deque = collections.deque()
         self._lines: collections.deque = collections.deque()
-        self._snapshot: Snapshot | None = None
+        self._ring = StateRing()
+        self._row = RowBuilder()
+        self._publisher = None  # started with the loop (topics.start)
+        self._publisher_broken = False
+        self._state = None  # a stepped robot's state after the last step (read once a cycle)
         self._tick = threading.Event()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -136,22 +127,12 @@ class RobotNode:
 
     def _setup_topics(self) -> None:
         n, t = self.node, self.topic
-        pubs = {"measured_js": m.JointState, "setpoint_js": m.JointState,
-                "measured_cp": m.PoseStamped, "measured_cv": m.TwistStamped,
-                "measured_cf": m.WrenchStamped, "sclera/measured_cf": m.WrenchStamped,
-                "fbg/measured": m.Float64MultiArray, GAZEBO_JOINT_STATES: m.JointState,
-                GAZEBO_WRENCH: m.WrenchStamped}
-        for name, cls in pubs.items():
-            if self.rates[name] > 0 and not (name == "fbg/measured" and self._estimator is None):
-                self._writers[name] = n.publisher(t(name), cls)
-        names = list(self.robot.joint_names)
-        # the high-rate topics have a fixed shape: packed by :mod:`.fastcdr` (a few µs each)
-        self._packers = {"js": fastcdr.joint_state(names), "pose": fastcdr.stamped_doubles(
-            cmd.EYE_FRAME, 7), "eye6": fastcdr.stamped_doubles(cmd.EYE_FRAME, 6),
-            "tool": fastcdr.stamped_doubles("tool", 6),
-            "fbg": fastcdr.float64_array([("gratings", 9, 9)], 9)}
+        pubs = topics.TYPES
+        # the streamed topics: written by the publisher (thread or process) from the ring
+        streamed = [name for name in pubs if self.rates[name] > 0
+                    and not (name == "fbg/measured" and self._estimator is None)]
         self._every = {name: max(1, round(1.0 / (self.rates[name] * PERIOD)))
-                       for name in self._writers}
+                       for name in streamed}
         for name in ("error", "warning", "status"):
             self._writers[name] = n.publisher(t(name), m.String)
         self._writers["operating_state"] = n.publisher(t("operating_state"), m.OperatingState,
@@ -224,6 +205,10 @@ class RobotNode:
 
     # ---- the control thread ------------------------------------------------------------------
     def start(self) -> None:
+        """Start the topic publisher (its writers exist when this returns), then the loop."""
+        self._publisher = topics.start(self.publisher_mode, self.node, self._ring, {
+            "namespace": self.ns, "joint_names": list(self.robot.joint_names),
+            "every": self._every, "centre": self._centre.tolist()})
         self._publish_state()
         for target, name in ((self._control_loop, "sheris-control"),
                              (self._publish_loop, "sheris-publish")):
@@ -232,12 +217,21 @@ class RobotNode:
             self._threads.append(th)
 
     def stop(self) -> None:
-        """Stop the loop (the robot commanded to rest), flush the publisher, join both threads."""
+        """Stop the loop (the robot commanded to rest), flush and stop the topic publisher,
+        join the threads."""
         self._stop.set()
         self._tick.set()
         for th in self._threads:
             th.join(timeout=5.0)
+            if th.name == "sheris-control" and self._publisher is not None:
+                self._publisher.stop()  # the rows left are written first
         self._threads.clear()
+
+    @property
+    def _snapshot(self) -> Snapshot | None:
+        """The latest cycle's state (None before the first); the view reads it."""
+        row = self._ring.latest()
+        return None if row is None else snapshot(row)
 
     @property
     def running(self) -> bool:
@@ -277,7 +271,7 @@ class RobotNode:
             kind, received, payload = self._inbox.popleft()
             self._apply(kind, received, payload)
         b = self.backend
-        state = b.state()
+        state = self._state if self._state is not None else b.state()
         if b.fault and self.state != "FAULT":
             self._fault(b.fault)
         tip_force, sclera_force, valid, fbg = self._forces(state)
@@ -305,11 +299,45 @@ class RobotNode:
         b.command(qd)
         b.advance()
         self.cycles += 1
-        self._snapshot = Snapshot(self.cycles, time.time(), np.array(state.q), np.array(state.qd),
-                                  qd, np.array(state.tip_pose), tip_force, sclera_force, valid,
-                                  fbg, getattr(state, "tip_force_in_base", None),
-                                  getattr(state, "sclera_force_in_base", None))
-        self._tick.set()
+        after = b.state()  # what this cycle's command did: published now, used next cycle
+        self._state = after if getattr(b, "stepped", False) else None
+        self._put_row(self.cycles, after, qd, tip_force, sclera_force, valid, fbg)
+        if self.extra_topics:
+            self._tick.set()
+
+    def _put_row(self, cycle, s, qd_cmd, tip_force, sclera_force, valid, fbg) -> None:
+        """This cycle's row into the ring, the doorbell rung (the publisher's: never waits).
+        The twist and the tool wrench only on the cycles their topics are due."""
+        r = self._row
+        r.row[1] = time.time()
+        r.set("q", s.q)
+        r.set("qd", s.qd)
+        r.set("qd_cmd", qd_cmd)
+        r.set("tip_pose", s.tip_pose.ravel())
+        r.set("tip_force", tip_force)
+        r.set("sclera_force", sclera_force)
+        r.row[45] = valid
+        r.set("fbg", np.nan if fbg is None else fbg)
+        true_tip = getattr(s, "tip_force_in_base", None)
+        true_sclera = getattr(s, "sclera_force_in_base", None)
+        r.set("true_tip_force", np.nan if true_tip is None else true_tip)
+        r.set("true_sclera_force", np.nan if true_sclera is None else true_sclera)
+        every = self._every
+        if "measured_cv" in every:
+            r.set("twist", self.robot.jacobian(s.q) @ s.qd if cycle % every["measured_cv"] == 0
+                  else np.nan)
+        if GAZEBO_WRENCH in every:
+            r.set("tool_wrench", self._wrench_in_tool(s.q, s.tip_pose, tip_force, sclera_force,
+                                                      true_tip, true_sclera)
+                  if cycle % every[GAZEBO_WRENCH] == 0 else np.nan)
+        self._ring.put(cycle, r.row)
+        p = self._publisher
+        if p is not None:
+            p.doorbell.ring()
+            if p.doorbell.broken and not self._publisher_broken:
+                self._publisher_broken = True
+                self.line("error", f"topic publisher ({p.mode}) stopped: the streamed topics "
+                          "are no longer written")
 
     def _mode_time(self, state, wall):
         return wall if getattr(self.mode, "wall_clock", False) else state.t
@@ -501,10 +529,8 @@ class RobotNode:
         self._lines.append(("operating_state", (self.state, self.is_homed, self.is_busy)))
         self._tick.set()
 
-    # ---- the publisher thread ----------------------------------------------------------------
+    # ---- the lines thread: error, warning, status, operating_state; the extra topics ---------
     def _publish_loop(self) -> None:
-        names = list(self.robot.joint_names)
-        last = {name: -1 for name in self._every}
         extra_last = [-1] * len(self.extra_topics)
         while True:
             self._tick.wait(0.1)
@@ -514,12 +540,10 @@ class RobotNode:
             while self._lines:
                 kind, value = self._lines.popleft()
                 self._write_line(kind, value)
-            snap = self._snapshot
+            if len(extra_last) != len(self.extra_topics):
+                extra_last += [-1] * (len(self.extra_topics) - len(extra_last))
+            snap = self._snapshot if self.extra_topics else None
             if snap is not None:
-                for name, every in self._every.items():
-                    if snap.cycle // every > last[name] // every:
-                        last[name] = snap.cycle
-                        self._write_topic(name, snap, names)
                 for i, (every, publish) in enumerate(self.extra_topics):
                     if snap.cycle // every > extra_last[i] // every:
                         extra_last[i] = snap.cycle
@@ -540,43 +564,22 @@ class RobotNode:
         else:
             w.write(m.String(value))
 
-    def _write_topic(self, name, s: Snapshot, names) -> None:
-        w, p = self._writers[name], self._packers
-        stamp = m.stamp(s.wall)
-        stamp = (stamp.sec, stamp.nanosec)
-        if name in ("measured_js", GAZEBO_JOINT_STATES):
-            data = p["js"].pack((*stamp, *s.q.tolist(), *s.qd.tolist()))
-        elif name == "setpoint_js":
-            data = p["js"].pack((*stamp, *(s.q + s.qd_cmd * PERIOD).tolist(),
-                                 *s.qd_cmd.tolist()))
-        elif name == "measured_cp":
-            position = (s.tip_pose[:3, 3] - self._centre).tolist()
-            data = p["pose"].pack((*stamp, *position, *cmd.pose_quaternion(s.tip_pose[:3, :3])))
-        elif name == "measured_cv":
-            J = self.robot.jacobian(s.q)
-            data = p["eye6"].pack((*stamp, *(J @ s.qd).tolist()))
-        elif name in ("measured_cf", "sclera/measured_cf"):
-            f = s.tip_force if name == "measured_cf" else s.sclera_force
-            # CRTK: invalid data has a zero stamp
-            data = p["eye6"].pack((*(stamp if s.force_valid else (0, 0)), *f.tolist(), 0.0,
-                                   0.0, 0.0))
-        elif name == "fbg/measured":
-            data = p["fbg"].pack(s.fbg.tolist())
-        else:  # GAZEBO_WRENCH
-            data = p["tool"].pack((*stamp, *self._tool_wrench(s)))
-        fastcdr.write(w, data)
-
     def _tool_wrench(self, s: Snapshot) -> list[float]:
+        """``/tool/wrench`` of a snapshot (see :meth:`_wrench_in_tool`)."""
+        return self._wrench_in_tool(s.q, s.tip_pose, s.tip_force, s.sclera_force,
+                                    s.true_tip_force, s.true_sclera_force)
+
+    def _wrench_in_tool(self, q, tip_pose, tip_force, sclera_force, true_tip, true_sclera):
         """What Gazebo's F/T sensor on ``tool_mount`` measures: the tissue's forces on the
-        instrument (tip and sclera, the true ones of the simulation) and their moment about
-        the mount, in the tool frame (``child``)."""
-        tool = self.robot.link_frames(s.q)[5]
+        instrument (tip and sclera, the true ones of the simulation, else the estimates) and
+        their moment about the mount, in the tool frame (``child``): [N, N m] * 3."""
+        tool = self.robot.link_frames(q)[5]
         R, origin = tool[:3, :3], tool[:3, 3]
-        f_tip = s.true_tip_force if s.true_tip_force is not None else s.tip_force
-        f_scl = s.true_sclera_force if s.true_sclera_force is not None else s.sclera_force
+        f_tip = true_tip if true_tip is not None else tip_force
+        f_scl = true_sclera if true_sclera is not None else sclera_force
         trocar = np.array(self._eye.instrument_trocar_in_base)
         force = f_tip + f_scl
-        torque = np.cross(s.tip_pose[:3, 3] - origin, f_tip) + np.cross(trocar - origin, f_scl)
+        torque = np.cross(tip_pose[:3, 3] - origin, f_tip) + np.cross(trocar - origin, f_scl)
         return [*(R.T @ force).tolist(), *(R.T @ torque).tolist()]
 
     # ---- numbers -----------------------------------------------------------------------------

@@ -3,7 +3,8 @@
 A robot interface has ``joint_names``; ``state()`` -> a state with ``t`` (s), ``q``, ``qd``
 (7,), ``tip_pose`` (4x4, base frame), ``rcm_error`` (m), the forces and ``fbg_shifts`` (9,)
 (m) where it has them (None otherwise); ``command(qd)`` (m/s, rad/s, within the speed limits);
-``advance()`` one control period; ``fault`` ("" or why the robot cannot be driven); ``close()``.
+``advance()`` one control period; ``stepped`` (optional, default False): the state changes
+only in ``advance()`` (a simulation), so it is read once per cycle, after the step; ``fault`` ("" or why the robot cannot be driven); ``close()``.
 
 - :class:`SimulatedRobot`: the in-process MuJoCo simulation (tissue, FBG sensors), stepped
   one millisecond per control cycle.
@@ -29,6 +30,7 @@ class SimulatedRobot:
     """The in-process simulation as the robot (mutable)."""
 
     kind = "simulation"
+    stepped = True  # the state changes only in advance()
 
     def __init__(self, robot, *, q0=None, seed: int = 0, period: float = 1e-3, plant=None):
         from ..sim import SimOptions, Simulation

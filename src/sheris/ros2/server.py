@@ -67,7 +67,8 @@ def build(robot, dds_node, args, namespace: str, rates: dict) -> Server:
         what = f"robot node {namespace} on the simulation"
     node = RobotNode(robot, backend, dds_node, namespace=namespace, rates=rates,
                      controller_config=control_config, gazebo=not args.no_gazebo,
-                     force_rate=args.force_rate)
+                     force_rate=args.force_rate,
+                     publisher=getattr(args, "publisher", "process"))
     if getattr(args, "teleop", None):
         from .teleop import attach
 
