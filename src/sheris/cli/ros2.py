@@ -34,6 +34,10 @@ def register(sub) -> None:
     p.add_argument("--publisher", choices=("process", "thread"), default="process",
                    help="where the streamed topics are written: a separate process (default: "
                    "its own GIL, off the loop's core) or a thread of this one (the old way)")
+    p.add_argument("--priority", type=int, default=50, metavar="N",
+                   help="SCHED_FIFO priority of the control loop thread, 1-99 (default 50, "
+                   "as ros2_control; the topic publisher one below; 0: normal scheduling; "
+                   "needs the privilege, else it runs at normal priority and says so on status)")
     p.add_argument("--no-gazebo", action="store_true",
                    help="without the Gazebo topics (/joint_states, /velocity_controller/commands,"
                    " /tool/wrench)")

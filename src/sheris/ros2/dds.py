@@ -178,6 +178,28 @@ class Node:
         self._entities.append(reader)
         return reader
 
+    def polled(self, name: str, cls, callback, qos: Qos = DEFAULT):
+        """A reader without a listener: the returned ``poll()`` takes what has arrived and
+        calls ``callback(sample)`` for each valid sample in the caller's thread (a control
+        loop's, once per cycle: nothing to hand over, no receive thread to wait for; an empty
+        poll costs under a microsecond); it returns how many."""
+        reader = self.reader(name, cls, qos)
+        ref, decode = reader._ref, fastcdr.decoder(cls)
+
+        def poll() -> int:
+            ret = ddspy_take(ref, _ANY, 64)
+            if type(ret) is int:
+                raise DDSException(ret, f"Occurred while taking data in {reader!r}")
+            n = 0
+            for data, info in ret:
+                if info.valid_data:
+                    sample = decode(data)
+                    sample.sample_info = info
+                    callback(sample)
+                    n += 1
+            return n
+        return poll
+
     def reader(self, name: str, cls, qos: Qos = DEFAULT) -> DataReader:
         """A reader without a callback (poll it with ``take``)."""
         reader = DataReader(self.participant, self._topic(name, cls), qos=qos)

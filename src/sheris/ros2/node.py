@@ -8,10 +8,13 @@ writes to DDS: it puts the cycle's state into a shared-memory ring and rings a d
 separate process (the default; its own GIL) or a thread (``publisher="thread"``, the baseline),
 each at its own rate. A thread of this process writes the rare lines (``error``, ``warning``,
 ``status``, ``operating_state``) and the extra topics (teleop feedback, the MCAP recorder).
-Cyclone's receive threads parse and check each message (:mod:`.commands`) and queue it; the
-loop takes the queue once per cycle; a refused one gets a line on ``error`` and is never
-applied. The state published for a cycle is the one read after its step, so a command is seen
-on ``measured_js`` the cycle it is applied.
+The command topics have readers without listeners: the loop takes what has arrived at the
+start of each cycle (under a microsecond for an empty reader), checks each message
+(:mod:`.commands`) and applies it in that cycle, so a command waits for no receive thread and
+no GIL hand-over; a refused one gets a line on ``error`` and is never applied (planned moves
+and teleop devices queue into the same inbox from their threads). The state published for a
+cycle is the one read after its step, so a command is seen on ``measured_js`` the cycle it is
+applied.
 
 CRTK state machine: DISABLED (zero velocity) --enable--> ENABLED (obeys commands, holds
 between them) --pause--> PAUSED (holds, refuses commands) --resume--> ENABLED; disable from
@@ -61,12 +64,13 @@ class RobotNode:
 
     def __init__(self, robot, backend, node: Node, *, namespace: str = "/SHER", rates=None,
                  controller_config: ControllerConfig | None = None, gazebo: bool = True,
-                 force_rate: float = 1000.0, publisher: str = "process"):
+                 force_rate: float = 1000.0, publisher: str = "process", priority: int = 0):
         self.robot = robot
         self.backend = backend
         self.node = node
         self.ns = namespace
         self.publisher_mode = topics.check_mode(publisher)
+        self.priority = topics.check_priority(priority)
         self.rates = dict(DEFAULT_RATES)
         for name, rate in (rates or {}).items():
             if name not in DEFAULT_RATES:
@@ -118,6 +122,7 @@ class RobotNode:
         self._periods = collections.deque(maxlen=600_000)
         self._compute = collections.deque(maxlen=600_000)
         self._writers: dict = {}
+        self._polls: list = []  # poll() of each subscription, taken by the loop (subscribe)
         self._published_state = None
         self._setup_topics()
 
@@ -150,10 +155,19 @@ class RobotNode:
         for name, (cls, callback, qos) in subs.items():
             self.subscribe(t(name), cls, self._guard(t(name), callback), qos)
 
-    def subscribe(self, topic, cls, callback, qos=None):
-        if qos is None:
-            return self.node.subscribe(topic, cls, callback)
-        return self.node.subscribe(topic, cls, callback, qos)
+    def subscribe(self, topic, cls, callback, qos=None) -> None:
+        """A subscription the control loop takes at the start of each cycle: ``callback(msg)``
+        runs on the loop thread (keep it short: check and queue). No Python listener: a
+        receive thread waiting for the loop's GIL would hold back every other sample (Cyclone
+        delivers them one after the other). An exception in it is said on ``error``; it
+        never stops the loop."""
+        def safe(msg):
+            try:
+                callback(msg)
+            except Exception as exc:
+                self.line("error", f"{topic}: internal error {type(exc).__name__}: {exc}")
+        self._polls.append(self.node.polled(topic, cls, safe,
+                                            *(() if qos is None else (qos,))))
 
     def _guard(self, topic, callback):
         def receive(msg):
@@ -208,7 +222,8 @@ class RobotNode:
         """Start the topic publisher (its writers exist when this returns), then the loop."""
         self._publisher = topics.start(self.publisher_mode, self.node, self._ring, {
             "namespace": self.ns, "joint_names": list(self.robot.joint_names),
-            "every": self._every, "centre": self._centre.tolist()})
+            "every": self._every, "centre": self._centre.tolist(),
+            "priority": max(self.priority - 1, 0)})
         self._publish_state()
         for target, name in ((self._control_loop, "sheris-control"),
                              (self._publish_loop, "sheris-publish")):
@@ -238,6 +253,9 @@ class RobotNode:
         return any(th.is_alive() for th in self._threads)
 
     def _control_loop(self) -> None:
+        why = topics.claim_realtime(self.priority)
+        if why:
+            self.line("status", f"control loop: normal scheduling ({why})")
         next_t = time.perf_counter()
         last_start = None
         try:
@@ -267,6 +285,8 @@ class RobotNode:
             self._tick.set()
 
     def _cycle(self, wall: float) -> None:
+        for poll in self._polls:  # the commands received since the last cycle
+            poll()
         while self._inbox:
             kind, received, payload = self._inbox.popleft()
             self._apply(kind, received, payload)

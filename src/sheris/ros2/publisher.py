@@ -50,6 +50,27 @@ def check_mode(mode) -> str:
     return mode
 
 
+def check_priority(priority) -> int:
+    """A SCHED_FIFO priority: 0 (normal scheduling) or 1..99."""
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= 99:
+        raise ValueError(f"priority: expected 0 (normal scheduling) to 99 (got {priority!r})")
+    return priority
+
+
+def claim_realtime(priority: int) -> str:
+    """Put the calling thread under SCHED_FIFO at ``priority`` (what ros2_control does for its
+    loop: it then runs when it wakes, whatever the host's load; the kernel keeps 5 % of each
+    second for the rest). "" when done or not asked (0), else why not (no privilege, not
+    Linux): the thread then stays at normal priority."""
+    if not priority:
+        return ""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))  # this thread
+    except (AttributeError, OSError) as exc:
+        return getattr(exc, "strerror", None) or str(exc)
+    return ""
+
+
 def quaternion_xyzw(R) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation matrix given as 9 floats row by row (ROS order, w >= 0):
     the largest of the four candidates is computed first (Shepperd), so no division is small."""
@@ -285,6 +306,7 @@ def main(argv=None) -> int:
     config = json.loads((sys.argv[1:] if argv is None else argv)[0])
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's to handle
     ring = StateRing(config["slots"], fd=config["ring_fd"])
+    claim_realtime(config.get("priority", 0))  # (below the loop's; normal if not allowed)
     node = Node(config["domain"], network=config["network"])
     try:
         writer = TopicWriter(node, config["namespace"], config["joint_names"],

@@ -60,13 +60,16 @@ class CrtkRobot:
         self._was_enabled = False  # (it starts DISABLED until our enable reaches it)
         self._t0 = time.perf_counter()
         self._fault = ""
-        node.subscribe(f"{ns}/measured_js", m.JointState, self._on_js)
-        node.subscribe(f"{ns}/operating_state", m.OperatingState, self._on_state, LATCHED)
+        # taken in state(), on the control loop's thread (no listener waiting for its GIL)
+        self._polls = (node.polled(f"{ns}/measured_js", m.JointState, self._on_js),
+                       node.polled(f"{ns}/operating_state", m.OperatingState, self._on_state,
+                                   LATCHED))
         self._servo = node.publisher(f"{ns}/servo_jv", m.JointState)
         self._command = node.publisher(f"{ns}/state_command", m.StringStamped, LATCHED)
         self._names = list(robot.joint_names)
         t_end = time.monotonic() + timeout
         while self._latest is None:
+            self._poll()
             if time.monotonic() > t_end:
                 raise ValueError(f"--robot crtk:{ns}: no {ns}/measured_js within {timeout:g} s")
             time.sleep(0.01)
@@ -88,7 +91,12 @@ class CrtkRobot:
         self._remote_state = msg.state
         self._was_enabled = self._was_enabled or msg.state == "ENABLED"
 
+    def _poll(self) -> None:
+        for poll in self._polls:
+            poll()
+
     def state(self) -> RemoteState:
+        self._poll()
         with self._lock:
             arrival, q, qd = self._latest
         now = time.perf_counter()
@@ -139,8 +147,11 @@ class DriverNode:
         self._js = node.publisher(f"{namespace}/measured_js", m.JointState)
         self._state = node.publisher(f"{namespace}/operating_state", m.OperatingState, LATCHED)
         self._error = node.publisher(f"{namespace}/error", m.String)
-        node.subscribe(f"{namespace}/servo_jv", m.JointState, self._on_servo)
-        node.subscribe(f"{namespace}/state_command", m.StringStamped, self._on_command, LATCHED)
+        # taken by the loop at the start of each cycle: a 1 kHz servo stream in a listener
+        # that waits for the GIL falls behind on a loaded host and obeys old commands
+        self._polls = (node.polled(f"{namespace}/servo_jv", m.JointState, self._on_servo),
+                       node.polled(f"{namespace}/state_command", m.StringStamped,
+                                   self._on_command, LATCHED))
 
     def _on_servo(self, msg):
         topic = f"{self.ns}/servo_jv"
@@ -193,6 +204,8 @@ class DriverNode:
             start = time.perf_counter()
             self._periods.append(start - last)
             last = start
+            for poll in self._polls:
+                poll()
             fresh = self.state == "ENABLED" and start - self._last <= WATCHDOG
             self.backend.command(self._qd if fresh else np.zeros(7))
             self.backend.advance()

@@ -68,7 +68,8 @@ def build(robot, dds_node, args, namespace: str, rates: dict) -> Server:
     node = RobotNode(robot, backend, dds_node, namespace=namespace, rates=rates,
                      controller_config=control_config, gazebo=not args.no_gazebo,
                      force_rate=args.force_rate,
-                     publisher=getattr(args, "publisher", "process"))
+                     publisher=getattr(args, "publisher", "process"),
+                     priority=getattr(args, "priority", 0))
     if getattr(args, "teleop", None):
         from .teleop import attach
 
