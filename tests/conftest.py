@@ -112,6 +112,8 @@ SLOW = (
     "tests/force/test_monitor.py::test_property_any_fault_any_onset",
     "tests/ros2/test_serve.py",
     "tests/ros2/test_teleop.py",
+    "tests/ros2/test_realtime.py::test_the_topic_writer_publishes_the_rows[process]",
+    "tests/ros2/test_realtime.py::test_the_publisher_process_exits_when_the_server_is_killed",
     "tests/view/test_browser.py",
 )
 
