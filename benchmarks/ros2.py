@@ -18,9 +18,10 @@ baseline) and in its own process (the default) side by side in the same run.
    its sign every 100 ms; the latency is the time from each flip's first publish to the
    arrival of the first ``measured_js`` whose velocity has moved toward the new command, split
    at that message's stamp (the end of the server cycle that produced it) into "to the cycle"
-   (receive, queue, loop) and "to the client" (publisher, DDS, this process's reader). This
-   process runs at the server's priority (``--nice``) so that it measures the server, not
-   the host's load.
+   (receive, queue, loop) and "to the client" (publisher, DDS, this process's reader). The
+   client writes pre-serialized samples, and its thread and Cyclone threads run under
+   SCHED_FIFO (``--client-priority``, default 40) so that it measures the server, not how
+   long the host's load keeps a Python client waiting.
 4. Cost per message, in this process, interleaved: the publisher's path (a fixed-shape
    JointState packed by ``sheris.ros2.fastcdr`` and written) against a bare cyclonedds-python
    writer of the same type (``writer.write(JointState(...))``), with a reader matched in
@@ -184,9 +185,14 @@ def publish_cost(domain: int, n: int) -> dict:
             "decode_ratio_median": fi["median"] / bi["median"], "received": got[0]}
 
 
-def latency(domain: int, samples: int) -> dict:
-    """servo_jv publish -> first measured_js reflecting it (ms), split at its stamp."""
-    node = dds.Node(domain)
+def latency(domain: int, samples: int, priority: int) -> dict:
+    """servo_jv publish -> first measured_js reflecting it (ms), split at its stamp. The
+    client's thread and its Cyclone threads at SCHED_FIFO ``priority`` (if allowed): it
+    measures the server, not how long a loaded host keeps a Python client waiting."""
+    from sheris.ros2.publisher import claim_realtime
+
+    claim_realtime(priority)
+    node = dds.Node(domain, priority=priority)
     events: list = []  # (arrival time.time(), velocity of snake_yaw, stamp)
     lock = threading.Lock()
 
@@ -211,6 +217,9 @@ def latency(domain: int, samples: int) -> dict:
     while not states or states[-1].state != "ENABLED":
         time.sleep(0.01)
     time.sleep(0.5)
+    pad = lambda b: b.ljust((len(b) + 3) & ~3, b"\0")  # noqa: E731 (as the writer pads)
+    flips = {v: pad(m.JointState(velocity=[0.0] * 5 + [v, 0.0]).serialize())
+             for v in (0.1, -0.1)}  # written pre-serialized: no Python CDR in the client
     total, to_cycle, to_client, v = [], [], [], 0.1
     for _ in range(samples):
         v = -v
@@ -221,7 +230,7 @@ def latency(domain: int, samples: int) -> dict:
         deadline = t0 + 0.1
         found = None
         while time.time() < deadline:
-            servo.write(m.JointState(velocity=[0.0] * 5 + [v, 0.0]))
+            fastcdr.write(servo, flips[v])
             time.sleep(0.002)
             if found is None:
                 with lock:
@@ -232,6 +241,11 @@ def latency(domain: int, samples: int) -> dict:
             to_cycle.append(found[2] - t0)
             to_client.append(found[0] - found[2])
     servo.write(m.JointState(velocity=[0.0] * 7))
+    if priority:
+        try:  # back to normal scheduling for the rest of the run
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
     with lock:
         arrivals = np.array([e[0] for e in events])
     node.close()
@@ -243,7 +257,8 @@ def latency(domain: int, samples: int) -> dict:
                 np.percentile(gaps, 99) * 1e3)}
 
 
-def serve(mode: str, priority: int, duration: float, samples: int) -> dict:
+def serve(mode: str, priority: int, duration: float, samples: int,
+          client_priority: int) -> dict:
     """One ``sheris serve --publisher MODE --priority N`` run: its latency and its loop."""
     domain = _domain()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
@@ -255,7 +270,7 @@ def serve(mode: str, priority: int, duration: float, samples: int) -> dict:
                               stdout=subprocess.PIPE, text=True, env=env)
     assert "ready" in server.stdout.readline()
     t_start = time.monotonic()
-    lat = latency(domain, samples)
+    lat = latency(domain, samples, client_priority)
     server.wait(duration - (time.monotonic() - t_start) + 60)
     out = server.stdout.read()
     line = next((x for x in out.splitlines() if x.startswith("{")), None)
@@ -283,6 +298,8 @@ def main() -> int:
                     help=f"PUBLISHER:PRIORITY runs, in order (default {CONFIGS})")
     ap.add_argument("--nice", type=int, default=-10,
                     help="this process's niceness (default -10, the server's)")
+    ap.add_argument("--client-priority", type=int, default=40,
+                    help="SCHED_FIFO priority of the latency client (default 40; 0: none)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     niced = _claim_cpu(args.nice)
@@ -293,7 +310,8 @@ def main() -> int:
     result["runs"] = {}
     for spec in args.configs.split(","):
         mode, _, priority = spec.partition(":")
-        result["runs"][spec] = serve(mode, int(priority or 0), t_run, args.latency_samples)
+        result["runs"][spec] = serve(mode, int(priority or 0), t_run, args.latency_samples,
+                                     args.client_priority)
     result["publish_joint_state"] = publish_cost(_domain(), args.messages)
     result["load_average_end"] = os.getloadavg()
     if args.json:
@@ -316,8 +334,12 @@ def main() -> int:
             ("latency p99 (ms)", lambda r: r["latency_servo_jv_to_measured_js"]["p99"]),
             ("  to the cycle median", lambda r: r["latency_servo_jv_to_measured_js"]
              ["to_cycle"]["median"]),
+            ("  to the cycle p99", lambda r: r["latency_servo_jv_to_measured_js"]
+             ["to_cycle"]["p99"]),
             ("  to the client median", lambda r: r["latency_servo_jv_to_measured_js"]
              ["to_client"]["median"]),
+            ("  to the client p99", lambda r: r["latency_servo_jv_to_measured_js"]
+             ["to_client"]["p99"]),
             ("latency missed", lambda r: r["latency_servo_jv_to_measured_js"]["missed"]),
             ("measured_js per s", lambda r: r["latency_servo_jv_to_measured_js"]
              ["measured_js_per_s"]),

@@ -135,6 +135,9 @@ def serve(args) -> int:
     namespace = dds.namespace(args.namespace)
     sys.setswitchinterval(2e-4)  # the control thread must get the GIL back within its cycle
     _claim_cpu(args.nice)  # before any thread starts: Linux threads inherit it, Cyclone's too
+    from ..ros2.publisher import check_priority
+
+    check_priority(args.priority)
     node = dds.Node(network=args.network)
     recorder = view = None
     try:

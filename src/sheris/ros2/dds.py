@@ -66,15 +66,31 @@ def domain_id(env=None) -> int:
     return value
 
 
-def localhost_config(domain: int) -> str:
-    """Cyclone DDS configuration (XML) for discovery on this host only."""
-    return ("<CycloneDDS><Domain id=\"%d\"><General>"
+#: Cyclone's threads that carry user data: receiving, delivering to readers, timed events
+#: (heartbeats, acknowledgements, retransmits).
+DATA_THREADS = ("recv", "recvUC", "recvMC", "dq.user", "tev")
+
+
+def threads_config(priority: int) -> str:
+    """The ``<Threads>`` element putting :data:`DATA_THREADS` under SCHED_FIFO at ``priority``
+    ("" for 0: Cyclone's default scheduling)."""
+    if not priority:
+        return ""
+    return "<Threads>%s</Threads>" % "".join(
+        "<Thread name=\"%s\"><Scheduling><Class>realtime</Class><Priority>%d</Priority>"
+        "</Scheduling></Thread>" % (name, priority) for name in DATA_THREADS)
+
+
+def localhost_config(domain: int, priority: int = 0) -> str:
+    """Cyclone DDS configuration (XML) for discovery on this host only; ``priority`` > 0: its
+    data threads under SCHED_FIFO at that priority (:func:`threads_config`)."""
+    return ("<CycloneDDS><Domain id=\"%d\">%s<General>"
             "<Interfaces><NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
             "<AllowMulticast>false</AllowMulticast></General>"
             "<Discovery><ParticipantIndex>auto</ParticipantIndex>"
             "<MaxAutoParticipantIndex>%d</MaxAutoParticipantIndex>"
             "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery>"
-            "</Domain></CycloneDDS>" % (domain, MAX_PARTICIPANTS - 1))
+            "</Domain></CycloneDDS>" % (domain, threads_config(priority), MAX_PARTICIPANTS - 1))
 
 
 def topic_name(name: str) -> str:
@@ -129,14 +145,17 @@ class Node:
     """A DDS participant speaking ROS 2: ``publisher(topic, type)``, ``subscribe(topic, type,
     callback)``; ``close()`` deletes everything (also on ``with``)."""
 
-    def __init__(self, domain: int | None = None, *, network: bool = False):
+    def __init__(self, domain: int | None = None, *, network: bool = False, priority: int = 0):
+        """``priority``: SCHED_FIFO priority of Cyclone's data threads (0: default
+        scheduling); applies to the first node of a domain in this process (the domain's
+        configuration), not with ``network`` or ``CYCLONEDDS_URI``."""
         self.domain = domain_id() if domain is None else int(domain)
         if not 0 <= self.domain <= MAX_DOMAIN_ID:
             raise ValueError(f"domain: expected an integer in [0, {MAX_DOMAIN_ID}] "
                              f"(got {domain!r})")
         self.network = bool(network)
         config = None if network or os.environ.get("CYCLONEDDS_URI") else \
-            localhost_config(self.domain)
+            localhost_config(self.domain, priority)
         self._domain = _join(self.domain, config)
         self.participant = DomainParticipant(self.domain)
         self._topics: dict[str, Topic] = {}
