@@ -296,3 +296,13 @@ def test_the_publisher_process_exits_when_the_server_is_killed():
         if parent.poll() is None:
             parent.kill()
             parent.wait()
+
+
+def test_cyclone_data_threads_under_sched_fifo_only_when_asked():
+    plain = dds.localhost_config(3)
+    assert "<Threads>" not in plain
+    rt = dds.localhost_config(3, 40)
+    for name in dds.DATA_THREADS:
+        assert (f'<Thread name="{name}"><Scheduling><Class>realtime</Class>'
+                f"<Priority>40</Priority></Scheduling></Thread>") in rt
+    assert rt.replace(dds.threads_config(40), "") == plain

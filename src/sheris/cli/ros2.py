@@ -137,8 +137,8 @@ def serve(args) -> int:
     _claim_cpu(args.nice)  # before any thread starts: Linux threads inherit it, Cyclone's too
     from ..ros2.publisher import check_priority
 
-    check_priority(args.priority)
-    node = dds.Node(network=args.network)
+    priority = check_priority(args.priority)  # Cyclone's data threads one below the loop
+    node = dds.Node(network=args.network, priority=max(priority - 1, 0))
     recorder = view = None
     try:
         server = build(robot, node, args, namespace, rates)

@@ -307,7 +307,8 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's to handle
     ring = StateRing(config["slots"], fd=config["ring_fd"])
     claim_realtime(config.get("priority", 0))  # (below the loop's; normal if not allowed)
-    node = Node(config["domain"], network=config["network"])
+    node = Node(config["domain"], network=config["network"],
+                priority=config.get("priority", 0))
     try:
         writer = TopicWriter(node, config["namespace"], config["joint_names"],
                              config["every"], config["centre"])
