@@ -11,9 +11,9 @@ baseline) and in its own process (the default) side by side in the same run.
 2. Loop: ``sheris serve`` in a subprocess for each configuration (publisher thread or process,
    the loop thread's SCHED_FIFO priority or 0 for none; otherwise the default options: every
    topic on at its default rate, FBG read and estimate every cycle), ENABLED, for
-   ``--duration`` s (default 60) each; the loop period median / p99, the compute time and the share of overrun
-   cycles (a cycle that ends after its deadline on the fixed 1 ms schedule), as it reports
-   them on exit.
+   ``--duration`` s (default 60) each; the loop period median / p99, the compute time and
+   the share of overrun cycles (a cycle that ends after its deadline on the fixed 1 ms
+   schedule), as it reports them on exit.
 3. Latency, on the same servers: this process streams ``servo_jv`` on ``snake_yaw``, flipping
    its sign every 100 ms; the latency is the time from each flip's first publish to the
    arrival of the first ``measured_js`` whose velocity has moved toward the new command, split

@@ -306,3 +306,12 @@ def test_cyclone_data_threads_under_sched_fifo_only_when_asked():
         assert (f'<Thread name="{name}"><Scheduling><Class>realtime</Class>'
                 f"<Priority>40</Priority></Scheduling></Thread>") in rt
     assert rt.replace(dds.threads_config(40), "") == plain
+
+
+def test_without_the_privilege_everything_runs_at_normal_priority(monkeypatch):
+    def refuse(*args):
+        raise PermissionError(1, "Operation not permitted")
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    assert not dds.fifo_allowed(40)  # (so no <Threads> asking Cyclone for what it cannot get)
+    assert publisher.claim_realtime(40) == "Operation not permitted"
+    assert publisher.claim_realtime(0) == ""

@@ -81,6 +81,23 @@ def threads_config(priority: int) -> str:
         "</Scheduling></Thread>" % (name, priority) for name in DATA_THREADS)
 
 
+def fifo_allowed(priority: int) -> bool:
+    """Whether this process may put a thread under SCHED_FIFO at ``priority`` (tried on a
+    short-lived thread: Cyclone would fail to start its threads otherwise)."""
+    ok = []
+
+    def probe():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            ok.append(True)
+        except (AttributeError, OSError):
+            pass
+    th = threading.Thread(target=probe, name="sheris-fifo-probe")
+    th.start()
+    th.join()
+    return bool(ok)
+
+
 def localhost_config(domain: int, priority: int = 0) -> str:
     """Cyclone DDS configuration (XML) for discovery on this host only; ``priority`` > 0: its
     data threads under SCHED_FIFO at that priority (:func:`threads_config`)."""
@@ -155,7 +172,7 @@ class Node:
                              f"(got {domain!r})")
         self.network = bool(network)
         config = None if network or os.environ.get("CYCLONEDDS_URI") else \
-            localhost_config(self.domain, priority)
+            localhost_config(self.domain, priority if priority and fifo_allowed(priority) else 0)
         self._domain = _join(self.domain, config)
         self.participant = DomainParticipant(self.domain)
         self._topics: dict[str, Topic] = {}

@@ -4,7 +4,8 @@ A robot interface has ``joint_names``; ``state()`` -> a state with ``t`` (s), ``
 (7,), ``tip_pose`` (4x4, base frame), ``rcm_error`` (m), the forces and ``fbg_shifts`` (9,)
 (m) where it has them (None otherwise); ``command(qd)`` (m/s, rad/s, within the speed limits);
 ``advance()`` one control period; ``stepped`` (optional, default False): the state changes
-only in ``advance()`` (a simulation), so it is read once per cycle, after the step; ``fault`` ("" or why the robot cannot be driven); ``close()``.
+only in ``advance()`` (a simulation), so it is read once per cycle, after the step;
+``fault`` ("" or why the robot cannot be driven); ``close()``.
 
 - :class:`SimulatedRobot`: the in-process MuJoCo simulation (tissue, FBG sensors), stepped
   one millisecond per control cycle.
