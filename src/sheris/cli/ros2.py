@@ -31,6 +31,13 @@ def register(sub) -> None:
     p.add_argument("--force-rate", type=float, default=1000.0, metavar="HZ",
                    help="FBG read and force estimate rate (default 1000: every cycle; lower it "
                    "on a loaded host; 0: off)")
+    p.add_argument("--publisher", choices=("process", "thread"), default="process",
+                   help="where the streamed topics are written: a separate process (default: "
+                   "its own GIL, off the loop's core) or a thread of this one (the old way)")
+    p.add_argument("--priority", type=int, default=50, metavar="N",
+                   help="SCHED_FIFO priority of the control loop thread, 1-99 (default 50, "
+                   "as ros2_control; the topic publisher one below; 0: normal scheduling; "
+                   "needs the privilege, else it runs at normal priority and says so on status)")
     p.add_argument("--no-gazebo", action="store_true",
                    help="without the Gazebo topics (/joint_states, /velocity_controller/commands,"
                    " /tool/wrench)")
@@ -128,7 +135,10 @@ def serve(args) -> int:
     namespace = dds.namespace(args.namespace)
     sys.setswitchinterval(2e-4)  # the control thread must get the GIL back within its cycle
     _claim_cpu(args.nice)  # before any thread starts: Linux threads inherit it, Cyclone's too
-    node = dds.Node(network=args.network)
+    from ..ros2.publisher import check_priority
+
+    priority = check_priority(args.priority)  # Cyclone's data threads one below the loop
+    node = dds.Node(network=args.network, priority=max(priority - 1, 0))
     recorder = view = None
     try:
         server = build(robot, node, args, namespace, rates)

@@ -21,13 +21,16 @@ import os
 import re
 import threading
 
-from cyclonedds.core import Listener, Policy, Qos
+from cyclonedds._clayer import ddspy_take
+from cyclonedds.core import DDSException, InstanceState, Listener, Policy, Qos, SampleState, \
+    ViewState
 from cyclonedds.domain import Domain, DomainParticipant
-from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
+
+from . import fastcdr
 
 #: DDS domain ids ROS 2 allows (the RTPS port formula leaves 0..232).
 MAX_DOMAIN_ID = 232
@@ -41,6 +44,7 @@ LATCHED = Qos(_RELIABLE, Policy.Durability.TransientLocal, Policy.History.KeepLa
 SENSOR = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile,
              Policy.History.KeepLast(5), _XCDR1)
 
+_ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 _TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -62,15 +66,48 @@ def domain_id(env=None) -> int:
     return value
 
 
-def localhost_config(domain: int) -> str:
-    """Cyclone DDS configuration (XML) for discovery on this host only."""
-    return ("<CycloneDDS><Domain id=\"%d\"><General>"
+#: Cyclone's threads that carry user data: receiving, delivering to readers, timed events
+#: (heartbeats, acknowledgements, retransmits).
+DATA_THREADS = ("recv", "recvUC", "recvMC", "dq.user", "tev")
+
+
+def threads_config(priority: int) -> str:
+    """The ``<Threads>`` element putting :data:`DATA_THREADS` under SCHED_FIFO at ``priority``
+    ("" for 0: Cyclone's default scheduling)."""
+    if not priority:
+        return ""
+    return "<Threads>%s</Threads>" % "".join(
+        "<Thread name=\"%s\"><Scheduling><Class>realtime</Class><Priority>%d</Priority>"
+        "</Scheduling></Thread>" % (name, priority) for name in DATA_THREADS)
+
+
+def fifo_allowed(priority: int) -> bool:
+    """Whether this process may put a thread under SCHED_FIFO at ``priority`` (tried on a
+    short-lived thread: Cyclone would fail to start its threads otherwise)."""
+    ok = []
+
+    def probe():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            ok.append(True)
+        except (AttributeError, OSError):
+            pass
+    th = threading.Thread(target=probe, name="sheris-fifo-probe")
+    th.start()
+    th.join()
+    return bool(ok)
+
+
+def localhost_config(domain: int, priority: int = 0) -> str:
+    """Cyclone DDS configuration (XML) for discovery on this host only; ``priority`` > 0: its
+    data threads under SCHED_FIFO at that priority (:func:`threads_config`)."""
+    return ("<CycloneDDS><Domain id=\"%d\">%s<General>"
             "<Interfaces><NetworkInterface address=\"127.0.0.1\"/></Interfaces>"
             "<AllowMulticast>false</AllowMulticast></General>"
             "<Discovery><ParticipantIndex>auto</ParticipantIndex>"
             "<MaxAutoParticipantIndex>%d</MaxAutoParticipantIndex>"
             "<Peers><Peer address=\"127.0.0.1\"/></Peers></Discovery>"
-            "</Domain></CycloneDDS>" % (domain, MAX_PARTICIPANTS - 1))
+            "</Domain></CycloneDDS>" % (domain, threads_config(priority), MAX_PARTICIPANTS - 1))
 
 
 def topic_name(name: str) -> str:
@@ -125,14 +162,17 @@ class Node:
     """A DDS participant speaking ROS 2: ``publisher(topic, type)``, ``subscribe(topic, type,
     callback)``; ``close()`` deletes everything (also on ``with``)."""
 
-    def __init__(self, domain: int | None = None, *, network: bool = False):
+    def __init__(self, domain: int | None = None, *, network: bool = False, priority: int = 0):
+        """``priority``: SCHED_FIFO priority of Cyclone's data threads (0: default
+        scheduling); applies to the first node of a domain in this process (the domain's
+        configuration), not with ``network`` or ``CYCLONEDDS_URI``."""
         self.domain = domain_id() if domain is None else int(domain)
         if not 0 <= self.domain <= MAX_DOMAIN_ID:
             raise ValueError(f"domain: expected an integer in [0, {MAX_DOMAIN_ID}] "
                              f"(got {domain!r})")
         self.network = bool(network)
         config = None if network or os.environ.get("CYCLONEDDS_URI") else \
-            localhost_config(self.domain)
+            localhost_config(self.domain, priority if priority and fifo_allowed(priority) else 0)
         self._domain = _join(self.domain, config)
         self.participant = DomainParticipant(self.domain)
         self._topics: dict[str, Topic] = {}
@@ -154,18 +194,47 @@ class Node:
 
     def subscribe(self, name: str, cls, callback, qos: Qos = DEFAULT) -> DataReader:
         """A reader calling ``callback(sample)`` for each valid sample received (in Cyclone's
-        thread)."""
+        thread), decoded by :func:`.fastcdr.decoder` (what ``reader.take`` does, faster)."""
+        decode = fastcdr.decoder(cls)
+
         def on_data(reader):
             if reader is None:  # (called while the reader is being deleted)
                 return
-            for sample in reader.take(64):
-                if not isinstance(sample, InvalidSample):  # (a writer that went away)
+            ret = ddspy_take(reader._ref, _ANY, 64)
+            if type(ret) is int:
+                raise DDSException(ret, f"Occurred while taking data in {reader!r}")
+            for data, info in ret:
+                if info.valid_data:  # (else a writer that went away)
+                    sample = decode(data)
+                    sample.sample_info = info
                     callback(sample)
 
         reader = DataReader(self.participant, self._topic(name, cls), qos=qos,
                             listener=Listener(on_data_available=on_data))
         self._entities.append(reader)
         return reader
+
+    def polled(self, name: str, cls, callback, qos: Qos = DEFAULT):
+        """A reader without a listener: the returned ``poll()`` takes what has arrived and
+        calls ``callback(sample)`` for each valid sample in the caller's thread (a control
+        loop's, once per cycle: nothing to hand over, no receive thread to wait for; an empty
+        poll costs under a microsecond); it returns how many."""
+        reader = self.reader(name, cls, qos)
+        ref, decode = reader._ref, fastcdr.decoder(cls)
+
+        def poll() -> int:
+            ret = ddspy_take(ref, _ANY, 64)
+            if type(ret) is int:
+                raise DDSException(ret, f"Occurred while taking data in {reader!r}")
+            n = 0
+            for data, info in ret:
+                if info.valid_data:
+                    sample = decode(data)
+                    sample.sample_info = info
+                    callback(sample)
+                    n += 1
+            return n
+        return poll
 
     def reader(self, name: str, cls, qos: Qos = DEFAULT) -> DataReader:
         """A reader without a callback (poll it with ``take``)."""
