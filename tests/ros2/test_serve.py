@@ -269,15 +269,6 @@ def test_unhome_refuses_until_home(robot, client):
     assert np.abs(client.q() - home_configuration(robot)).max() < 2e-3
 
 
-def test_sigterm_shuts_down_cleanly(server, client):
-    domain, proc = server
-    proc.send_signal(signal.SIGTERM)
-    assert proc.wait(20) == 0
-    time.sleep(0.2)
-    assert any("stopped cleanly" in line for line in proc.lines), proc.lines
-    assert client.state().state == "DISABLED"  # its last word: the robot is disabled
-
-
 def test_the_handle_sensor_reading_is_published(client):
     """No hand holds the server's handle: its reading is the sensor's bias plus its noise."""
     from sheris import Robot
@@ -290,3 +281,12 @@ def test_the_handle_sensor_reading_is_published(client):
     force = np.array([[x.wrench.force.x, x.wrench.force.y, x.wrench.force.z] for x in msgs])
     assert msgs[-1].header.frame_id == "handle"
     assert np.all(np.abs(force - p.force_bias) < 6 * p.force_noise_std)
+
+
+def test_sigterm_shuts_down_cleanly(server, client):
+    domain, proc = server
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(20) == 0
+    time.sleep(0.2)
+    assert any("stopped cleanly" in line for line in proc.lines), proc.lines
+    assert client.state().state == "DISABLED"  # its last word: the robot is disabled
