@@ -88,3 +88,46 @@ def test_the_campaign_stream_that_left_the_rcm_now_keeps_it(robot):
     report = runner.run(22, fuzz.stream_seeds(0, 50)[22])
     assert report.statuses.get("safe_stop", 0) > 0  # the glitch was there
     assert sum(report.violations.values()) == 0, report.violations
+
+
+def test_the_watchdog_holds_on_time_while_a_measurement_is_not_believed(robot, q0):
+    """Found by `sheris fuzz --streams 500 --seed 1006` (stream 177): the device went silent
+    during a 7-cycle measurement glitch; the loop's safe stop skipped the mode, so the
+    mapping's watchdog did not run and the hold began 7 cycles past the timeout (the robot was
+    stopped, but not held). The mode now observes its clock in those cycles too."""
+    from sheris.control.modes import TeleopMode
+    from sheris.teleop import TeleopConfig, TeleopMapping
+    from sheris.teleop.device import DeviceSample
+
+    config = TeleopConfig()
+    mapping = TeleopMapping(config, robot.eye)
+    mode = TeleopMode(mapping, robot.eye)
+    loop = ControlLoop(Controller(robot, ControllerConfig(cycle_budget=1.0)), mode,
+                       keep_log=False)
+    dt = loop.controller.config.timestep
+    mapping.update(DeviceSample.at(0.0, [0.0, 0.0, 0.0]))
+    loop(state(robot, 0.0, q0))
+    assert loop.last.status == "ok" and not mode.holding
+    timeout = config.watchdog_timeout
+    first = int(round(timeout / dt)) - 4  # the glitch: 8 cycles across the timeout
+    for k in range(1, first):
+        loop(state(robot, k * dt, q0))
+        assert not mode.holding
+    glitched = q0.copy()
+    glitched[TILT] += 0.05  # far beyond a cycle's reach: not believed
+    for k in range(first, first + 8):
+        loop(state(robot, k * dt, glitched))
+        assert loop.last.status == "safe_stop" and not np.any(loop.last.qd)
+        assert mode.holding == (k * dt > timeout), (k, mode.holding)
+    assert mapping.watchdog_trips == 1
+    # the measurement comes back: the hold goes on (no new sample), at the believed pose
+    loop(state(robot, (first + 8) * dt, q0))
+    assert loop.last.status == "ok" and mode.holding
+    assert np.allclose(loop.last.qd, 0.0, atol=1e-6)
+
+
+def test_the_campaign_stream_with_a_late_hold_now_holds_within_a_cycle(robot):
+    runner = StreamRunner(robot, CampaignOptions(streams=500, seed=1006))
+    report = runner.run(177, fuzz.stream_seeds(1006, 500)[177])
+    assert report.statuses.get("safe_stop", 0) > 0 and report.watchdog_events > 0
+    assert report.watchdog_latency is not None and report.watchdog_latency <= 1

@@ -114,6 +114,13 @@ class TeleopMode:
         self.holding = False
         return target
 
+    def observe(self, t: float) -> None:
+        """A cycle without a target (the measurement not believed: the robot is stopped)
+        still runs the mapping's watchdog, so the hold starts within a cycle of the timeout;
+        its pose is captured at the next believed measurement."""
+        if self.mapping.watchdog(t):
+            self.holding = True
+
 
 class ControlLoop:
     """A mode and the controller as one ``loop(state) -> qd`` callable (mutable: it owns the
@@ -174,6 +181,9 @@ class ControlLoop:
         try:
             jump = self._jump(state)
             if jump:
+                observe = getattr(self.mode, "observe", None)
+                if observe is not None:  # the mode's clock (a teleop watchdog) goes on
+                    observe(state.t)
                 out = self._untrusted(state, jump)
                 self.last_cpu_seconds = time.thread_time() - c0
                 self.last = out

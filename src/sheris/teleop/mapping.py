@@ -258,14 +258,7 @@ class TeleopMapping:
         """The tip target at time t (s), or None when the robot must hold (no input within
         the watchdog timeout, or none yet)."""
         c = self.config
-        self._clock = t if self._clock is None else max(self._clock, t)
-        if self._last_t is not None and self._last_t > t + c.watchdog_timeout:
-            self._last_t = None  # taken before the clock was known, from the future: no input
-        if self._last_t is None or t - self._last_t > c.watchdog_timeout:
-            if not self._tripped:
-                self.watchdog_trips += 1
-            self._tripped = True
-            self.disengage()
+        if self.watchdog(t):
             return None
         pose = np.asarray(tip_pose_in_base, dtype=float)
         if self._out is None:  # copies: the pose may be a read-only view that changes
@@ -286,6 +279,23 @@ class TeleopMapping:
         velocity = (p_new - p_out) / dt if dt > 0.0 else np.zeros(3)
         self._out = (t, p_new, d_new)
         return TipTarget.make(p_new, d_new if c.orientation else None, velocity)
+
+    def watchdog(self, t: float) -> bool:
+        """Advance the clock to t (s) and check the watchdog: True (and disengaged, counted
+        once per trip) when there is no input within the timeout. :meth:`target` starts with
+        it; a cycle that computes no target (its measurement not believed) calls it alone, so
+        that the hold starts on time whatever else the cycle does."""
+        c = self.config
+        self._clock = t if self._clock is None else max(self._clock, t)
+        if self._last_t is not None and self._last_t > t + c.watchdog_timeout:
+            self._last_t = None  # taken before the clock was known, from the future: no input
+        if self._last_t is None or t - self._last_t > c.watchdog_timeout:
+            if not self._tripped:
+                self.watchdog_trips += 1
+            self._tripped = True
+            self.disengage()
+            return True
+        return False
 
     def disengage(self) -> None:
         """Forget the slewed target and the anchors: the next target starts again at the
