@@ -42,8 +42,13 @@ def test_every_topic_is_recorded_at_its_rate(served):
     js = messages["/SHER/measured_js"]
     for topic in ("/SHER/setpoint_js", "/SHER/measured_cp", "/SHER/measured_cv",
                   "/SHER/fbg/measured", "/tool/wrench", "/tf", "/SHER/clearances",
-                  "/SHER/sim/measured_cf", "/joint_states", "/SHER/measured_cf"):
+                  "/SHER/sim/measured_cf", "/joint_states", "/SHER/measured_cf",
+                  "/SHER/handle/measured_cf"):
         assert len(messages.get(topic, [])) > 0, topic
+    # the handle sensor's reading (no hand in the server: its bias and noise), frame H
+    handle = messages["/SHER/handle/measured_cf"]
+    assert handle[-1][1].header.frame_id == "handle"
+    assert all(abs(m.wrench.force.x) < 0.1 for _, m in handle)
     # 1 kHz against 100 Hz; the publisher thread (and so the recorder) sees only the loop's
     # latest snapshot each time round, and skips many on a loaded host, as the node's topics do
     assert len(js) > 2 * len(messages["/SHER/measured_cp"])

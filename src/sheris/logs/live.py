@@ -53,6 +53,7 @@ class LiveRecorder:
         self._tool = robot.frame_names.index("tool")
         names = list(robot.joint_names)
         self._pk = packers(names)
+        self._handle = encode.stamped_doubles("handle", 6)  # serve's handle/measured_cf
         self._tf = encode.Transforms(BASE_FRAME, [*link_names(robot), EYEBALL_FRAME])
         self._last_ns = 0  # the latest snapshot's log time: the lines' time
         self._started = False
@@ -141,6 +142,11 @@ class LiveRecorder:
                     if s.fbg is None:
                         continue
                     data = pk["fbg"].pack(np.asarray(s.fbg).tolist())
+                elif name == "handle/measured_cf":
+                    if s.handle_wrench is None:  # not in this row (the node's own rate):
+                        last[name] = -1  # due again until a row has it
+                        continue
+                    data = self._handle.pack((*stamp, *np.asarray(s.handle_wrench).tolist()))
                 else:  # /tool/wrench
                     data = pk["tool"].pack((*stamp, *self.node._tool_wrench(s)))
                 write(ch[name], time_ns, data)

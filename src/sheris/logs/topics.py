@@ -63,7 +63,8 @@ TOPICS = {
 }
 LATCHED = ("/tf_static", "/robot_description", "operating_state")
 #: sheris serve's GAZEBO /joint_states is the same JointState as measured_js.
-SERVE_ONLY = {"/joint_states": JOINT_STATE}
+SERVE_ONLY = {"/joint_states": JOINT_STATE,
+              "handle/measured_cf": WRENCH}  # the handle sensor's reading, its frame H
 
 
 #: Fixed-shape topic -> its packer in :func:`packers`.

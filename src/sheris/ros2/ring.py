@@ -46,6 +46,7 @@ class Snapshot:
     fbg: np.ndarray | None
     true_tip_force: np.ndarray | None
     true_sclera_force: np.ndarray | None
+    handle_wrench: np.ndarray | None = None  # the handle sensor's reading (H frame), when due
 
 
 def _maybe(row, name):
@@ -62,7 +63,7 @@ def snapshot(row: np.ndarray) -> Snapshot:
     return Snapshot(int(row[0]), float(row[1]), f("q"), f("qd"), f("qd_cmd"),
                     f("tip_pose").reshape(4, 4), f("tip_force"), f("sclera_force"),
                     bool(row[45]), _maybe(row, "fbg"), _maybe(row, "true_tip_force"),
-                    _maybe(row, "true_sclera_force"))
+                    _maybe(row, "true_sclera_force"), _maybe(row, "handle_wrench"))
 
 
 class StateRing:
