@@ -41,10 +41,21 @@ def test_the_controller_drives_the_remote_robot(pair):
         c.command("enable")
         c.wait_state("ENABLED")
         c.writer("servo_jv", m.JointState)  # matched before the timed stream
-        t0 = time.perf_counter()
-        while time.perf_counter() - t0 < 0.5:
-            c.send("servo_jv", m.JointState(velocity=[0.0] * 5 + [0.2, 0.0]))
+        # The writer's match is not the reader's: on a loaded host the node may discover this
+        # writer seconds later, and drops (VOLATILE) what came before. Stream until the joint
+        # moves (up to 20 s), then 0.5 s more.
+        command = m.JointState(velocity=[0.0] * 5 + [0.2, 0.0])
+        t_end = time.perf_counter() + 20.0
+        moving = None
+        while time.perf_counter() < t_end:
+            c.send("servo_jv", command)
             time.sleep(0.005)
+            js = remote.latest()
+            if moving is None and js is not None and js.velocity[5] > 0.1:
+                moving = time.perf_counter()
+            if moving is not None and time.perf_counter() - moving > 0.5:
+                break
+        assert moving is not None, "the remote robot never moved"
         c.send("servo_jv", m.JointState(velocity=[0.0] * 7))
         q_node = c.settled()
         q_robot = np.array(remote.latest().position)
