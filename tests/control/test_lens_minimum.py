@@ -51,3 +51,43 @@ def test_pruned_minimum_matches_every_part(eye):
     pts = a[:, 1:, :]
     brute = (lens_clearance(pts.reshape(-1, 3), eye).reshape(n, -1) - radii[1:]).min(axis=1)
     assert np.array_equal(min_lens_clearance(pts, pts, radii[1:], eye), brute)
+
+
+def test_core_minimum_matches_the_numpy_one(eye):
+    """The reports' core path against the independent numpy one: random segments near, across
+    and inside the lens, points, and a part with a non-finite end (NaN, never a number)."""
+    from sheris.evaluation.metrics import core_min_lens_clearance
+
+    robot = Robot.reference()
+    rng = np.random.default_rng(5)
+    n, parts = 300, 13
+    a, b = random_segments(eye, n * parts, seed=6)
+    a, b = a.reshape(n, parts, 3), b.reshape(n, parts, 3)
+    radii = rng.uniform(0.0, 5e-4, parts)
+    core = core_min_lens_clearance(robot, a, b, radii)
+    assert np.allclose(core, min_lens_clearance(a, b, radii, eye), rtol=0.0, atol=1e-12)
+    a[7, 3, 1] = np.nan
+    assert np.isnan(core_min_lens_clearance(robot, a, b, radii)[7])
+    with pytest.raises(ValueError, match="radii"):
+        core_min_lens_clearance(robot, a, b, radii[:-1])
+
+
+def test_report_series_match_the_independent_measures():
+    """keepout_series along a standard path's joints and random joints about it (snake bent up
+    to its limits, shaft in and out of the eye): the core's lens (reports) equals numpy's."""
+    from sheris.evaluation.metrics import keepout_series
+    from sheris.trajectories.standard import build
+
+    robot = Robot.reference()
+    rng = np.random.default_rng(7)
+    q_path = build(robot, "anterior_three_directions").q_reference
+    q = q_path[rng.integers(len(q_path), size=400)] + rng.normal(
+        scale=[1e-3, 1e-3, 2e-3, 0.05, 0.05, 0.5, 0.5], size=(400, 7))
+    q = np.vstack((q_path, q))
+    numpy_series = keepout_series(robot, q)
+    core_series = keepout_series(robot, q, lens="core")
+    assert np.array_equal(numpy_series[0], core_series[0])
+    assert np.array_equal(numpy_series[2], core_series[2])
+    assert np.allclose(numpy_series[1], core_series[1], rtol=0.0, atol=1e-12)
+    with pytest.raises(ValueError, match="lens"):
+        keepout_series(robot, q, lens="fast")

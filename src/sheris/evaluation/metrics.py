@@ -2,14 +2,16 @@
 simulated or loaded from its file): from its recording, reference and controller log.
 
 Tracking errors compare the recorded tip with the run's reference at the same instant. Distances
-are recomputed from the recorded joints with the controller's geometry, in numpy (independent
-of the core's): the retina, depth of the snake's axis inside the sphere; the lens, the exact
+are recomputed from the recorded joints with the controller's geometry: the retina, depth of the snake's axis inside the sphere; the lens, the exact
 signed distance from the tool's surface to the ellipsoid; the light pipe, the gap between the
 surfaces. Lens and light pipe are measured over rigid pieces, not points: the shaft inside the
 eye, and each straight piece of the snake between consecutive axis points (the last one the
 last link with the tip), so a piece crossing a keep-out between its ends is seen (the lens by
-the bisection of ``sheris.control.geometry``, the light pipe by the planner's segment
-distances, ``sheris.geometry.distances``). Forces: the
+numpy's Newton iteration of ``sheris.control.geometry``, independent of the core's; or, for
+reports of whole recordings, ~10^5 segments, by the core's segment distance, pinned to the
+numpy one by the tests: ``keepout_series(..., lens="core")``; the light pipe by the planner's
+segment distances, ``sheris.geometry.distances``). The fault campaign checks the controller
+with the independent numpy measures only. Forces: the
 simulation's true ones, and the estimates of ``sheris.force`` from the recorded FBG
 wavelengths, averaged over the last 20 samples as an interrogator would.
 
@@ -224,11 +226,28 @@ def _segment_lens_min(a, b, eye, rounds: int = 10, tolerance: float = 1e-12) -> 
     return out
 
 
-def keepout_series(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def core_min_lens_clearance(robot, a, b, radii) -> np.ndarray:
+    """:func:`min_lens_clearance` by the C++ core's segment distance (the controller's, safeguarded
+    Newton and regula falsi): the same numbers to ~1e-12 m, some 30 times faster."""
+    from .. import _core
+    from ..control.config import ControllerConfig
+    from ..control.constraints import core_params
+
+    model = _core.ControlModel(robot.model, core_params(robot, ControllerConfig()))
+    return _core.min_part_lens_clearance(model, np.ascontiguousarray(a, dtype=float),
+                                         np.ascontiguousarray(b, dtype=float),
+                                         np.ascontiguousarray(radii, dtype=float))
+
+
+def keepout_series(robot, q, *, lens: str = "numpy") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(retina, lens, light_pipe)`` (N,) of joint configurations q (N, 7), m: the smallest
     depth of the snake's axis inside the sphere, and the smallest surface gaps to the lens
     (signed) and to the light pipe over the shaft inside the eye and every rigid piece of the
-    snake (see the module doc)."""
+    snake (see the module doc). ``lens="numpy"`` (the default) measures the lens independently
+    of the core, as a test of the controller must; ``"core"`` with the core's segment distance
+    (reports)."""
+    if lens not in ("numpy", "core"):
+        raise ValueError(f"lens: expected 'numpy' or 'core' (got {lens!r})")
     eye = robot.eye
     frames, a, b, _ = _geometry(robot, np.atleast_2d(np.asarray(q, dtype=float)))
     snake = frames[:, SNAKE_BASE_FRAME:, :3, 3]  # snake base ... tip
@@ -239,7 +258,8 @@ def keepout_series(robot, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     parts_a = np.concatenate((a[:, None], snake[:, :-1]), axis=1)
     parts_b = np.concatenate((b[:, None], snake[:, 1:]), axis=1)
     radii = np.array([shaft_r] + [body] * (snake.shape[1] - 1))
-    lens = min_lens_clearance(parts_a, parts_b, radii, eye)
+    lens = (min_lens_clearance(parts_a, parts_b, radii, eye) if lens == "numpy"
+            else core_min_lens_clearance(robot, parts_a, parts_b, radii))
     pipe_snake, pipe_shaft = _pipe_distances(snake, a, b, eye)
     pipe = np.minimum(pipe_snake.min(axis=1) - body, pipe_shaft - shaft_r) \
         - eye.light_pipe_radius
@@ -258,7 +278,7 @@ def series(robot, run) -> Series:
     cos = np.clip(np.sum(rec.tip_pose[:, :3, 2] * ref_d, axis=1), -1.0, 1.0)
     dir_err = np.arccos(cos)
 
-    retina, lens, pipe = keepout_series(robot, rec.q)
+    retina, lens, pipe = keepout_series(robot, rec.q, lens="core")
 
     # an interrogator averages many samples: a moving mean over FBG_AVERAGE samples
     k = min(FBG_AVERAGE, len(rec.t))

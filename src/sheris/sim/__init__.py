@@ -5,10 +5,25 @@ contact models, FBG sensors, headless video, recordings.
 ``state()`` -> ``SimState``, ``run(duration, controller)`` -> ``Recording``. Units SI.
 """
 
-from . import gl as _gl  # noqa: F401  (picks MUJOCO_GL before mujoco is imported)
-from .mjcf import to_mjcf
-from .options import SimOptions
-from .recording import Recording, SimState
-from .simulation import Simulation
+import importlib
 
-__all__ = ["Recording", "SimOptions", "SimState", "Simulation", "to_mjcf"]
+from . import gl as _gl  # noqa: F401  (picks MUJOCO_GL before mujoco is imported)
+
+# Loaded on first use (PEP 562): reading a recording or a run file (``sheris report``, ``sheris
+# view RUN``) needs neither MuJoCo nor the plant's scipy fits, which cost seconds to import.
+_EXPORTS = {"Recording": "recording", "SimState": "recording", "SimOptions": "options",
+            "Simulation": "simulation", "to_mjcf": "mjcf"}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -13,7 +13,6 @@ least squares for the weights, which the output is linear in).
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import lsq_linear, minimize_scalar
 
 from .plant_params import SnakeActuation
 
@@ -155,6 +154,8 @@ def identify(motor, bend, thresholds, *, max_backlash: float = 0.1) -> SnakeActu
                          f"10 samples (got {bend.shape})")
     if not (np.all(np.isfinite(motor)) and np.all(np.isfinite(bend))):
         raise ValueError("motor, bend: must be finite")
+    from scipy.optimize import lsq_linear, minimize_scalar  # here: seconds to import
+
     r = np.asarray(thresholds, dtype=float)
     y = bend.ravel()
 

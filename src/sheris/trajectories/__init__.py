@@ -1,10 +1,27 @@
 """The standard tip trajectories in the eye, time-parameterised with Ruckig and checked with
 the inverse kinematics. Units: m, rad, s; eye frame E. Start with :func:`standard_set`."""
 
-from .paths import Path, Segment, curve, line
-from .standard import STANDARD, build, build_path, standard_path, standard_set
-from .timing import TimedSamples, TimingLimits, time_parameterise
-from .trajectory import Trajectory
+import importlib
 
-__all__ = ["STANDARD", "Path", "Segment", "TimedSamples", "TimingLimits", "Trajectory", "build",
-           "build_path", "curve", "line", "standard_path", "standard_set", "time_parameterise"]
+from .names import STANDARD
+
+# The rest loaded on first use (PEP 562): scipy's spatial module costs ~1 s to import, and
+# reading run files needs only the names.
+_EXPORTS = {"Path": "paths", "Segment": "paths", "curve": "paths", "line": "paths",
+            "build": "standard", "build_path": "standard", "standard_path": "standard",
+            "standard_set": "standard", "TimedSamples": "timing", "TimingLimits": "timing",
+            "time_parameterise": "timing", "Trajectory": "trajectory"}
+
+__all__ = sorted(["STANDARD", *_EXPORTS])
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

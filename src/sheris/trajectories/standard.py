@@ -36,9 +36,8 @@ from scipy.spatial.transform import Rotation
 
 from .paths import Path, curve, line, unit
 from .timing import TimingLimits, time_parameterise
+from .names import STANDARD
 from .trajectory import Trajectory
-
-STANDARD = ("circle", "spiral", "point_to_point", "anterior_three_directions", "cannulation")
 
 #: Fraction of each joint's speed limit the reference may use.
 SPEED_BUDGET = 0.5
