@@ -134,6 +134,10 @@ SLOW = (
     "tests/sim/test_cooperative_sim.py::test_tremor_attenuation_by_an_independent_fft",
     "tests/sim/test_cooperative_sim.py::test_a_grating_dying_mid_run_makes_the_term_hold",
     "tests/cli/test_cooperative_cli.py::test_json_prints_both_runs_of_a_trajectory",
+    "tests/test_docs.py::test_python_snippets_run[studies.md]",
+    "tests/planning/test_geometry.py::test_segment_ellipsoid_bound_is_a_tight_lower_bound",
+    "tests/planning/test_timing.py::test_the_trajectory_runs_in_the_simulation",
+    "tests/control/test_teleop_io.py::test_the_key_legend_names_the_axes_the_screen_shows",
 )
 
 
