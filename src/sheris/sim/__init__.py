@@ -5,8 +5,7 @@ contact models, FBG sensors, headless video, recordings.
 ``state()`` -> ``SimState``, ``run(duration, controller)`` -> ``Recording``. Units SI.
 """
 
-import importlib
-
+from .._lazy import lazy_exports
 from . import gl as _gl  # noqa: F401  (picks MUJOCO_GL before mujoco is imported)
 
 # Loaded on first use (PEP 562): reading a recording or a run file (``sheris report``, ``sheris
@@ -16,14 +15,4 @@ _EXPORTS = {"Recording": "recording", "SimState": "recording", "SimOptions": "op
 
 __all__ = sorted(_EXPORTS)
 
-
-def __getattr__(name):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

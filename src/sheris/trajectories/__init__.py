@@ -1,8 +1,7 @@
 """The standard tip trajectories in the eye, time-parameterised with Ruckig and checked with
 the inverse kinematics. Units: m, rad, s; eye frame E. Start with :func:`standard_set`."""
 
-import importlib
-
+from .._lazy import lazy_exports
 from .names import STANDARD
 
 # The rest loaded on first use (PEP 562): scipy's spatial module costs ~1 s to import, and
@@ -14,14 +13,4 @@ _EXPORTS = {"Path": "paths", "Segment": "paths", "curve": "paths", "line": "path
 
 __all__ = sorted(["STANDARD", *_EXPORTS])
 
-
-def __getattr__(name):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
