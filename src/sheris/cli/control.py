@@ -419,7 +419,6 @@ def _teleop_view(args, robot, session, control, mapping, gizmo):
 
 def _teleop_run(args, session, keyboard, gizmo, record, mcap, stream_out) -> int:
     from ..teleop import StreamPlayer, read_stream, scripted_stream, write_stream
-    from .main import INTERRUPTED
 
     if gizmo:
         return _gizmo_run(args, session, gizmo, record)
@@ -470,17 +469,12 @@ def _teleop_run(args, session, keyboard, gizmo, record, mcap, stream_out) -> int
 
             control = ControlLog.from_loop(session.loop) if session.loop.log else None
             print(f"MCAP log: {write_mcap(mcap, session.robot, rec, control)}", file=sys.stderr)
-    if args.json:
-        print(json.dumps(_teleop_summary(session, duration, interrupted, saved), indent=2))
-    else:
-        _print_teleop_summary(Console(highlight=False), session, duration, interrupted, saved)
-    return INTERRUPTED if interrupted else 0
+    return _finish_teleop(args, session, duration, interrupted, saved)
 
 
 def _gizmo_run(args, session, gizmo, record) -> int:
     """Teleoperation from the view's gizmo, in real time, until Ctrl-C or ``--duration``."""
     from ..view.loops import run_gizmo
-    from .main import INTERRUPTED
 
     if record and args.duration is not None:
         check_recording_fits("--duration", args.duration, session.sim.options.sensor_rate)
@@ -495,6 +489,13 @@ def _gizmo_run(args, session, gizmo, record) -> int:
         interrupted = True
     saved = session.sim.stop_recording().save(record) if record else None
     duration = args.duration if args.duration is not None else session.sim.time
+    return _finish_teleop(args, session, duration, interrupted, saved)
+
+
+def _finish_teleop(args, session, duration, interrupted, saved) -> int:
+    """The session's summary (``--json`` or the table) and the exit code."""
+    from .main import INTERRUPTED
+
     if args.json:
         print(json.dumps(_teleop_summary(session, duration, interrupted, saved), indent=2))
     else:
