@@ -11,8 +11,8 @@ import pytest
 
 from sheris import Robot
 from sheris.control import Controller, ControllerConfig
-from sheris.control.modes import (JUMP_MARGIN, JUMP_TIMEOUT, STOPPING_TIME, ControlLoop,
-                                  HoldMode)
+from sheris.control.modes import (JUMP_MARGIN, JUMP_TIMEOUT, RESUME_CYCLES, STOPPING_TIME,
+                                  ControlLoop, HoldMode)
 from sheris.evaluation import fuzz
 from sheris.evaluation.fuzz import CampaignOptions, StreamRunner
 
@@ -75,9 +75,52 @@ def test_a_glitch_that_ends_is_forgotten_and_the_coast_is_believed(robot, q0):
     coast = np.zeros(7)
     coast[TILT] = speed[TILT] * 0.005
     assert coast[TILT] < JUMP_MARGIN * speed[TILT] * STOPPING_TIME
-    loop(state(robot, 4 * dt, q0 + coast))
+    # believed once it has stayed there, steady, for RESUME_CYCLES cycles (a debounce)
+    for k in range(4, 4 + RESUME_CYCLES - 1):
+        loop(state(robot, k * dt, q0 + coast))
+        assert loop.last.status == "safe_stop" and "settling" in loop.last.message
+        assert not np.any(loop.last.qd)
+    loop(state(robot, (4 + RESUME_CYCLES - 1) * dt, q0 + coast))
     assert loop.last.status == "ok", loop.last.message
-    assert loop.measurement_jumps == 3
+    assert loop.measurement_jumps == 3 + RESUME_CYCLES - 1
+    assert (4 + RESUME_CYCLES) * dt < JUMP_TIMEOUT  # a glitch of a few cycles latches no fault
+
+
+def test_a_glitch_within_the_coast_bound_is_never_acted_on(robot, q0):
+    """A small offset while the robot moves fast: after the first cycle it lies within the
+    coast bound, so the old check believed it on its third cycle and the controller "corrected"
+    it (found by `sheris fuzz --streams 500 --seed 2002`, stream 161: 27 µm off the RCM). Now
+    nothing moves until the measurement has been steady for RESUME_CYCLES cycles, and the
+    glitch's end (a step back) restarts the count."""
+    loop, dt = loop_for(robot, q0)
+    speed = 0.8 * np.asarray(robot.velocity_limit, dtype=float)
+    loop(state(robot, 0.0, q0, speed))
+    glitch = np.zeros(7)
+    glitch[TILT] = 1.2 * JUMP_MARGIN * robot.velocity_limit[TILT] * dt  # beyond one cycle
+    assert glitch[TILT] < JUMP_MARGIN * speed[TILT] * STOPPING_TIME   # within the coast bound
+    k = 1
+    for _ in range(5):  # the glitch: rejected, then settling, never believed
+        loop(state(robot, k * dt, q0 + glitch))
+        assert loop.last.status == "safe_stop" and not np.any(loop.last.qd), loop.last.message
+        k += 1
+    assert "settling" in loop.last.message and "4 of" in loop.last.message
+    loop(state(robot, k * dt, q0))  # the glitch ends: a step back, the count starts again
+    assert "1 of" in loop.last.message
+    k += 1
+    for _ in range(RESUME_CYCLES - 1):
+        loop(state(robot, k * dt, q0))
+        k += 1
+    assert loop.last.status == "ok", loop.last.message
+
+
+def test_the_campaign_stream_that_believed_a_small_glitch_now_keeps_the_rcm(robot):
+    """`sheris fuzz --streams 500 --seed 2002`, stream 161: 323 RCM violations and a latched
+    fault before the debounce."""
+    runner = StreamRunner(robot, CampaignOptions(streams=500, seed=2002))
+    report = runner.run(161, fuzz.stream_seeds(2002, 500)[161])
+    assert report.statuses.get("safe_stop", 0) > 0  # the glitch was there
+    assert "fault" not in report.statuses
+    assert sum(report.violations.values()) == 0, report.violations
 
 
 def test_the_campaign_stream_that_left_the_rcm_now_keeps_it(robot):
@@ -120,8 +163,11 @@ def test_the_watchdog_holds_on_time_while_a_measurement_is_not_believed(robot, q
         assert loop.last.status == "safe_stop" and not np.any(loop.last.qd)
         assert mode.holding == (k * dt > timeout), (k, mode.holding)
     assert mapping.watchdog_trips == 1
-    # the measurement comes back: the hold goes on (no new sample), at the believed pose
-    loop(state(robot, (first + 8) * dt, q0))
+    # the measurement comes back (believed after RESUME_CYCLES steady cycles): the hold goes
+    # on (no new sample), at the believed pose
+    for k in range(first + 8, first + 8 + RESUME_CYCLES):
+        loop(state(robot, k * dt, q0))
+        assert mode.holding
     assert loop.last.status == "ok" and mode.holding
     assert np.allclose(loop.last.qd, 0.0, atol=1e-6)
 

@@ -40,6 +40,12 @@ JUMP_TIMEOUT = 0.02
 #: reach after a few cycles and be believed): one cycle at the speed limit, plus the coast
 #: from the last believed speed, JUMP_MARGIN times it over this time.
 STOPPING_TIME = 0.01
+#: After a measurement was not believed, this many cycles in a row back within reach before it
+#: is believed again (a debounce): a glitch that stays within the coast bound (a small offset
+#: while the robot moved fast) would otherwise be believed on its second or third cycle, and the
+#: controller's "correction" of it move the real tool off the RCM. 10 ms outlasts the encoder
+#: glitches of the fault campaign (1-7 cycles); a glitch that lasts longer latches a fault.
+RESUME_CYCLES = 10
 
 
 class HoldMode:
@@ -141,10 +147,10 @@ class ControlLoop:
     move the real tool off the RCM. Such a cycle is a ``safe_stop`` naming the joint and the
     jump (counted in :attr:`measurement_jumps`); when the measurement comes back within reach
     of the last accepted one (while it is not believed the reach no longer grows with the time:
-    the robot was told to stop, see :data:`STOPPING_TIME`) the loop goes on, and if it stays
-    off for longer than
-    :data:`JUMP_TIMEOUT` the controller latches a fault (a jump that persists is a real one:
-    re-home, then :meth:`reset`).
+    the robot was told to stop, see :data:`STOPPING_TIME`) and stays there for
+    :data:`RESUME_CYCLES` cycles in a row (``safe_stop`` while it settles), the loop goes on;
+    if it is not believed for longer than :data:`JUMP_TIMEOUT` the controller latches a fault
+    (a jump that persists is a real one: re-home, then :meth:`reset`).
     """
 
     def __init__(self, controller: Controller, mode, *, keep_log: bool = True):
@@ -163,6 +169,8 @@ class ControlLoop:
         # (t, q, |qd|) last believed; the speed bounds the coast while one is not believed
         self._accepted: tuple[float, np.ndarray, np.ndarray] | None = None
         self._rejecting = False
+        self._settled = 0  # cycles in a row back within reach (and steady) while rejecting
+        self._seen: np.ndarray | None = None  # the latest measurement checked
         self._reach = JUMP_MARGIN * np.asarray(controller.robot.velocity_limit, dtype=float)
 
     def set_mode(self, mode) -> None:
@@ -173,6 +181,7 @@ class ControlLoop:
         self.data.reset()
         self._accepted = None
         self._rejecting = False
+        self._settled = 0
 
     def __call__(self, state) -> np.ndarray:
         where = "mode " + getattr(self.mode, "name", type(self.mode).__name__)
@@ -214,12 +223,22 @@ class ControlLoop:
         step = self.controller.config.timestep
         dt = max(t - t0, step)
         reach = self._reach * dt
+        steady = True
         if self._rejecting:  # told to stop since: one cycle, then the coast
             reach = np.minimum(reach, self._reach * step + JUMP_MARGIN * speed0 * STOPPING_TIME)
+            # a step since the last measurement (a glitch starting or ending) restarts the count
+            steady = bool(np.all(np.abs(q - self._seen) <= self._reach * step + 1e-12))
+        self._seen = q.copy()
         off = np.abs(q - q0) - reach
         if np.all(off <= 1e-12):
+            if self._rejecting:
+                self._settled = self._settled + 1 if steady else 1
+                if self._settled < RESUME_CYCLES:
+                    return (f"measurement settling after a jump: back within reach and steady "
+                            f"for {self._settled} of {RESUME_CYCLES} cycles")
             self._accept(t, q, state)
             return ""
+        self._settled = 0
         j = int(np.argmax(off))
         name = self.controller.robot.joint_names[j]
         return (f"measurement jump: {name} moved {float(q[j] - q0[j])!r} in {dt:.3g} s, beyond "
@@ -233,6 +252,7 @@ class ControlLoop:
         speed = np.abs(qd) if qd.shape == (7,) and np.all(np.isfinite(qd)) else limit
         self._accepted = (t, q.copy(), np.minimum(speed, limit))
         self._rejecting = False
+        self._settled = 0
 
     def _untrusted(self, state, why: str) -> ControlOutput:
         """Zero velocity for a cycle whose measurement is not believed; a fault if it lasts."""
