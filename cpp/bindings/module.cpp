@@ -1256,6 +1256,7 @@ void bind_fbg(nb::module_& m) {
 }  // namespace
 
 void bind_plant(nb::module_& m);  // cpp/src/plant_bindings.cpp
+void bind_cooperative(nb::module_& m);  // cpp/src/cooperative_bindings.cpp
 
 NB_MODULE(_core, m) {
   fast_array::init();
@@ -1267,4 +1268,5 @@ NB_MODULE(_core, m) {
   bind_sim(m);
   bind_fbg(m);
   bind_plant(m);
+  bind_cooperative(m);
 }

@@ -41,6 +41,14 @@ says why. Warning levels: ``ok``, ``caution`` (>= caution_fraction), ``warning``
 (>= warning_fraction), ``over`` (>= the bound); the cue level 0-3 is their index (an
 audio-style cue for the UI).
 
+**Where it runs.** The per-cycle arithmetic (the admittance with its filter, dead band, caps
+and leashes, the joystick, the FBG samples' mean, the sclera term's pivot offset, which
+constraint groups hold the tool) is one C++ call per step (``_core.CooperativeCore``,
+cpp/src/cooperative.cpp; its arguments read in place), and the status is rebuilt only when
+what it shows changed: the mode adds a few microseconds to the controller's cycle.
+:class:`~sheris.control.cooperative_reference.ReferenceCore` is the same arithmetic in Python,
+the oracle the tests pin the core to (``core="python"`` runs the mode on it).
+
 Units SI (m, rad, s, N, N·m); the gains in m/s per N and rad/s per N·m.
 """
 
@@ -56,8 +64,9 @@ import numpy as np
 from .. import _core
 from ..force.status import Status, format_status
 from ..model.fields import ParameterError, Table, check_number
-from .bodies import TOOL_FRAME
-from .constraints import GROUP_ROWS, GROUPS
+from .constraints import GROUPS
+from .cooperative_reference import (AT_LIMIT, IDLE, POSE_NOT_FINITE, RCM_PUSH, WRENCH_NOT_FINITE,
+                                    ReferenceCore, _cross, twist)
 from .modes import ControlLoop
 from .target import TipTarget
 
@@ -70,7 +79,6 @@ REFUSED = (Status.NONFINITE | Status.SATURATED | Status.GRATING_FAULT | Status.O
            | Status.DEAD_GRATING)
 #: A constraint row counts as holding the tool when its rate is within this of its bound (m/s).
 ACTIVE_TOLERANCE = 1e-7
-_ROW_GROUP = np.repeat(np.arange(len(GROUPS)), GROUP_ROWS)
 
 
 @dataclass(frozen=True)
@@ -200,27 +208,6 @@ class CooperativeStatus(NamedTuple):
         return "; ".join(parts)
 
 
-class _LowPass:
-    """Two first-order stages in series (critically damped second order) on a 6-vector of
-    floats."""
-
-    def __init__(self, cutoff: float, dt: float, size: int):
-        self.a = 1.0 - math.exp(-2.0 * math.pi * cutoff * dt)
-        self.size = size
-        self.reset()
-
-    def __call__(self, x) -> list:
-        a, s1, s2 = self.a, self.s1, self.s2
-        for i in range(self.size):
-            s1[i] += a * (x[i] - s1[i])
-            s2[i] += a * (s1[i] - s2[i])
-        return s2
-
-    def reset(self) -> None:
-        self.s1 = [0.0] * self.size
-        self.s2 = [0.0] * self.size
-
-
 def dead_band(v: np.ndarray, band: float) -> np.ndarray:
     """``v`` shortened by ``band`` (zero inside it): continuous, so no step at its edge."""
     n = float(np.linalg.norm(v))
@@ -239,8 +226,29 @@ def admittance_twist(config: CooperativeConfig, force_in_eye, torque_about_pivot
     translates the tool sideways adds force without moment."""
     f, tau, u, r = (np.asarray(x, dtype=float).tolist() for x in (
         force_in_eye, torque_about_pivot, shaft_axis, handle_from_pivot))
-    v, omega, lateral = _twist(config, f, tau, u, r)
+    v, omega, lateral = twist(config.force_gain, config.torque_gain, f, tau, u, r)
     return np.array(v), np.array(omega), lateral
+
+
+def core_params(robot, config: CooperativeConfig) -> dict:
+    """The numbers the per-cycle core (C++ or :class:`ReferenceCore`) works with, from the
+    robot's eye and ``config`` (SI units; the filter constants derived here)."""
+    c = config
+    return {
+        "eye_centre": tuple(float(x) for x in robot.eye.centre_in_base),
+        "trocar": tuple(float(x) for x in robot.eye.instrument_trocar_in_base),
+        "force_gain": c.force_gain, "torque_gain": c.torque_gain,
+        "force_dead_band": c.force_dead_band, "torque_dead_band": c.torque_dead_band,
+        "filter_alpha": 1.0 - math.exp(-2.0 * math.pi * c.cutoff * c.timestep),
+        "max_tip_speed": c.max_tip_speed, "max_angular_speed": c.max_angular_speed,
+        "joystick_rate": c.joystick_rate, "reference_leash": c.reference_leash,
+        "direction_leash": c.direction_leash, "rcm_push_speed": c.rcm_push_speed,
+        "timestep": c.timestep, "caution": c.caution_fraction * c.sclera_bound,
+        "sclera_gain": c.sclera_gain, "max_pivot_speed": c.max_pivot_speed,
+        "max_pivot_offset": c.max_pivot_offset,
+        "sclera_alpha": 1.0 - math.exp(-c.timestep * c.force_every / c.force_filter),
+        "estimate_period": c.timestep * c.force_every,
+    }
 
 
 class CooperativeMode:
@@ -248,116 +256,128 @@ class CooperativeMode:
     handle reading and joystick, then run it in a :class:`CooperativeLoop`.
 
     ``monitor``: a :class:`~sheris.force.ForceMonitor` for the sclera force (made from the
-    robot when None and the term is on)."""
+    robot when None and the term is on). ``core``: ``"cpp"`` (default) runs the per-cycle
+    arithmetic in the C++ core (one call per step, no numpy work in Python), ``"python"`` on
+    :class:`~sheris.control.cooperative_reference.ReferenceCore`, the reference the tests pin
+    the C++ core to."""
 
     name = "cooperative"
 
-    def __init__(self, robot, config: CooperativeConfig | None = None, *, monitor=None):
+    def __init__(self, robot, config: CooperativeConfig | None = None, *, monitor=None,
+                 core: str = "cpp"):
         config = CooperativeConfig() if config is None else config
         if not isinstance(config, CooperativeConfig):
             raise ValueError(f"config: expected a CooperativeConfig (got {config!r})")
+        if core not in ("cpp", "python"):
+            raise ValueError(f"core: expected 'cpp' or 'python' (got {core!r})")
         self.robot = robot
-        self._model = robot.model
         self.config = config
-        self._centre_list = tuple(float(x) for x in robot.eye.centre_in_base)
-        self._trocar_list = tuple(float(x) for x in robot.eye.instrument_trocar_in_base)
+        self._centre = np.array(robot.eye.centre_in_base, dtype=float)
+        kind = _core.CooperativeCore if core == "cpp" else ReferenceCore
+        self._core = kind(robot.model, core_params(robot, config))
         if monitor is None and config.adaptive:
             from ..force import ForceEstimator, ForceMonitor
 
             monitor = ForceMonitor(ForceEstimator.from_robot(robot),
                                    sample_period=config.timestep * config.force_every)
         self.monitor = monitor
-        self._filter = _LowPass(config.cutoff, config.timestep, 6)
         self.reset()
 
     def reset(self) -> None:
         """Forget the filters, the reference, the pivot offset and the inputs."""
-        self._filter.reset()
+        self._core.reset()
         self.reading = None
         self.joystick = np.zeros(2)
-        self.pivot_offset = np.zeros(3)
-        self._ref: tuple[np.ndarray, np.ndarray] | None = None
-        self._fbg: list[np.ndarray] = []
-        self._sclera = np.full(3, np.nan)
+        self._pivot = np.zeros(3)
+        self._pivot.setflags(write=False)
+        self._magnitude = float("nan")
+        self._level = 0
         self._depth = float("nan")
         self._action, self._reason = ("yield" if self.config.adaptive else "off"), ""
-        self._lateral = 0.0
+        self._push = False
         self._hand_note = ""
-        self._q = None
+        self._key = None  # what the status was made from (None: make it again)
         self.status = CooperativeStatus("ok", 0, float("nan"), float("nan"), self._action, "",
-                                        self.pivot_offset, (), "")
+                                        self._pivot, (), "")
+
+    @property
+    def pivot_offset(self) -> np.ndarray:
+        """(3,) m, the pivot's offset from the trocar (base frame), read-only."""
+        return self._pivot
 
     # ---- inputs -------------------------------------------------------------------------------
     def set_inputs(self, reading, joystick=(0.0, 0.0)) -> None:
         """The latest :class:`~sheris.sim.handle.HandleReading` (None: none yet) and the
         joystick's two deflections (yaw, pitch) in [-1, 1]. ``ValueError`` naming the field for
         a joystick that is not two finite numbers in [-1, 1]."""
-        j = np.asarray(joystick, dtype=float)
+        j = np.array(joystick, dtype=float)
         if j.shape != (2,) or not np.all(np.isfinite(j)) or np.any(np.abs(j) > 1.0):
             raise ValueError(f"joystick: expected two deflections in [-1, 1] (got {joystick!r})")
         self.reading = reading
         self.joystick = j
 
     def observe(self, state, data) -> None:
-        """Before the controller's step: the FBG sample, the sclera-force term and the pivot
-        offset into the controller's workspace."""
-        q = np.asarray(state.q, dtype=float)
-        # the kinematics are read without their checks in target(): a q that is not 7
-        # finite numbers is none at all (the controller then refuses it, a safe stop)
-        self._q = q if q.shape == (7,) and math.isfinite(float(q.sum())) else None
+        """Before the controller's step: the joints and the FBG sample into the core, the
+        sclera-force term every ``force_every`` samples, the pivot offset into the controller's
+        workspace."""
         c = self.config
-        if c.adaptive:
-            self._fbg.append(np.array(state.fbg_shifts))
-            if len(self._fbg) >= c.force_every:
-                self._sclera_term(np.mean(self._fbg, axis=0), self._q)
-                self._fbg.clear()
-        data.workspace.rcm_offset = self.pivot_offset
+        q = _vector(state.q)
+        ws = data.workspace
+        if not c.adaptive:
+            self._core.observe(ws, q, None)
+            return
+        shifts = state.fbg_shifts
+        try:
+            count = self._core.observe(ws, q, shifts if type(shifts) is np.ndarray
+                                       and shifts.dtype == _FLOAT and shifts.ndim == 1
+                                       else _vector(shifts))
+        except Exception:
+            self._core.observe(ws, q, None)  # the joints still count; the sample does not
+            raise
+        if count >= c.force_every:
+            mean = np.empty(9)
+            self._core.fbg_mean(mean)
+            self._sclera_term(mean, q if self._core.q_valid else None)
+            ws.rcm_offset = self._pivot
+
+    def refuse(self, reason: str) -> None:
+        """The sclera-force term holds this cycle (``reason`` in the status)."""
+        self._action, self._reason = "hold", reason
+        self._key = None
 
     def _sclera_term(self, shifts, q) -> None:
         c = self.config
+        self._key = None
         e = self.monitor.step(shifts, q, n_averaged=c.force_every)
         flags = int(e.status[0]) & int(REFUSED)
         f = np.asarray(e.sclera_force_in_base[0], dtype=float)
         if flags or not np.all(np.isfinite(f)):
-            self._action = "hold"
-            self._reason = ("estimate refused (" + format_status(flags or int(e.status[0]))
-                            + "): pivot offset held")
+            self.refuse("estimate refused (" + format_status(flags or int(e.status[0]))
+                        + "): pivot offset held")
             return
         self._depth = float(e.insertion_depth[0])
-        dt = c.timestep * c.force_every
-        if np.all(np.isfinite(self._sclera)):
-            self._sclera += (1.0 - math.exp(-dt / c.force_filter)) * (f - self._sclera)
-        else:
-            self._sclera = f.copy()
-        magnitude = float(np.linalg.norm(self._sclera))
-        excess = magnitude - c.caution_fraction * c.sclera_bound
-        self._reason = ""
-        if excess <= 0.0:
-            self._action = "idle"
-            return
-        self._action = "yield"
-        speed = min(c.sclera_gain * excess, c.max_pivot_speed)
-        offset = self.pivot_offset + speed * dt * self._sclera / magnitude
-        n = float(np.linalg.norm(offset))
-        if n > c.max_pivot_offset:
-            offset *= c.max_pivot_offset / n
-            self._reason = f"pivot offset at its limit {c.max_pivot_offset:.3g} m"
-        self.pivot_offset = offset
+        code = self._core.sclera(np.ascontiguousarray(f))
+        s = self._core.sclera_force
+        magnitude = math.sqrt(float(s @ s))
+        bound = c.sclera_bound
+        self._magnitude = magnitude
+        self._level = (3 if magnitude >= bound else 2 if magnitude >= c.warning_fraction * bound
+                       else 1 if magnitude >= c.caution_fraction * bound else 0)
+        self._action = "idle" if code == IDLE else "yield"
+        self._reason = (f"pivot offset at its limit {c.max_pivot_offset:.3g} m"
+                        if code == AT_LIMIT else "")
+        if code != IDLE:
+            pivot = self._core.pivot_offset
+            pivot.setflags(write=False)
+            self._pivot = pivot
 
     # ---- the mode -----------------------------------------------------------------------------
     def target(self, t: float, tip_pose_in_base) -> TipTarget:
-        # on Python floats: a cycle's few dozen 3-vector operations cost far less than as
-        # numpy calls (each ~1 us of overhead)
         c = self.config
-        pose = np.asarray(tip_pose_in_base, dtype=float)
-        tip, direction = pose[:3, 3].tolist(), pose[:3, 2].tolist()
-        q = self._q
+        core = self._core
         reading = self.reading
-        tip_in_eye = _sub(tip, self._centre_list)
-        if self._ref is None:
-            self._ref = (tip_in_eye, direction)
         note = ""
-        if q is None:
+        if not core.q_valid:
             note = "no joint state yet"
         elif reading is None:
             note = "no handle reading"
@@ -365,67 +385,45 @@ class CooperativeMode:
             note = f"handle silent for {t - reading.t:.3g} s (> {c.handle_timeout:.3g} s)"
         elif reading.saturated:
             note = "handle reading saturated"
-        self._hand_note = note
-        if note:  # hold where the tool is, the filter restarts from rest
-            self._filter.reset()
-            self._lateral = 0.0
-            self._ref = (tip_in_eye, direction)
-            return TipTarget(tip_in_eye, direction)
-        tool = _core.forward_frames(self._model, q)[TOOL_FRAME]  # q: checked in observe
-        R = tool[:3, :3].tolist()
-        handle = tool[:3, 3].tolist()
-        u = (R[0][2], R[1][2], R[2][2])
-        pivot = _add(self._trocar_list, self.pivot_offset.tolist())
-        force = _rotate_by(R, reading.force_in_handle.tolist())
-        r = _sub(handle, pivot)
-        torque = _add(_rotate_by(R, reading.torque_in_handle.tolist()), _cross(r, force))
-        w = self._filter(force + torque)
-        force = _shrink(w[:3], c.force_dead_band)
-        torque = _shrink(w[3:], c.torque_dead_band)
-        v_pivot, omega, self._lateral = _twist(c, force, torque, u, r)
-        # the pivot's foot on the shaft: where the tool turns about
-        along = _dot(_sub(pivot, handle), u)
-        foot = _add(handle, _scale(u, along))
-        v = _add(v_pivot, _cross(omega, _sub(tip, foot)))
-        if self.joystick.any():
-            J = _core.jacobian(self._model, q)
-            twist = (J[:, 5:7] @ (c.joystick_rate * self.joystick)).tolist()
-            v, omega = _add(v, twist[:3]), _add(omega, twist[3:])
-        v, omega = _cap(v, c.max_tip_speed), _cap(omega, c.max_angular_speed)
-        p_ref, d_ref = self._ref
-        p_ref = _leash(_add(p_ref, _scale(v, c.timestep)), tip_in_eye, c.reference_leash)
-        d_ref = _leash_direction(_rotate(d_ref, _scale(omega, c.timestep)), direction,
-                                 c.direction_leash)
-        self._ref = (p_ref, d_ref)
-        return TipTarget(p_ref, d_ref, v, omega)
+        else:
+            out = np.empty(12)
+            code = core.target(tip_pose_in_base, reading.force_in_handle,
+                               reading.torque_in_handle, self.joystick, out)
+            if code & POSE_NOT_FINITE:
+                raise ValueError(f"tip_pose_in_base: expected a finite 4x4 pose (got "
+                                 f"{tip_pose_in_base!r})")
+            if code & WRENCH_NOT_FINITE:
+                note = "handle reading not finite"
+            else:
+                self._push = bool(code & RCM_PUSH)
+                if self._hand_note:
+                    self._hand_note, self._key = "", None
+                out.setflags(write=False)
+                return _trusted_target(out)
+        if note != self._hand_note:
+            self._hand_note, self._key = note, None
+        self._push = False
+        pose = np.asarray(tip_pose_in_base, dtype=float)
+        target = TipTarget(pose[:3, 3] - self._centre, pose[:3, 2])  # checks the pose
+        core.hold(pose)  # hold where the tool is, the filter restarts from rest
+        return target
 
     def conclude(self, output, data) -> CooperativeStatus:
         """After the controller's step: the status, with the constraints holding the tool."""
-        c = self.config
-        resisting = ()
-        if output is not None and output.status in ("ok", "relaxed"):
-            ws = data.workspace
-            active = (ws.A @ output.qd) >= ws.b - ACTIVE_TOLERANCE
-            if active.any() or output.relaxed:
-                groups = set(_ROW_GROUP[active].tolist())
-                groups.update(GROUPS.index(g) for g in output.relaxed)
-                resisting = tuple(GROUPS[g] for g in sorted(groups))
-            if output.saturated:
-                resisting += ("joint_box",)
-        if self._lateral > c.rcm_push_speed and "rcm" not in resisting:
-            resisting = ("rcm",) + resisting
-        s = self._sclera
-        magnitude = math.sqrt(float(s @ s))  # NaN before the first estimate
-        level = 0
-        if magnitude == magnitude:
-            bound = c.sclera_bound
-            level = (3 if magnitude >= bound else 2 if magnitude >= c.warning_fraction * bound
-                     else 1 if magnitude >= c.caution_fraction * bound else 0)
-        reason = self._reason if not self._hand_note else (
-            f"{self._reason}; {self._hand_note}" if self._reason else self._hand_note)
-        self.status = CooperativeStatus(LEVELS[level], level, magnitude, self._depth,
-                                        self._action if c.adaptive else "off", reason,
-                                        self.pivot_offset, resisting, self._hand_note)
+        if output is not None and output.status in _SOLVED:
+            key = (self._core.active_groups(data.workspace, output.qd, ACTIVE_TOLERANCE),
+                   output.relaxed, bool(output.saturated), self._push)
+        else:
+            key = (0, (), False, self._push)
+        if key == self._key:
+            return self.status
+        self._key = key
+        self.status = CooperativeStatus(
+            LEVELS[self._level], self._level, self._magnitude, self._depth,
+            self._action if self.config.adaptive else "off",
+            self._reason if not self._hand_note else (
+                f"{self._reason}; {self._hand_note}" if self._reason else self._hand_note),
+            self._pivot, _resisting(key), self._hand_note)
         return self.status
 
 
@@ -440,96 +438,66 @@ class CooperativeLoop(ControlLoop):
         self.statuses: list[CooperativeStatus] = []
 
     def __call__(self, state) -> np.ndarray:
+        mode = self.mode
         try:
-            self.mode.observe(state, self.data)
+            mode.observe(state, self.data)
         except Exception as exc:  # a bad FBG sample must not stop the loop: the offset holds
-            self.mode._action = "hold"
-            self.mode._reason = f"exception in the sclera-force term: {type(exc).__name__}: {exc}"
+            mode.refuse(f"exception in the sclera-force term: {type(exc).__name__}: {exc}")
         qd = super().__call__(state)
-        status = self.mode.conclude(self.last, self.data)
+        status = mode.conclude(self.last, self.data)
         if self.keep_log:
             self.statuses.append(status)
         return qd
 
 
-def _sub(a, b):
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+_FLOAT = np.dtype(float)
+_SOLVED = frozenset(("ok", "relaxed"))
+_NO_NUMBERS = np.empty(0)
 
 
-def _add(a, b):
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+def _vector(x) -> np.ndarray:
+    """``x`` as a 1-D float array for the core (empty when it is not one: the core then takes
+    it for no joint state, or refuses the sample)."""
+    if type(x) is np.ndarray and x.dtype == _FLOAT and x.ndim == 1:
+        return x
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return _NO_NUMBERS
+    return a if a.ndim == 1 else _NO_NUMBERS
 
 
-def _scale(a, k):
-    return (a[0] * k, a[1] * k, a[2] * k)
+_new = object.__new__
 
 
-def _dot(a, b) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+def _trusted_target(out: np.ndarray) -> TipTarget:
+    """The TipTarget of the core's 12 numbers (position, unit direction, velocity, angular
+    velocity in E; read-only), without the constructor's checks: the core made them from a
+    finite pose, joints and reading, the direction normalised."""
+    t = _new(TipTarget)
+    t.__dict__.update(position_in_eye=out[0:3], direction_in_eye=out[3:6],
+                      velocity_in_eye=out[6:9], angular_velocity_in_eye=out[9:12])
+    return t
 
 
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+_RESISTING: dict = {}
 
 
-def _norm(a) -> float:
-    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-
-
-def _rotate_by(R, x):
-    """R x for a 3x3 as nested lists."""
-    return (R[0][0] * x[0] + R[0][1] * x[1] + R[0][2] * x[2],
-            R[1][0] * x[0] + R[1][1] * x[1] + R[1][2] * x[2],
-            R[2][0] * x[0] + R[2][1] * x[1] + R[2][2] * x[2])
-
-
-def _shrink(v, band: float):
-    n = _norm(v)
-    return _scale(v, 1.0 - band / n) if n > band else (0.0, 0.0, 0.0)
-
-
-def _twist(c, f, tau, u, r):
-    """:func:`admittance_twist` on float triples."""
-    axial = _dot(f, u)
-    v = _scale(u, c.force_gain * axial)
-    tu = _dot(tau, u)
-    omega = _scale(_sub(tau, _scale(u, tu)), c.torque_gain)
-    rr = _dot(r, r)
-    explained = _scale(_cross(tau, r), 1.0 / rr) if rr > 0.0 else (0.0, 0.0, 0.0)
-    explained = _sub(explained, _scale(u, _dot(explained, u)))
-    sideways = _sub(_sub(f, _scale(u, axial)), explained)
-    return v, omega, c.force_gain * _norm(sideways)
-
-
-def _cap(v, limit: float):
-    n = _norm(v)
-    return _scale(v, limit / n) if n > limit else v
-
-
-def _leash(p, anchor, radius: float):
-    d = _sub(p, anchor)
-    n = _norm(d)
-    return _add(anchor, _scale(d, radius / n)) if n > radius else p
-
-
-def _rotate(d, rotation):
-    """``d`` turned by the rotation vector ``rotation`` (Rodrigues), unit length."""
-    angle = _norm(rotation)
-    if angle == 0.0:
-        return d
-    k = _scale(rotation, 1.0 / angle)
-    ca, sa = math.cos(angle), math.sin(angle)
-    out = _add(_add(_scale(d, ca), _scale(_cross(k, d), sa)), _scale(k, _dot(k, d) * (1 - ca)))
-    return _scale(out, 1.0 / _norm(out))
-
-
-def _leash_direction(d, anchor, limit: float):
-    angle = math.acos(max(-1.0, min(1.0, _dot(d, anchor))))
-    if angle <= limit:
-        return d
-    axis = _cross(anchor, d)
-    n = _norm(axis)
-    return d if n == 0.0 else _rotate(anchor, _scale(axis, limit / n))
+def _resisting(key) -> tuple:
+    """The constraint groups holding the tool for a status key (active-row mask, relaxed
+    groups, saturated, the hand pushing sideways at the pivot), cached: a few keys recur."""
+    names = _RESISTING.get(key)
+    if names is None:
+        mask, relaxed, saturated, push = key
+        groups = {g for g in range(len(GROUPS)) if mask >> g & 1}
+        groups.update(GROUPS.index(g) for g in relaxed)
+        names = tuple(GROUPS[g] for g in sorted(groups))
+        if saturated:
+            names += ("joint_box",)
+        if push and "rcm" not in names:
+            names = ("rcm",) + names
+        _RESISTING[key] = names
+    return names
 
 
 def cross(a, b) -> np.ndarray:

@@ -73,6 +73,18 @@ class HandleReading:
     torque_in_handle: np.ndarray
     saturated: bool = False
 
+    def __post_init__(self):
+        # float64 (3,) arrays, so that the cooperative mode's core reads them in place; a
+        # reading whose numbers are not finite is kept as it is (the mode refuses it and holds)
+        for name in ("force_in_handle", "torque_in_handle"):
+            try:
+                a = np.asarray(getattr(self, name), dtype=float)
+            except (TypeError, ValueError):
+                a = None
+            if a is None or a.shape != (3,):
+                raise ValueError(f"{name}: expected 3 numbers (got {getattr(self, name)!r})")
+            object.__setattr__(self, name, a)
+
     @property
     def wrench(self) -> np.ndarray:
         """(6,) force then torque, in H."""
