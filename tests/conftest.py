@@ -134,6 +134,8 @@ SLOW = (
     "tests/sim/test_cooperative_sim.py::test_tremor_attenuation_by_an_independent_fft",
     "tests/sim/test_cooperative_sim.py::test_a_grating_dying_mid_run_makes_the_term_hold",
     "tests/cli/test_cooperative_cli.py::test_json_prints_both_runs_of_a_trajectory",
+    "tests/sim/test_cooperative_sim.py::test_the_html_report_has_the_table_and_the_figures",
+    "tests/control/test_cooperative_core.py::test_the_core_equals_the_reference_step_by_step",
 )
 
 

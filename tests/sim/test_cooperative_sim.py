@@ -4,6 +4,9 @@ tremor by an FFT of this test's own, a grating fault mid-run)."""
 
 from __future__ import annotations
 
+import base64
+from html.parser import HTMLParser
+
 import numpy as np
 import pytest
 
@@ -143,3 +146,109 @@ def test_a_grating_dying_mid_run_makes_the_term_hold_and_say_why(robot, short_ru
     assert np.all(held == held[0])
     m = summarise_cooperative(robot, run)
     assert m.violations_total == 0 and m.refused_cycles > 0
+
+
+class _Page(HTMLParser):
+    """The report's tables (rows of (text, class) cells), images and headings."""
+
+    def __init__(self):
+        super().__init__()
+        self.rows, self.images, self.headings, self._cell, self._where = [], [], [], None, None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "tr":
+            self.rows.append([])
+        elif tag in ("td", "th"):
+            self._cell = ["", None]
+        elif tag == "span" and self._cell is not None:
+            self._cell[1] = a.get("class")
+        elif tag == "img":
+            self.images.append(a)
+        elif tag == "h2":
+            self._where = "h2"
+            self.headings.append("")
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th"):
+            self.rows[-1].append(tuple(self._cell))
+            self._cell = None
+        elif tag == "h2":
+            self._where = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell[0] += data
+        elif self._where == "h2":
+            self.headings[-1] += data
+
+
+def test_the_html_report_has_the_table_and_the_figures(robot, short_runs, tmp_path):
+    """The report of the runs with and without the term: the table holds the metrics' rows
+    (the targets marked), each figure a PNG; the figures' axes, bound, levels and band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from sheris.evaluation.cooperative_report import (sclera_figure, tremor_figure,
+                                                      write_cooperative_report)
+
+    runs = [short_runs["on"], short_runs["off"]]
+    metrics = [summarise_cooperative(robot, r) for r in runs]
+    path = write_cooperative_report(tmp_path / "coop.html", runs, metrics, title="T")
+    page = _Page()
+    page.feed(path.read_text(encoding="utf-8"))
+    head, *rows = page.rows
+    assert [h for h, _ in head] == list(metrics[0].row())
+    assert len(rows) == 2
+    for row, m in zip(rows, metrics):
+        cells = dict(zip((h for h, _ in head), row))
+        assert cells["adaptive"][0] == ("on" if m.adaptive else "off")
+        assert float(cells["sclera F max [mN]"][0]) == pytest.approx(m.sclera_force_max * 1e3,
+                                                                     rel=2e-3)
+        assert float(cells["tremor attenuation [dB]"][0]) == pytest.approx(
+            m.tremor_attenuation_db, rel=2e-3)
+        assert cells["violations"] == ("0", "pass")
+    on, off = (dict(zip((h for h, _ in head), r)) for r in rows)
+    assert on["above bound [%]"][1] == "pass" and off["above bound [%]"][1] is None
+    assert page.headings == ["Summary", "cannulation"]
+    assert [i["alt"] for i in page.images] == ["sclera force against time", "tremor spectrum"]
+    for img in page.images:
+        png = base64.b64decode(img["src"].split(",", 1)[1])
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+    c = runs[0].cooperative
+    fig = sclera_figure(runs)
+    force, cue = fig.axes[:2]
+    assert force.get_ylabel() == "sclera force |F_s| [mN]" and cue.get_xlabel() == "time [s]"
+    levels = sorted(float(line.get_ydata()[0]) for line in force.lines[2:])
+    assert levels == pytest.approx([c.caution_fraction * c.sclera_bound * 1e3,
+                                    c.warning_fraction * c.sclera_bound * 1e3,
+                                    c.sclera_bound * 1e3])
+    np.testing.assert_allclose(force.lines[0].get_ydata(),
+                               np.linalg.norm(runs[0].sclera_force, axis=1) * 1e3)
+    fig = tremor_figure(runs[0])
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "frequency [Hz]" and "µm²/Hz" in ax.get_ylabel()
+    span = ax.patches[0].get_extents().transformed(ax.transData.inverted())
+    assert (span.x0, span.x1) == pytest.approx((8.0, 12.0))
+    label = [t.get_text() for t in ax.get_legend().get_texts()][-1]
+    assert f"{metrics[0].tremor_attenuation_db:.1f} dB" in label
+
+
+def test_welch_spectrum_integrates_to_the_mean_square():
+    """Parseval: a 10 Hz sine of amplitude A has mean square A^2 / 2, the integral of its
+    density; white noise of std s, 3 s^2 over three axes, spread flat to the Nyquist rate."""
+    from sheris.evaluation.cooperative import welch_spectrum
+
+    dt = 1e-3
+    t = np.arange(8000) * dt
+    x = np.zeros((len(t), 3))
+    x[:, 1] = 2e-6 * np.sin(2 * np.pi * 10.0 * t)
+    f, density = welch_spectrum(x, dt)
+    df = f[1] - f[0]
+    assert density.sum() * df == pytest.approx(0.5 * (2e-6) ** 2, rel=0.01)
+    assert f[np.argmax(density)] == pytest.approx(10.0)
+    noise = np.random.default_rng(0).normal(0.0, 1e-6, (len(t), 3))
+    _, density = welch_spectrum(noise, dt)
+    assert density.sum() * df == pytest.approx(3e-12, rel=0.05)
+    assert np.median(density[1:-1]) == pytest.approx(3e-12 / 500.0, rel=0.1)

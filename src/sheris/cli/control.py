@@ -42,7 +42,7 @@ def register(sub) -> None:
     p.add_argument("--mode", choices=("trajectory", "cooperative"), default="trajectory",
                    help="trajectory: the controller follows each reference (default); "
                    "cooperative: a simulated surgeon's hand on the handle, each trajectory with "
-                   "and without the adaptive sclera-force term (table or --json only)")
+                   "and without the adaptive sclera-force term (table or --json, and the report)")
     p.add_argument("--cooperative-config", metavar="TOML", default=None,
                    help="with --mode cooperative: a [cooperative] table of gains and limits")
     p.add_argument("--save-runs", metavar="DIR", default=None,

@@ -1,16 +1,21 @@
 """``sheris evaluate --mode cooperative``: the standard trajectories under the simulated
-surgeon's hand, with and without the adaptive sclera-force term; the table, or ``--json``."""
+surgeon's hand, with and without the adaptive sclera-force term; the table (or ``--json``) and
+the HTML report (``-o``, checked writable before anything is simulated; ``--no-report``)."""
 
 from __future__ import annotations
 
+import html
 import json
 import sys
 import time
 import tomllib
+from pathlib import Path
 
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
+
+from .outputs import output_file
 
 #: The issue's targets, checked in the table (adaptive runs; RCM and violations for all).
 TARGETS = {"above bound [%]": 1.0, "max / bound": 1.5, "tremor attenuation [dB]": 20.0,
@@ -55,17 +60,33 @@ def evaluate_cooperative(args) -> int:
     if args.reference or args.save_runs or getattr(args, "mcap", None) or \
             getattr(args, "view", None) or getattr(args, "plant", "ideal") not in (None, "ideal"):
         raise ValueError("--mode cooperative: --reference, --save-runs, --mcap, --view and "
-                         "--plant are not supported in this mode (table or --json only)")
+                         "--plant are not supported in this mode (table, --json and the report)")
+    if not args.no_report:
+        output_file("--output", args.output)
     console = Console(highlight=False, stderr=True)
-    metrics, wall0 = [], time.perf_counter()
+    runs, metrics, wall0 = [], [], time.perf_counter()
     for name in names:
         traj = build(robot, name, dt=config.timestep)
         for adaptive in (True, False):
             console.print(f"{name}: adaptive sclera force {'on' if adaptive else 'off'} ...")
             run = run_cooperative(robot, traj, adaptive=adaptive, config=config,
                                   cooperative=coop, seed=args.seed)
+            runs.append(run)
             metrics.append(summarise_cooperative(robot, run))
     met = all(_meets(m) for m in metrics)
+    if not args.no_report:
+        from ..evaluation.cooperative_report import write_cooperative_report
+
+        notes = (f"Robot {robot.params.name!r} ({robot.params.source}); controller at "
+                 f"{1.0 / config.timestep:.0f} Hz; ideal plant, the eye free to turn in its "
+                 f"orbit; the simulated surgeon (docs/control.md); sensor noise seed "
+                 f"{args.seed}; sclera bound {coop.sclera_bound * 1e3:g} mN; evaluation wall "
+                 f"time {time.perf_counter() - wall0:.0f} s. Controller times are thread CPU "
+                 "time per cycle on this machine, from Python.")
+        write_cooperative_report(args.output, runs, metrics,
+                                 title="sheris: cooperative mode on the standard trajectories "
+                                 "(simulated surgeon)", notes=html.escape(notes))
+        console.print(f"report: {Path(args.output).resolve()}")
     if args.json:
         print(json.dumps([{k: getattr(m, k) for k in m.__dataclass_fields__} for m in metrics],
                          indent=2))

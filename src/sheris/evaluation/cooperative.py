@@ -160,6 +160,26 @@ def band_power(x: np.ndarray, dt: float, band=TREMOR_BAND, segment: float = 1.0)
     return total / (count * float(np.sum(window ** 2)))
 
 
+def welch_spectrum(x: np.ndarray, dt: float, segment: float = 1.0):
+    """The one-sided power spectral density of ``x`` (N, 3) summed over the axes, by the
+    estimator of :func:`band_power` (Welch: Hann segments of ``segment`` s, half overlapping,
+    each segment's mean removed): ``(frequencies Hz, density m^2/Hz)`` for x in m."""
+    x = np.asarray(x, dtype=float)
+    n = int(round(segment / dt))
+    if len(x) < n:
+        raise ValueError(f"x: need at least {n} samples for {segment} s segments (got {len(x)})")
+    window = np.hanning(n)
+    total, count = np.zeros(n // 2 + 1), 0
+    for start in range(0, len(x) - n + 1, n // 2):
+        seg = x[start:start + n]
+        seg = (seg - seg.mean(axis=0)) * window[:, None]
+        total += np.sum(np.abs(np.fft.rfft(seg, axis=0)) ** 2, axis=1)
+        count += 1
+    density = total * dt / (count * float(np.sum(window ** 2)))
+    density[1:-1] *= 2.0  # one-sided: the negative frequencies' power
+    return np.fft.rfftfreq(n, dt), density
+
+
 @dataclass(frozen=True)
 class CooperativeMetrics:
     """The summary of a cooperative run (SI units)."""
