@@ -77,6 +77,28 @@ def test_the_values_are_the_robot_at_home(served, robot):
     assert np.all(gaps[:, 1:] > 0)  # at home: inside the retina margin, clear of lens and pipe
 
 
+def test_the_handle_reading_is_the_sensor_at_rest(served, robot):
+    """handle/measured_cf as rosbags decodes it: frame H, every axis the sensor's bias within
+    6 noise std (no hand holds the server's handle; sheris.sim.handle's parameters), stamped in
+    order, at about the rate of the other 100 Hz streams."""
+    from sheris.sim.handle import HandleSensorParams
+
+    p = HandleSensorParams.from_robot(robot)
+    _, messages = served
+    handle = messages["/SHER/handle/measured_cf"]
+    wrench = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x,
+                        m.wrench.torque.y, m.wrench.torque.z] for _, m in handle])
+    bias = np.concatenate((p.force_bias, p.torque_bias))
+    std = np.repeat([p.force_noise_std, p.torque_noise_std], 3)
+    assert np.all(np.abs(wrench - bias) <= 6 * std)
+    assert np.all(wrench.std(axis=0) > 0.3 * std)  # the sensor's noise, not a constant
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for _, m in handle]
+    assert all(m.header.frame_id == "handle" for _, m in handle)
+    assert np.all(np.diff(stamps) > 0)
+    other = len(messages["/SHER/measured_cp"])  # also 100 Hz
+    assert 0.5 * other <= len(handle) <= 2 * other
+
+
 def test_serve_driver_refuses_mcap(cli_error, tmp_path):
     err = cli_error("serve", "--driver", "--mcap", str(tmp_path / "x.mcap"), "--duration", "1",
                     "--nice", "0")

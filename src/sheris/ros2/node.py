@@ -94,6 +94,7 @@ class RobotNode:
         from ..sim.handle import HandleSensor
         # the handle's force/torque sensor; no hand holds it in the server: bias and noise
         self._handle = HandleSensor(robot)
+        self._handle_wrench = None  # its latest reading, in every row until the next one
         self.home_q = home_configuration(robot)
         # FBG read + estimate: the largest part of a cycle (~0.2 ms); every cycle by default
         self._force_every = max(1, round(1.0 / (cmd.check_rate("force", force_rate) * PERIOD))) \
@@ -357,8 +358,10 @@ class RobotNode:
                   if cycle % every[GAZEBO_WRENCH] == 0 else np.nan)
         if HANDLE_WRENCH in every:  # the handle sensor's reading (H frame): bias and noise,
             # no hand holds the server's handle
-            r.set("handle_wrench", self._handle.read(r.row[1], s.q, _ZERO3, _ZERO3).wrench
-                  if cycle % every[HANDLE_WRENCH] == 0 else np.nan)
+            # (the latest reading in every row: the MCAP recorder sees only some rows)
+            if cycle % every[HANDLE_WRENCH] == 0 or self._handle_wrench is None:
+                self._handle_wrench = self._handle.read(r.row[1], s.q, _ZERO3, _ZERO3).wrench
+            r.set("handle_wrench", self._handle_wrench)
         self._ring.put(cycle, r.row)
         p = self._publisher
         if p is not None:
