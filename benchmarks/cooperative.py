@@ -15,6 +15,13 @@ The FBG samples (the sensor model with noise, a 30 mN sclera load) and the handl
 made outside the timed part. Printed: median and p99 per cycle of each, of their controller
 step alone, and the ratios cooperative / teleop, with the load average.
 
+Beside them, the cooperative mode's own work alone (``observe`` + ``target`` + ``conclude``: the
+admittance, filters, caps, the sclera term with its ForceMonitor step every 10 cycles, the
+status; no QP) on two more modes fed the same states and readings: ``mode_cpp`` (the C++ core,
+the default) and ``mode_python`` (``core="python"``, the reference implementation: the mode as
+it ran before the core). The sclera term's actions over the run are printed too (the synthetic
+FBG samples can make the monitor flag a grating: the term then holds, which costs less).
+
     .venv/bin/python benchmarks/cooperative.py [--cycles 4000] [--json]
 """
 
@@ -68,10 +75,15 @@ def run(cycles: int) -> dict:
     mode = CooperativeMode(robot, CooperativeConfig())
     coop = CooperativeLoop(Controller(robot), mode, keep_log=False)
     handle = HandleSensor(robot, rng=np.random.default_rng(1))
+    # the mode's own work alone, on the C++ core and on the Python reference
+    probes = {"mode_cpp": CooperativeMode(robot, CooperativeConfig()),
+              "mode_python": CooperativeMode(robot, CooperativeConfig(), core="python")}
+    probe_data = coop.controller.new_data()  # observe's pivot offset goes here
+    actions: dict[str, int] = {}
 
     q_t, q_c = q0.copy(), q0.copy()
     times = {k: np.empty(cycles) for k in ("teleop", "cooperative", "teleop_step",
-                                           "cooperative_step")}
+                                           "cooperative_step", *probes)}
     gc.disable()
     try:
         for k in range(cycles):
@@ -84,7 +96,10 @@ def run(cycles: int) -> dict:
             a = 2 * np.pi * 0.5 * t
             reading = handle.read(t, q_c, 0.3 * np.array([np.cos(a), np.sin(a), 0.0]),
                                   np.zeros(3))
-            mode.set_inputs(reading, (0.2 * np.sin(a), 0.0))
+            joystick = (0.2 * np.sin(a), 0.0)
+            mode.set_inputs(reading, joystick)
+            for probe in probes.values():
+                probe.set_inputs(reading, joystick)
             s_t = _State(t, q_t, robot.forward(q_t), shifts_t)
             s_c = _State(t, q_c, robot.forward(q_c), shifts_c)
 
@@ -99,6 +114,13 @@ def run(cycles: int) -> dict:
             times["cooperative"][k] = (c2 - c1) * 1e-9
             times["teleop_step"][k] = teleop.last_cpu_seconds
             times["cooperative_step"][k] = coop.last_cpu_seconds
+            for name, probe in probes.items():
+                p0 = time.thread_time_ns()
+                probe.observe(s_c, probe_data)
+                probe.target(t, s_c.tip_pose)
+                probe.conclude(coop.last, coop.data)
+                times[name][k] = (time.thread_time_ns() - p0) * 1e-9
+            actions[mode.status.action] = actions.get(mode.status.action, 0) + 1
             q_t = q_t + qd_t * dt
             q_c = q_c + qd_c * dt
     finally:
@@ -110,6 +132,7 @@ def run(cycles: int) -> dict:
     out["load_average"] = os.getloadavg()
     out["cycles"] = cycles
     out["statuses"] = {"teleop": teleop.last.status, "cooperative": coop.last.status}
+    out["sclera_actions"] = actions
     return out
 
 
@@ -126,10 +149,14 @@ def main() -> None:
     print(f"load average before {load0[0]:.2f}, after {out['load_average'][0]:.2f} "
           f"({args.cycles} cycles each, interleaved, thread CPU time)")
     print(f"{'cycle':<22}{'median us':>12}{'p99 us':>12}")
-    for k in ("teleop", "cooperative", "teleop_step", "cooperative_step"):
+    for k in ("teleop", "cooperative", "teleop_step", "cooperative_step", "mode_cpp",
+              "mode_python"):
         print(f"{k:<22}{out[k]['median_us']:>12.1f}{out[k]['p99_us']:>12.1f}")
     print(f"cooperative / teleop: median {out['ratio_median']:.3f}, p99 {out['ratio_p99']:.3f} "
           f"(target: within 10 %)")
+    print(f"the mode's own work, C++ core / Python reference: median "
+          f"{out['mode_cpp']['median_us'] / out['mode_python']['median_us']:.3f}; "
+          f"sclera term actions over the run: {out['sclera_actions']}")
 
 
 if __name__ == "__main__":
