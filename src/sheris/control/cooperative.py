@@ -65,8 +65,8 @@ from .. import _core
 from ..force.status import Status, format_status
 from ..model.fields import ParameterError, Table, check_number
 from .constraints import GROUPS
-from .cooperative_reference import (AT_LIMIT, IDLE, POSE_NOT_FINITE, RCM_PUSH, WRENCH_NOT_FINITE,
-                                    ReferenceCore, _cross, twist)
+from .cooperative_reference import (AT_LIMIT, IDLE, NO_JOINTS, POSE_NOT_FINITE, RCM_PUSH,
+                                    WRENCH_NOT_FINITE, ReferenceCore, _cross, twist)
 from .modes import ControlLoop
 from .target import TipTarget
 
@@ -281,6 +281,7 @@ class CooperativeMode:
             monitor = ForceMonitor(ForceEstimator.from_robot(robot),
                                    sample_period=config.timestep * config.force_every)
         self.monitor = monitor
+        self._timeout = config.handle_timeout
         self.reset()
 
     def reset(self) -> None:
@@ -373,33 +374,36 @@ class CooperativeMode:
 
     # ---- the mode -----------------------------------------------------------------------------
     def target(self, t: float, tip_pose_in_base) -> TipTarget:
-        c = self.config
         core = self._core
         reading = self.reading
-        note = ""
         if not core.q_valid:
             note = "no joint state yet"
         elif reading is None:
             note = "no handle reading"
-        elif t - reading.t > c.handle_timeout:
-            note = f"handle silent for {t - reading.t:.3g} s (> {c.handle_timeout:.3g} s)"
+        elif t - reading.t > self._timeout:
+            note = f"handle silent for {t - reading.t:.3g} s (> {self._timeout:.3g} s)"
         elif reading.saturated:
             note = "handle reading saturated"
         else:
             out = np.empty(12)
             code = core.target(tip_pose_in_base, reading.force_in_handle,
                                reading.torque_in_handle, self.joystick, out)
-            if code & POSE_NOT_FINITE:
-                raise ValueError(f"tip_pose_in_base: expected a finite 4x4 pose (got "
-                                 f"{tip_pose_in_base!r})")
-            if code & WRENCH_NOT_FINITE:
-                note = "handle reading not finite"
-            else:
-                self._push = bool(code & RCM_PUSH)
+            if not code & _FAILED:  # the target is in out (made without the checks: the core
+                # made it from a finite pose, joints and reading, the direction normalised)
+                self._push = code == RCM_PUSH
                 if self._hand_note:
                     self._hand_note, self._key = "", None
                 out.setflags(write=False)
-                return _trusted_target(out)
+                target = _new(TipTarget)
+                target.__dict__.update(position_in_eye=out[0:3], direction_in_eye=out[3:6],
+                                       velocity_in_eye=out[6:9],
+                                       angular_velocity_in_eye=out[9:12])
+                return target
+            if code & POSE_NOT_FINITE:
+                raise ValueError(f"tip_pose_in_base: expected a finite 4x4 pose (got "
+                                 f"{tip_pose_in_base!r})")
+            note = ("handle reading not finite" if code & WRENCH_NOT_FINITE
+                    else "no joint state yet")
         if note != self._hand_note:
             self._hand_note, self._key = note, None
         self._push = False
@@ -468,16 +472,8 @@ def _vector(x) -> np.ndarray:
 
 
 _new = object.__new__
-
-
-def _trusted_target(out: np.ndarray) -> TipTarget:
-    """The TipTarget of the core's 12 numbers (position, unit direction, velocity, angular
-    velocity in E; read-only), without the constructor's checks: the core made them from a
-    finite pose, joints and reading, the direction normalised."""
-    t = _new(TipTarget)
-    t.__dict__.update(position_in_eye=out[0:3], direction_in_eye=out[3:6],
-                      velocity_in_eye=out[6:9], angular_velocity_in_eye=out[9:12])
-    return t
+#: The core's codes that leave no target in its output.
+_FAILED = WRENCH_NOT_FINITE | NO_JOINTS | POSE_NOT_FINITE
 
 
 _RESISTING: dict = {}
