@@ -209,7 +209,8 @@ def test_the_html_report_has_the_table_and_the_figures(robot, short_runs, tmp_pa
             m.tremor_attenuation_db, rel=2e-3)
         assert cells["violations"] == ("0", "pass")
     on, off = (dict(zip((h for h, _ in head), r)) for r in rows)
-    assert on["above bound [%]"][1] == "pass" and off["above bound [%]"][1] is None
+    assert on["above bound [%]"][1] == "pass" and off["above bound [%]"][1] == "pass"
+    assert on["max / bound"][1] == "pass" and off["max / bound"][1] is None
     assert page.headings == ["Summary", "cannulation"]
     assert [i["alt"] for i in page.images] == ["sclera force against time", "tremor spectrum"]
     for img in page.images:
@@ -252,3 +253,17 @@ def test_welch_spectrum_integrates_to_the_mean_square():
     _, density = welch_spectrum(noise, dt)
     assert density.sum() * df == pytest.approx(3e-12, rel=0.05)
     assert np.median(density[1:-1]) == pytest.approx(3e-12 / 500.0, rel=0.1)
+
+
+@pytest.mark.parametrize("key, value, adaptive, mark", [
+    ("above bound [%]", 0.5, "on", "pass"), ("above bound [%]", 2.0, "on", "fail"),
+    ("above bound [%]", 75.5, "off", "pass"), ("above bound [%]", 0.0, "off", "fail"),
+    ("max / bound", 1.5, "on", "pass"), ("max / bound", 1.6, "on", "fail"),
+    ("max / bound", 1.6, "off", None), ("tremor attenuation [dB]", 19.9, "off", "fail"),
+    ("RCM max [um]", 50.1, "on", "fail"), ("violations", 1, "off", "fail"),
+    ("tip RMS [um]", 500.0, "on", None)])
+def test_the_report_marks_each_target(key, value, adaptive, mark):
+    from sheris.evaluation.cooperative_report import _cell
+
+    cell = _cell(key, value, adaptive)
+    assert (f'class="{mark}"' in cell) if mark else ("class" not in cell)

@@ -31,16 +31,20 @@ def _cell(key, value, adaptive: str) -> str:
         return html.escape(value)
     text = str(value) if isinstance(value, int) else f"{value:.3g}"
     target = TARGETS.get(key)
-    if target is None or (target[2] == "on" and adaptive != "on"):
+    if key == "above bound [%]" and adaptive != "on":
+        ok = value > 0.0  # without the term the runs must exceed the bound (or prove nothing)
+    elif target is None or (target[2] == "on" and adaptive != "on"):
         return text
-    limit, kind, _ = target
-    ok = value <= limit if kind == "max" else value >= limit
+    else:
+        limit, kind, _ = target
+        ok = value <= limit if kind == "max" else value >= limit
     return f'<span class="{"pass" if ok else "fail"}">{text}</span>'
 
 
 def cooperative_table(metrics) -> str:
     """The table (HTML) of the runs' rows, each target's cell marked pass or fail (the sclera
-    targets on the runs with the term on; the runs without it must exceed the bound)."""
+    targets on the runs with the term on; the runs without it must exceed the bound: their
+    "above bound" is marked pass when above 0)."""
     rows = [m.row() for m in metrics]
     keys = list(rows[0])
     head = "".join(f"<th>{html.escape(k)}</th>" for k in keys)
