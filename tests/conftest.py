@@ -138,6 +138,8 @@ SLOW = (
     "tests/planning/test_geometry.py::test_segment_ellipsoid_bound_is_a_tight_lower_bound",
     "tests/planning/test_timing.py::test_the_trajectory_runs_in_the_simulation",
     "tests/control/test_teleop_io.py::test_the_key_legend_names_the_axes_the_screen_shows",
+    "tests/sim/test_cooperative_sim.py::test_the_html_report_has_the_table_and_the_figures",
+    "tests/control/test_cooperative_core.py::test_the_core_equals_the_reference_step_by_step",
 )
 
 

@@ -1257,6 +1257,7 @@ void bind_fbg(nb::module_& m) {
 
 void bind_plant(nb::module_& m);  // cpp/src/plant_bindings.cpp
 void bind_lens_batch(nb::module_& m);  // cpp/src/lens_batch_bindings.cpp
+void bind_cooperative(nb::module_& m);  // cpp/src/cooperative_bindings.cpp
 
 NB_MODULE(_core, m) {
   fast_array::init();
@@ -1269,4 +1270,5 @@ NB_MODULE(_core, m) {
   bind_fbg(m);
   bind_plant(m);
   bind_lens_batch(m);
+  bind_cooperative(m);
 }
