@@ -62,7 +62,7 @@ BAD = [
      "cases[1].names[0]: expected one of ['circle', "),
     (_edit('stream = "adversarial"', 'stream = "random"'),
      "cases[0].stream: must be one of ['adversarial', 'circle', 'square', 'still']"),
-    (_edit('mode = "teleop"', 'mode = "cooperative"'), "cases[0].mode: must be one of"),
+    (_edit('mode = "teleop"', 'mode = "autonomous"'), "cases[0].mode: must be one of"),
     (_edit('mode = "teleop"\nstream = "adversarial"', 'mode = "planned"\nfile = "nope.npz"'),
      "cases[0].file: "),
     (SMALL + "\n[sim]\nseed = 3\n", "sim.seed: set by the study"),

@@ -143,7 +143,7 @@ def _worst_commands(study, summary, directory) -> dict:
     from ..evaluation import EvaluationRun
 
     out, seen = {}, set()
-    for name in ("tip_rms", "rcm_max", "violations"):
+    for name in ("tip_rms", "rcm_max", "violations", "sclera_over_bound", "tremor_attenuation"):
         d = summary["metrics"].get(name)
         if d is None or d["worst_run"] in seen:
             continue

@@ -2,6 +2,10 @@
 toward the worse side, the worst and the run that produced it), per goal the failure rate with
 a Clopper–Pearson confidence interval, and the sensitivity of each metric and failure to each
 varied parameter (Spearman's rank correlation). All from the runs' records; SI units.
+
+A goal's rate counts the runs scored on it (a cooperative run is not scored on the tracking
+goals, nor a tracking run on the cooperative ones; :data:`sheris.study.record.MODE_GOALS`);
+``any`` counts every run.
 """
 
 from __future__ import annotations
@@ -10,7 +14,7 @@ import warnings
 
 import numpy as np
 
-from .record import GOALS, METRICS, passed
+from .record import GOALS, METRICS, mode_metrics, passed, study_goals
 
 #: Confidence level of the failure rates' intervals.
 CONFIDENCE = 0.95
@@ -85,26 +89,30 @@ def spearman(x, y) -> dict | None:
     return {"rho": float(r.statistic), "p": float(r.pvalue), "n": len(pairs)}
 
 
-def _targets(records) -> dict:
-    """The columns correlated with the parameters: each goal's failure (1) and each metric."""
+def _targets(records, goals, metrics) -> dict:
+    """The columns correlated with the parameters: each goal's failure (1; None for a run not
+    scored on it) and each metric."""
     fails = [passed(r) for r in records]
-    out = {f"fail_{g}": [float(not f[g]) if r.get("values") is not None else None
-                         for f, r in zip(fails, records)] for g in GOALS}
+    out = {f"fail_{g}": [float(not f[g]) if r.get("values") is not None and g in f else None
+                         for f, r in zip(fails, records)] for g in goals}
     out["fail_any"] = [float(not all(f.values())) if r.get("values") is not None else None
                        for f, r in zip(fails, records)]
-    for name in METRICS:
+    for name in metrics:
         out[name] = [None if r.get("metrics") is None else r["metrics"].get(name)
                      for r in records]
     return out
 
 
-def _group(records) -> dict:
+def _group(records, modes) -> dict:
+    """The distributions and failure rates of ``records``, runs of ``modes``."""
+    goals = study_goals(modes)
     ids = [r["id"] for r in records]
     metrics = {name: distribution([None if r.get("metrics") is None else r["metrics"].get(name)
-                                   for r in records], ids, worse)
-               for name, (_, worse, _) in METRICS.items()}
+                                   for r in records], ids, METRICS[name][1])
+               for name in mode_metrics(modes)}
     fails = [passed(r) for r in records]
-    rates = {g: failure_rate(sum(not f[g] for f in fails), len(records)) for g in GOALS}
+    rates = {g: failure_rate(sum(not f[g] for f in fails if g in f),
+                             sum(g in f for f in fails)) for g in goals}
     rates["any"] = failure_rate(sum(not all(f.values()) for f in fails), len(records))
     return {"runs": len(records), "errors": sum(r.get("error") is not None for r in records),
             "metrics": metrics, "failure_rates": rates}
@@ -114,15 +122,20 @@ def aggregate(study, records) -> dict:
     """The study's summary (JSON-ready): overall and per run label, the sensitivity table,
     the first errors."""
     records = sorted(records, key=lambda r: (r["sample"], study.labels.index(r["label"])))
+    modes = [case.mode for case in study.cases]
+    goals = study_goals(modes)
     out = {"study": study.name, "digest": study.digest, "samples": study.samples,
            "runs_expected": study.runs, "confidence": CONFIDENCE,
-           "goals": {g: {"metric": m, "max": v} for g, (m, v) in GOALS.items()},
-           **_group(records),
-           "by_label": {label: _group([r for r in records if r["label"] == label])
+           "goals": {g: {"metric": GOALS[g].metric,
+                         ("min" if GOALS[g].at_least else "max"): GOALS[g].limit}
+                     for g in goals},
+           **_group(records, modes),
+           "by_label": {label: _group([r for r in records if r["label"] == label],
+                                      [study.case(label).mode])
                         for label in study.labels},
            "first_errors": [f"{r['id']}: {r['error']}" for r in records if r.get("error")][:5]}
     params = parameter_columns(study, records)
-    targets = _targets(records)
+    targets = _targets(records, goals, mode_metrics(modes))
     out["sensitivity"] = {p: {t: spearman(x, y) for t, y in targets.items()}
                           for p, x in params.items()}
     return out

@@ -16,9 +16,12 @@ from .record import GOALS, METRICS
 
 #: Display scale and unit of each SI unit.
 _DISPLAY = {"m": (1e6, "µm"), "rad": (1e3, "mrad"), "N": (1e3, "mN"), "samples": (1, "samples"),
-            "cycles": (1, "cycles")}
+            "cycles": (1, "cycles"), "dB": (1, "dB"), "fraction": (100, "%"),
+            "ratio": (1, "× bound")}
+#: The histograms: those of the metrics the study's runs have, in this order.
 _PLOTTED = ("tip_rms", "rcm_max", "violations", "lens_min", "retina_min",
-            "tip_force_error_max")
+            "tip_force_error_max", "tip_rms_intended", "tremor_attenuation",
+            "sclera_above_bound", "sclera_over_bound")
 
 
 def _fmt(x, scale=1.0) -> str:
@@ -29,21 +32,25 @@ def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.1f} %"
 
 
-def _histograms(records) -> str:
+def _histograms(records, names) -> str:
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
-    for ax, name in zip(axes.ravel(), _PLOTTED):
+    rows = (len(names) + 2) // 3
+    fig, axes = plt.subplots(rows, 3, figsize=(13, 3.25 * rows), squeeze=False)
+    for ax in axes.ravel()[len(names):]:
+        ax.set_axis_off()
+    for ax, name in zip(axes.ravel(), names):
         unit, _, text = METRICS[name]
         scale, shown = _DISPLAY[unit]
         x = np.array([r["metrics"][name] for r in records
                       if r.get("metrics") and r["metrics"].get(name) is not None], dtype=float)
         if len(x):
             ax.hist(x * scale, bins=min(40, max(5, len(x) // 5)), color="tab:blue", alpha=0.8)
-        for goal, (metric, limit) in GOALS.items():
-            if metric == name:
-                ax.axvline(limit * scale, color="k", linestyle=":",
-                           label=f"goal: {limit * scale:g}")
+        for goal in GOALS.values():
+            if goal.metric == name:
+                ax.axvline(goal.limit * scale, color="k", linestyle=":",
+                           label=f"goal: {'>=' if goal.at_least else '<='} "
+                           f"{goal.limit * scale:g}")
                 ax.legend(fontsize=7)
         ax.set_title(name, fontsize=9)
         ax.set_xlabel(f"{text} [{shown}]", fontsize=7)
@@ -56,11 +63,11 @@ def _rates_figure(summary) -> str:
     import matplotlib.pyplot as plt
 
     labels = list(summary["by_label"])
-    goals = [*GOALS, "any"]
+    goals = [*summary["goals"], "any"]
     fig, ax = plt.subplots(figsize=(12, 3.8))
     width = 0.8 / len(goals)
     for i, g in enumerate(goals):
-        rates = [summary["by_label"][lb]["failure_rates"][g] for lb in labels]
+        rates = [summary["by_label"][lb]["failure_rates"].get(g, _NOT_SCORED) for lb in labels]
         y = np.array([np.nan if r["rate"] is None else 100 * r["rate"] for r in rates])
         lo = np.array([0 if r["low"] is None else 100 * r["low"] for r in rates])
         hi = np.array([0 if r["high"] is None else 100 * r["high"] for r in rates])
@@ -78,27 +85,34 @@ def _rates_figure(summary) -> str:
     return _figure_png(fig)
 
 
-def _scatter(summary, records, params) -> str | None:
-    """The tip RMS against the parameter of the strongest rank correlation with it."""
+_NOT_SCORED = {"rate": None, "low": None, "high": None}
+
+
+def _scatter(summary, records, params, metric: str) -> str | None:
+    """``metric`` against the parameter of the strongest rank correlation with it."""
     import matplotlib.pyplot as plt
 
+    unit, _, _ = METRICS[metric]
+    scale, shown = _DISPLAY[unit]
     best = None
     for p, row in summary["sensitivity"].items():
-        s = row.get("tip_rms")
+        s = row.get(metric)
         if s is not None and (best is None or abs(s["rho"]) > abs(best[1]["rho"])):
             best = (p, s)
     if best is None:
         return None
     p, s = best
     x = np.array([np.nan if v is None else v for v in params[p]], dtype=float)
-    y = np.array([np.nan if r.get("metrics") is None or r["metrics"]["tip_rms"] is None
-                  else r["metrics"]["tip_rms"] * 1e6 for r in records], dtype=float)
+    y = np.array([np.nan if r.get("metrics") is None or r["metrics"].get(metric) is None
+                  else r["metrics"][metric] * scale for r in records], dtype=float)
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.scatter(x, y, s=8, alpha=0.6)
-    ax.axhline(GOALS["tip_rms"][1] * 1e6, color="k", linestyle=":", label="goal")
-    ax.set(xlabel=p, ylabel="tip RMS [µm]",
-           title=f"tip RMS against {p} (Spearman rho {s['rho']:+.2f})")
-    ax.legend(fontsize=7)
+    for goal in GOALS.values():
+        if goal.metric == metric:
+            ax.axhline(goal.limit * scale, color="k", linestyle=":", label="goal")
+            ax.legend(fontsize=7)
+    ax.set(xlabel=p, ylabel=f"{metric} [{shown}]",
+           title=f"{metric} against {p} (Spearman rho {s['rho']:+.2f})")
     fig.tight_layout()
     return _figure_png(fig)
 
@@ -161,11 +175,14 @@ def write_report(path, study, summary, records, commands, notes: str = "") -> Pa
     records = sorted(records, key=lambda r: (r["sample"], study.labels.index(r["label"])))
     figures = []
     if any(r.get("metrics") for r in records):
-        figures.append(_histograms(records))
+        figures.append(_histograms(records, [m for m in _PLOTTED if m in summary["metrics"]]))
         figures.append(_rates_figure(summary))
-        scatter = _scatter(summary, records, parameter_columns(study, records))
-        if scatter:
-            figures.append(scatter)
+        params = parameter_columns(study, records)
+        for metric in ("tip_rms", "sclera_over_bound"):
+            scatter = _scatter(summary, records, params, metric) \
+                if metric in summary["metrics"] else None
+            if scatter:
+                figures.append(scatter)
     imgs = "".join(f'<img src="data:image/png;base64,{f}">' for f in figures)
     per_label = "".join(f"<h3>{html.escape(lb)}</h3>{_rates_table(g)}"
                         for lb, g in summary["by_label"].items())
@@ -174,8 +191,8 @@ def write_report(path, study, summary, records, commands, notes: str = "") -> Pa
     cmds = "".join(f"<li>{html.escape(k)}: <code>{html.escape(c)}</code></li>"
                    for k, c in commands.items())
     errors = "".join(f"<li>{html.escape(e)}</li>" for e in summary["first_errors"])
-    goals = ", ".join(f"{g}: {m['metric']} &le; {m['max']:g}" for g, m in
-                      summary["goals"].items())
+    goals = ", ".join(f"{g}: {m['metric']} &ge; {m['min']:g}" if "min" in m else
+                      f"{g}: {m['metric']} &le; {m['max']:g}" for g, m in summary["goals"].items())
     style = ("body{font-family:sans-serif;margin:2em;max-width:1300px}"
              "table{border-collapse:collapse;font-size:12px;margin-bottom:1em}td,th{border:1px "
              "solid #ccc;padding:3px 6px;text-align:right}th{background:#eee}img{max-width:100%}")
@@ -184,7 +201,9 @@ def write_report(path, study, summary, records, commands, notes: str = "") -> Pa
            f"</title><style>{style}</style></head><body><h1>{html.escape(title)}</h1>"
            f"<p>{html.escape(notes)}</p><p>Varied:</p><ul>{varied}</ul>"
            f"<h2>Failure rates (all runs)</h2><p>Goals (SI units): {goals}. A run that "
-           f"could not run fails every goal ({summary['errors']} such runs).</p>"
+           f"could not run fails every goal ({summary['errors']} such runs); a goal counts "
+           "the runs scored on it (cooperative runs: tremor, rcm, violations, sclera_time, "
+           "sclera_peak; the others: tip_rms, rcm, violations).</p>"
            f"{_rates_table(summary)}<h2>Metrics (all runs)</h2>{_metrics_table(summary)}"
            f"{imgs}<h2>Per run label</h2>{per_label}"
            "<h2>Sensitivity</h2><p>Spearman rank correlation of each varied parameter "

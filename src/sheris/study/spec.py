@@ -167,6 +167,11 @@ def loads(text: str, source: str = "<string>", robot: str | Path | None = None) 
     if not isinstance(vary_tables, list):
         raise ParameterError("vary", "expected an array of tables ([[vary]])", vary_tables)
     top.finish()
+    for i, case in enumerate(cases):
+        need = getattr(case, "min_duration", 0.0)
+        if duration is not None and duration < need:
+            raise ParameterError("duration", f"cases[{i}] ({case.mode}) needs runs of at least "
+                                 f"{need:g} s", duration)
     labels = [label for case in cases for label in case.labels]
     for i, label in enumerate(labels):
         if labels.index(label) != i:

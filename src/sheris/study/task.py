@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .record import FORMAT, passed, plain, run_metrics
+from .record import FORMAT, passed, plain
 from .sample import build, robot_info, run_seeds
 
 #: What a worker process keeps between its tasks, per study digest: the nominal robot and the
@@ -56,8 +56,9 @@ def run_task(study, label: str, k: int) -> RunResult:
     wall0 = time.perf_counter()
     cache = _CACHE.setdefault(study.digest, {})
     rid = run_id(label, k)
-    record = {"format": FORMAT, "id": rid, "label": label, "sample": k, "values": None,
-              "metrics": None, "error": None, "file": None}
+    case = study.case(label)
+    record = {"format": FORMAT, "id": rid, "label": label, "mode": case.mode, "sample": k,
+              "values": None, "metrics": None, "error": None, "file": None}
     data = None
     try:
         sample = build(study, k)
@@ -71,9 +72,9 @@ def run_task(study, label: str, k: int) -> RunResult:
                              **sample.sim)
         ctx = RunContext(true_robot, model, nominal, sample.config, options,
                          np.random.default_rng(run_ss), study.duration, cache,
-                         robot_info(sample))
-        run = study.case(label).run(ctx, label)
-        record["metrics"] = plain(run_metrics(true_robot, model, run))
+                         robot_info(sample), tuple(v.field for v in study.vary))
+        run, metrics = case.run(ctx, label)
+        record["metrics"] = plain(metrics)
         if study.keep_runs == "failures" and all(passed(record).values()):
             record["wall_seconds"] = time.perf_counter() - wall0
             return RunResult(record, None)
