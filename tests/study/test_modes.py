@@ -76,3 +76,39 @@ def test_keep_runs_failures_keeps_the_files_of_the_failing_runs_only(tmp_path):
     assert kinds == {False, True}
     again = run_study(study, tmp_path / "out", workers=1)  # a run without a file is done too
     assert again.computed == 0
+
+
+def test_keep_runs_worst_writes_only_the_worst_runs_files_run_again(tmp_path, capsys):
+    import json
+
+    from sheris.cli.main import main
+    from sheris.study.runner import keep_run_files
+    from sheris.study.store import StudyDir
+
+    text = ('format = "sheris.study/1"\nname = "w"\nsamples = 3\nseed = 2\nduration = 0.05\n'
+            'keep_runs = "worst"\n[[cases]]\nmode = "teleop"\nstream = "still"\n'
+            '[[vary]]\nfield = "robot.tool.mount.xyz"\ndistribution = "choice"\n'
+            'values = [[0.0, 0.0, 0.0], [300e-6, -200e-6, 0.0], [100e-6, 0.0, 0.0]]\n')
+    (tmp_path / "w.toml").write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["study", str(tmp_path / "w.toml"), "-o", str(out), "--workers", "1",
+                 "--json", "--no-report"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    worst = {summary["metrics"][m]["worst_run"] for m in ("tip_rms", "rcm_max", "violations")}
+    files = {p.stem for p in (out / "runs").glob("*.npz")}
+    assert files == worst and len(files) < 3  # the others kept their records only
+    for rid in worst:  # the file run again is the run the record describes
+        run = EvaluationRun.load(out / "runs" / f"{rid}.npz")
+        record = json.loads((out / "runs" / f"{rid}.json").read_text())
+        assert record["file"] == f"{rid}.npz"
+        assert run.recording.meta["study"]["values"] == record["values"]
+        assert any(rid in c for c in summary["worst_commands"].values())
+    study = loads(text)
+    other = next(p.stem for p in (out / "runs").glob("*.json") if p.stem not in worst)
+    path = out / "runs" / f"{other}.json"
+    record = json.loads(path.read_text())
+    record["metrics"]["rcm_max"] *= 1.5  # a record the run does not reproduce
+    path.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=f"{other}: run again, its metrics differ"):
+        keep_run_files(study, StudyDir(out, study), [other])
+    assert not (out / "runs" / f"{other}.npz").exists()

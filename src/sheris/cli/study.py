@@ -137,20 +137,27 @@ def study_command(args) -> int:
     return _conclude(args, console, study, outcome, notes)
 
 
+#: The metrics whose worst run the command opens (those the study's runs have).
+WORST = ("tip_rms", "rcm_max", "violations", "sclera_over_bound", "tremor_attenuation")
+
+
 def _worst_commands(study, summary, directory) -> dict:
     """``{what: command}`` opening the worst runs in ``sheris report`` and ``sheris view``
-    (the run's robot written beside it for the viewer)."""
+    (the run's robot written beside it for the viewer). A worst run whose file was not kept
+    (``keep_runs``) is run again for it."""
     from ..evaluation import EvaluationRun
+    from ..study.runner import keep_run_files
 
-    out, seen = {}, set()
-    for name in ("tip_rms", "rcm_max", "violations", "sclera_over_bound", "tremor_attenuation"):
+    worst = {}
+    for name in WORST:
         d = summary["metrics"].get(name)
-        if d is None or d["worst_run"] in seen:
-            continue
-        rid = d["worst_run"]
-        seen.add(rid)
+        if d is not None and d["worst_run"] not in worst.values():
+            worst[name] = d["worst_run"]
+    keep_run_files(study, directory, list(worst.values()))
+    out = {}
+    for name, rid in worst.items():
         run_file = directory.run_file(rid)
-        if not run_file.exists():  # a run that met every goal, not kept (keep_runs)
+        if not run_file.exists():  # a run that failed to run has none
             continue
         robot_file = directory.path / "robots" / f"{rid}.toml"
         try:

@@ -59,3 +59,29 @@ def run_study(study, out, *, workers: int = 1, ray: str | None = None,
         outcome.interrupted = True
     outcome.seconds = time.perf_counter() - t0
     return outcome
+
+
+def keep_run_files(study, directory: StudyDir, rids) -> list[str]:
+    """Give the runs ``rids`` (done, by their records) their run files: a run whose file was not
+    kept (``keep_runs``) is run again here, which reproduces it (its numbers depend on the
+    study, the sample and the label only); ``ValueError`` if the run's metrics come out
+    otherwise than its record says. Returns the ids run again."""
+    from .record import TIMING
+    from .task import run_task
+
+    again = []
+    for rid in rids:
+        record = directory.load_record(rid)
+        if record is None or record.get("file") or record.get("error"):
+            continue
+        result = run_task(study, record["label"], record["sample"], keep=True)
+
+        def behaviour(r):
+            return {k: v for k, v in (r.get("metrics") or {}).items() if k not in TIMING}
+
+        if behaviour(result.record) != behaviour(record) or result.data is None:
+            raise ValueError(f"{rid}: run again, its metrics differ from its record's (was "
+                             "the study's code or robot changed since it ran?)")
+        directory.write(result)
+        again.append(rid)
+    return again

@@ -11,8 +11,10 @@ file's ``[plant]``, or a plant file), ``controller_model`` (``"nominal"``: the c
 planner and the force estimator know the robot file as it is while the simulated robot is the
 drawn one: a calibration error; ``"perturbed"``: they know the drawn robot), ``robot`` (a
 parameter file; default: the command's ``--robot``, else the shipped one), ``duration`` (a cap
-on each run's simulated time, s), ``keep_runs`` (``"all"``, the default, or ``"failures"``:
-only the runs that fail a goal keep their run file). Tables: ``[sim]`` and ``[control]`` fix
+on each run's simulated time, s), ``keep_runs`` (``"all"``, the default; ``"failures"``:
+only the runs that fail a goal keep their run file; ``"worst"``: none while the study runs,
+the worst runs' at the end, run again: a run is a function of the study, its sample and its
+label, :mod:`sheris.study.sample`). Tables: ``[sim]`` and ``[control]`` fix
 simulation options and controller settings for every run; ``[[cases]]`` (:mod:`sheris.study.modes`);
 ``[[vary]]``: ``field`` and a distribution (:mod:`sheris.study.distributions`).
 
@@ -44,9 +46,10 @@ from .modes import MODES, Case
 FORMAT = "sheris.study/1"
 DOMAINS = ("robot", "plant", "sim", "control")
 CONTROLLER_MODELS = ("nominal", "perturbed")
-#: Which runs keep their run file: every one, or those that fail a goal (a standard trajectory's
-#: file is some 7 MB: a 1000-run study's are 7 GB; the records are always kept).
-KEEP_RUNS = ("all", "failures")
+#: Which runs keep their run file: every one, those that fail a goal, or only the worst runs,
+#: run again at the end (a standard trajectory's file is some 7 MB: a 1000-run study's are
+#: 7 GB; the records, some 2 kB each, are always kept).
+KEEP_RUNS = ("all", "failures", "worst")
 #: SimOptions fields a study does not set: its own (the step follows the controller, the seed
 #: is drawn per run, the plant is ``plant``) and the wall-clock pacing.
 SIM_FIXED = ("timestep", "seed", "realtime", "plant")

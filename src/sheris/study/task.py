@@ -47,8 +47,16 @@ def _nominal_robot(study, cache):
     return cache["nominal"]
 
 
-def run_task(study, label: str, k: int) -> RunResult:
-    """Run ``label`` on sample ``k`` of ``study``; see the module doc."""
+def keeps_file(study, record: dict) -> bool:
+    """Whether the run of ``record`` keeps its run file while the study runs (``keep_runs``)."""
+    if study.keep_runs == "worst":
+        return False
+    return study.keep_runs == "all" or not all(passed(record).values())
+
+
+def run_task(study, label: str, k: int, keep: bool | None = None) -> RunResult:
+    """Run ``label`` on sample ``k`` of ``study``; see the module doc. ``keep``: write its run
+    file (None: as the study's ``keep_runs`` says)."""
     from ..kinematics.robot import Robot
     from ..sim import SimOptions
     from .modes import RunContext
@@ -75,7 +83,7 @@ def run_task(study, label: str, k: int) -> RunResult:
                          robot_info(sample), tuple(v.field for v in study.vary))
         run, metrics = case.run(ctx, label)
         record["metrics"] = plain(metrics)
-        if study.keep_runs == "failures" and all(passed(record).values()):
+        if not (keeps_file(study, record) if keep is None else keep):
             record["wall_seconds"] = time.perf_counter() - wall0
             return RunResult(record, None)
         meta = dict(run.recording.meta)
