@@ -10,6 +10,8 @@
 2. Scaling: a study of ``--runs`` such runs (a new directory each time) on 1 worker (this
    process), on 2 local processes and on Ray's local cluster of 2 CPUs (skipped without Ray);
    wall seconds, the speed-ups (targets: 2 workers >= 1.8x one; Ray within 15 % of the pool).
+   Ray's start-up (``ray.init`` and its workers importing sheris, which a forked pool worker
+   inherits) is timed apart and the ratio given without and with it.
    Wall time counts what the other users of the machine take: the load average is printed
    before and after each.
 
@@ -107,6 +109,37 @@ def _capped(traj, seconds: float):
     return dataclasses.replace(traj, samples=TimedSamples(**fields))
 
 
+def _ray_start(cpus: int) -> float:
+    """Start a local Ray cluster of ``cpus`` CPUs as the study's engine would, and have each
+    worker import sheris (what a forked pool worker inherits): its wall seconds."""
+    import ray
+
+    t0 = time.perf_counter()
+    ray.init(num_cpus=cpus, include_dashboard=False, logging_level="ERROR",
+             log_to_driver=False)
+
+    @ray.remote(num_cpus=1)
+    def warm():
+        import sheris.study.task  # noqa: F401
+
+        time.sleep(0.5)  # hold the CPU: the next warm task goes to another worker
+        return os.getpid()
+
+    pids = set(ray.get([warm.remote() for _ in range(cpus)]))
+    assert len(pids) == cpus, pids
+    return time.perf_counter() - t0
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of its reaped descendants (a pool's workers; Ray's
+    daemons and workers once it is shut down)."""
+    import resource
+
+    me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
+                                                 resource.RUSAGE_CHILDREN))
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def scaling(tmp: Path, runs: int, seconds: float, ray: bool) -> None:
     from sheris.study import loads
     from sheris.study.runner import run_study
@@ -115,22 +148,42 @@ def scaling(tmp: Path, runs: int, seconds: float, ray: bool) -> None:
     engines = [("1 worker", dict(workers=1)), ("2 workers", dict(workers=2))]
     if ray:
         engines.append(("Ray local, 2 CPUs", dict(workers=2, ray="local")))
-    wall = {}
-    print(f"2. a study of {runs} runs ({seconds:g} s of the circle each), wall time")
+    wall, cpu, start = {}, {}, 0.0
+    print(f"2. a study of {runs} runs ({seconds:g} s of the circle each), wall time; CPU: the "
+          "tasks' own (sum over the runs) and the engine's whole (its processes, start-up "
+          "included)")
     for name, kwargs in engines:
         before = _load()
+        c0 = _cpu()
+        if "ray" in kwargs:  # its start-up timed apart: the engine uses the running cluster
+            start = _ray_start(kwargs["workers"])
+            print(f"   Ray start-up (ray.init, 2 workers importing sheris) {start:.1f} s; "
+                  f"load {before} before")
+            before = _load()
         t0 = time.perf_counter()
         outcome = run_study(study, tmp / name.replace(" ", "-"), **kwargs)
         wall[name] = time.perf_counter() - t0
+        if "ray" in kwargs:
+            import ray as _ray
+
+            _ray.shutdown()
+            time.sleep(1.0)  # its processes exit and are reaped
+        cpu[name] = _cpu() - c0
         assert outcome.computed == runs and not outcome.interrupted
-        errors = sum(r["error"] is not None for r in outcome.records.values())
+        records = outcome.records.values()
+        errors = sum(r["error"] is not None for r in records)
+        tasks = sum(r["cpu_seconds"] for r in records)
         print(f"   {name:<18} {wall[name]:7.1f} s ({wall[name] / runs:.3f} s/run, {errors} "
-              f"errors); load {before} before, {_load()} after")
+              f"errors); CPU: tasks {tasks:.1f} s, engine {cpu[name]:.1f} s; load {before} "
+              f"before, {_load()} after")
     one, two = wall["1 worker"], wall["2 workers"]
     print(f"   2 workers / 1 worker speed-up {one / two:.2f}x (target >= 1.8)")
     if ray:
         r = wall["Ray local, 2 CPUs"]
-        print(f"   Ray local / pool wall time {r / two:.2f} (target <= 1.15)")
+        print(f"   Ray local / pool wall time {r / two:.2f} without Ray's start-up, "
+              f"{(r + start) / two:.2f} with it (target <= 1.15; the pool's start, a fork, is "
+              f"in its time); CPU {cpu['Ray local, 2 CPUs'] / cpu['2 workers']:.2f} (the "
+              "engine's whole, start-up included)")
 
 
 def main() -> None:

@@ -70,6 +70,7 @@ def behaviour(records: dict) -> dict:
     for rid, r in records.items():
         r = dict(r)
         r.pop("wall_seconds", None)
+        r.pop("cpu_seconds", None)
         if r["metrics"] is not None:
             r["metrics"] = {k: v for k, v in r["metrics"].items() if k not in TIMING}
         out[rid] = r

@@ -54,7 +54,7 @@ COOPERATIVE_METRICS = {
 #: Every metric a record may hold.
 METRICS = {**TRACKING_METRICS, **COOPERATIVE_METRICS}
 #: Metrics that are this host's timing, not the run's behaviour (not compared across engines).
-TIMING = ("controller_p99", "wall_seconds")
+TIMING = ("controller_p99", "wall_seconds", "cpu_seconds")
 
 
 @dataclass(frozen=True)

@@ -61,7 +61,7 @@ def run_task(study, label: str, k: int, keep: bool | None = None) -> RunResult:
     from ..sim import SimOptions
     from .modes import RunContext
 
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     cache = _CACHE.setdefault(study.digest, {})
     rid = run_id(label, k)
     case = study.case(label)
@@ -84,7 +84,7 @@ def run_task(study, label: str, k: int, keep: bool | None = None) -> RunResult:
         run, metrics = case.run(ctx, label)
         record["metrics"] = plain(metrics)
         if not (keeps_file(study, record) if keep is None else keep):
-            record["wall_seconds"] = time.perf_counter() - wall0
+            _timing(record, wall0, cpu0)
             return RunResult(record, None)
         meta = dict(run.recording.meta)
         meta["study"] = {"name": study.name, "digest": study.digest, "id": rid,
@@ -96,5 +96,11 @@ def run_task(study, label: str, k: int, keep: bool | None = None) -> RunResult:
     except Exception as exc:  # noqa: BLE001: any failure of one run is that run's result
         record["error"] = f"{type(exc).__name__}: {exc}"
         data = None
-    record["wall_seconds"] = time.perf_counter() - wall0
+    _timing(record, wall0, cpu0)
     return RunResult(record, data)
+
+
+def _timing(record: dict, wall0: float, cpu0: float) -> None:
+    """The task's wall and CPU seconds (this process's: the host's share, not the run's)."""
+    record["wall_seconds"] = time.perf_counter() - wall0
+    record["cpu_seconds"] = time.process_time() - cpu0
