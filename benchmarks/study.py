@@ -140,6 +140,25 @@ def _cpu() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
+def _descendants_cpu() -> float:
+    """CPU seconds of this process's live descendants (Linux /proc; 0 elsewhere): Ray's
+    daemons and workers before it is shut down (they are not reaped by this process)."""
+    procs = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        procs[int(stat.parent.name)] = (int(fields[1]), int(fields[11]) + int(fields[12]))
+    tree, grown = {os.getpid()}, True
+    while grown:
+        new = {pid for pid, (ppid, _) in procs.items() if ppid in tree and pid not in tree}
+        tree |= new
+        grown = bool(new)
+    tree.discard(os.getpid())
+    return sum(procs[pid][1] for pid in tree) / os.sysconf("SC_CLK_TCK")
+
+
 def scaling(tmp: Path, runs: int, seconds: float, ray: bool) -> None:
     from sheris.study import loads
     from sheris.study.runner import run_study
@@ -163,12 +182,13 @@ def scaling(tmp: Path, runs: int, seconds: float, ray: bool) -> None:
         t0 = time.perf_counter()
         outcome = run_study(study, tmp / name.replace(" ", "-"), **kwargs)
         wall[name] = time.perf_counter() - t0
+        live = 0.0
         if "ray" in kwargs:
             import ray as _ray
 
+            live = _descendants_cpu()  # the daemons' and workers' (not reaped by us)
             _ray.shutdown()
-            time.sleep(1.0)  # its processes exit and are reaped
-        cpu[name] = _cpu() - c0
+        cpu[name] = _cpu() - c0 + live
         assert outcome.computed == runs and not outcome.interrupted
         records = outcome.records.values()
         errors = sum(r["error"] is not None for r in records)
