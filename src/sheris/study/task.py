@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .record import FORMAT, passed, plain, run_metrics
+from .record import FORMAT, passed, plain
 from .sample import build, robot_info, run_seeds
 
 #: What a worker process keeps between its tasks, per study digest: the nominal robot and the
@@ -47,17 +47,26 @@ def _nominal_robot(study, cache):
     return cache["nominal"]
 
 
-def run_task(study, label: str, k: int) -> RunResult:
-    """Run ``label`` on sample ``k`` of ``study``; see the module doc."""
+def keeps_file(study, record: dict) -> bool:
+    """Whether the run of ``record`` keeps its run file while the study runs (``keep_runs``)."""
+    if study.keep_runs == "worst":
+        return False
+    return study.keep_runs == "all" or not all(passed(record).values())
+
+
+def run_task(study, label: str, k: int, keep: bool | None = None) -> RunResult:
+    """Run ``label`` on sample ``k`` of ``study``; see the module doc. ``keep``: write its run
+    file (None: as the study's ``keep_runs`` says)."""
     from ..kinematics.robot import Robot
     from ..sim import SimOptions
     from .modes import RunContext
 
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     cache = _CACHE.setdefault(study.digest, {})
     rid = run_id(label, k)
-    record = {"format": FORMAT, "id": rid, "label": label, "sample": k, "values": None,
-              "metrics": None, "error": None, "file": None}
+    case = study.case(label)
+    record = {"format": FORMAT, "id": rid, "label": label, "mode": case.mode, "sample": k,
+              "values": None, "metrics": None, "error": None, "file": None}
     data = None
     try:
         sample = build(study, k)
@@ -71,11 +80,11 @@ def run_task(study, label: str, k: int) -> RunResult:
                              **sample.sim)
         ctx = RunContext(true_robot, model, nominal, sample.config, options,
                          np.random.default_rng(run_ss), study.duration, cache,
-                         robot_info(sample))
-        run = study.case(label).run(ctx, label)
-        record["metrics"] = plain(run_metrics(true_robot, model, run))
-        if study.keep_runs == "failures" and all(passed(record).values()):
-            record["wall_seconds"] = time.perf_counter() - wall0
+                         robot_info(sample), tuple(v.field for v in study.vary))
+        run, metrics = case.run(ctx, label)
+        record["metrics"] = plain(metrics)
+        if not (keeps_file(study, record) if keep is None else keep):
+            _timing(record, wall0, cpu0)
             return RunResult(record, None)
         meta = dict(run.recording.meta)
         meta["study"] = {"name": study.name, "digest": study.digest, "id": rid,
@@ -87,5 +96,11 @@ def run_task(study, label: str, k: int) -> RunResult:
     except Exception as exc:  # noqa: BLE001: any failure of one run is that run's result
         record["error"] = f"{type(exc).__name__}: {exc}"
         data = None
-    record["wall_seconds"] = time.perf_counter() - wall0
+    _timing(record, wall0, cpu0)
     return RunResult(record, data)
+
+
+def _timing(record: dict, wall0: float, cpu0: float) -> None:
+    """The task's wall and CPU seconds (this process's: the host's share, not the run's)."""
+    record["wall_seconds"] = time.perf_counter() - wall0
+    record["cpu_seconds"] = time.process_time() - cpu0
