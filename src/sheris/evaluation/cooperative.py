@@ -72,6 +72,23 @@ def run_cooperative(robot, trajectory, *, adaptive: bool = True,
     """Simulate the surgeon following ``trajectory`` in cooperative mode (the reference's
     duration plus ``settle`` s, or ``duration`` s). ``fault(t, shifts) -> shifts`` may alter
     each FBG sample the mode sees (fault injection)."""
+    return simulate_cooperative(robot, trajectory, adaptive=adaptive, config=config,
+                                cooperative=cooperative, surgeon=surgeon, seed=seed,
+                                duration=duration, settle=settle, fault=fault)[0]
+
+
+def simulate_cooperative(robot, trajectory, *, adaptive: bool = True,
+                         config: ControllerConfig | None = None,
+                         cooperative: CooperativeConfig | None = None,
+                         surgeon: SurgeonParams | None = None, seed: int = 0,
+                         duration: float | None = None, settle: float = 0.5, fault=None,
+                         sim_robot=None, sim_options=None, record: bool = False):
+    """:func:`run_cooperative` with what a study changes: the simulation may be another robot
+    (``sim_robot``, the drawn one; the surgeon and the handle sensor act on it, the mode and
+    the controller know ``robot``) under other options (``sim_options``; default: the
+    controller's timestep, ``seed``, the eye free to turn), and ``record`` keeps the
+    simulation's recording and the controller's cycles. ``(CooperativeRun, Recording or None,
+    CooperativeLoop)``."""
     from ..sim import SimOptions, Simulation
     from ..sim.handle import HandleSensor
 
@@ -79,15 +96,19 @@ def run_cooperative(robot, trajectory, *, adaptive: bool = True,
     coop = (CooperativeConfig() if cooperative is None else cooperative).replace(
         adaptive=adaptive, timestep=config.timestep)
     total = trajectory.duration + settle if duration is None else duration
-    sim = Simulation(robot, SimOptions(timestep=config.timestep, seed=seed, eye_rotation=True))
+    real = robot if sim_robot is None else sim_robot
+    options = (SimOptions(timestep=config.timestep, seed=seed, eye_rotation=True)
+               if sim_options is None else sim_options)
+    sim = Simulation(real, options)
     sim.reset(trajectory.q_start)
     mode = CooperativeMode(robot, coop)
-    loop = CooperativeLoop(Controller(robot, config), mode, keep_log=False)
-    hand = Surgeon(robot, trajectory, surgeon, duration=total + 1.0, dt=config.timestep,
+    loop = CooperativeLoop(Controller(robot, config), mode, keep_log=record)
+    hand = Surgeon(real, trajectory, surgeon, duration=total + 1.0, dt=config.timestep,
                    seed=seed, joystick_rate=coop.joystick_rate)
-    sensor = HandleSensor(robot, rng=np.random.default_rng((seed, 0x4A4D)))
-    trocar = np.array(robot.eye.instrument_trocar_in_base)
-    centre = np.array(robot.eye.centre_in_base)
+    sensor = HandleSensor(real, rng=np.random.default_rng((seed, 0x4A4D)))
+    trocar = np.array(real.eye.instrument_trocar_in_base)
+    centre = np.array(real.eye.centre_in_base)
+    eye_free = sim.options.eye_rotation  # a fixed eye takes no load
     log: dict[str, list] = {k: [] for k in (
         "t", "q", "qd", "tip", "intended", "tremor", "sclera", "port", "pivot", "level",
         "action", "resisting", "status", "seconds")}
@@ -96,7 +117,8 @@ def run_cooperative(robot, trajectory, *, adaptive: bool = True,
         if fault is not None:
             state = _Faulted(state, fault)
         force, torque, joystick = hand.hand(state)
-        sim.push_eye(hand.eye_force(state.t), trocar)
+        if eye_free:
+            sim.push_eye(hand.eye_force(state.t), trocar)
         mode.set_inputs(sensor.read(state.t, state.q, force, torque), joystick)
         qd = loop(state)
         s = mode.status
@@ -117,12 +139,16 @@ def run_cooperative(robot, trajectory, *, adaptive: bool = True,
         return qd
 
     wall0 = time.perf_counter()
+    if record:
+        sim.start_recording()
     sim.run(round(total / config.timestep) * config.timestep, controller=cycle, record=False)
+    recording = sim.stop_recording() if record else None
     a = {k: np.array(v) for k, v in log.items()}
-    return CooperativeRun(trajectory.name, adaptive, a["t"], a["q"], a["qd"], a["tip"],
-                          a["intended"], a["tremor"], a["sclera"], a["port"], a["pivot"],
-                          a["level"], a["action"], a["resisting"], a["status"], a["seconds"],
-                          config, coop, hand.params, time.perf_counter() - wall0)
+    run = CooperativeRun(trajectory.name, adaptive, a["t"], a["q"], a["qd"], a["tip"],
+                         a["intended"], a["tremor"], a["sclera"], a["port"], a["pivot"],
+                         a["level"], a["action"], a["resisting"], a["status"], a["seconds"],
+                         config, coop, hand.params, time.perf_counter() - wall0)
+    return run, recording, loop
 
 
 class _Faulted:
