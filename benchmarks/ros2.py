@@ -78,8 +78,10 @@ def stages(cycles: int) -> dict:
     backend = SimulatedRobot(robot)
     rn = RobotNode(robot, backend, node)
     writer = TopicWriter(node, rn.ns, robot.joint_names, rn._every, rn._centre.tolist())
-    for name in rn._every:  # a matched reader for each, as on a real graph
-        peer.subscribe(rn.topic(name), TYPES[name], lambda s: None)
+    for name in rn._every:  # a matched reader for each, as on a real graph; no listener:
+        # a Python callback on Cyclone's threads would take this process's GIL in the middle
+        # of the stages timed (the server's own subscriptions are polled by its loop)
+        peer.reader(rn.topic(name), TYPES[name])
     time.sleep(1.0)
     rn._state_command("enable")
     servo = m.JointState(name=JOINTS, velocity=[0.0] * 7).serialize()

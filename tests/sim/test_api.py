@@ -155,3 +155,38 @@ def test_circle_controller_checks_its_arguments(robot, q_start):
                           ({"gain": float("inf")}, "gain"), ({"rcm_gain": 0.0}, "rcm_gain")):
         with pytest.raises(ValueError, match=field):
             CircleController(robot, **{"start_tip": tip, **kwargs})
+
+
+def test_a_packed_state_is_the_state_built_field_by_field(sim):
+    """``SimState.packed`` (one block, what ``state()`` makes every cycle) against the field by
+    field constructor: the same values, read-only, and not changed by later steps."""
+    sim.command_velocity(0.5 * sim.robot.velocity_limit)
+    sim.step(3)
+    s = sim.state()
+    fields = ("q", "qd", "q_cmd", "tip_pose", "tip_force_in_base", "sclera_force_in_base",
+              "eye_rotation")
+    ref = SimState(s.t, *(np.array(getattr(s, k)) for k in fields[:4]), s.rcm_error,
+                   *(np.array(getattr(s, k)) for k in fields[4:6]), np.array(s.fbg_shifts),
+                   np.array(s.eye_rotation))
+    kept = {k: np.array(getattr(s, k)) for k in fields}
+    sim.step(5)
+    for k in fields:
+        a = getattr(s, k)
+        assert np.array_equal(a, getattr(ref, k)) and np.array_equal(a, kept[k]), k
+        assert a.dtype == np.float64 and not a.flags.writeable, k
+        with pytest.raises(ValueError):
+            a.setflags(write=True)  # a view of the read-only block cannot be made writable
+    assert s.q_cmd.tolist() == (0.5 * sim.robot.velocity_limit).tolist()
+    assert s.t == ref.t and s.rcm_error == ref.rcm_error
+
+
+def test_a_command_at_the_speed_limit_is_taken_beyond_it_refused(sim):
+    vmax = sim.robot.velocity_limit
+    sim.command_velocity(-vmax)
+    for i in range(7):
+        qd = np.zeros(7)
+        qd[i] = vmax[i] * 1.001
+        with pytest.raises(ValueError, match=rf"qd\[{i}\] \({sim.robot.joint_names[i]}\): "
+                                             "beyond the speed limit"):
+            sim.command_velocity(qd)
+    assert sim.state().q_cmd.tolist() == (-vmax).tolist()

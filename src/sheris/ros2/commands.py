@@ -54,8 +54,47 @@ def joint_values(topic: str, field: str, values, names, joint_names) -> np.ndarr
     return _finite(topic, field, values, joint_names)
 
 
+class _Limits:
+    """A robot's joint names and speed limits as Python values, for the checks of a 1 kHz
+    stream (on floats ~2 µs, the general path's numpy ~40 µs)."""
+
+    _of: dict = {}
+
+    def __init__(self, robot):
+        self.robot = robot  # (kept: the cache is keyed by its id)
+        self.names = list(robot.joint_names)
+        self.vmax = robot.velocity_limit.tolist()
+
+    @classmethod
+    def of(cls, robot) -> _Limits:
+        limits = cls._of.get(id(robot))
+        if limits is None or limits.robot is not robot:
+            limits = cls._of[id(robot)] = cls(robot)
+        return limits
+
+
+def _fast_velocity(values, names, robot) -> np.ndarray | None:
+    """The velocities when they are the common case: 7 finite floats within the limits, in
+    the robot's order (no names, or the robot's names in its order); else None (the general
+    checks then take them, and name what is wrong)."""
+    limits = _Limits.of(robot)
+    if names and list(names) != limits.names:
+        return None
+    try:
+        v = [float(x) for x in values]
+    except (TypeError, ValueError):
+        return None
+    if len(v) != len(limits.vmax) or not math.isfinite(sum(v)) \
+            or not all(map(float.__le__, map(abs, v), limits.vmax)):
+        return None
+    return np.array(v)
+
+
 def joint_velocity(topic: str, values, names, robot, field: str = "velocity") -> np.ndarray:
     """Joint velocities (m/s, rad/s), each within its speed limit."""
+    qd = _fast_velocity(values, names, robot)
+    if qd is not None:
+        return qd
     qd = joint_values(topic, field, values, names, robot.joint_names)
     vmax = robot.velocity_limit
     over = np.flatnonzero(np.abs(qd) > vmax)

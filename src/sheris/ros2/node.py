@@ -40,7 +40,7 @@ from . import publisher as topics
 from . import messages as m
 from .dds import LATCHED, Node
 from .modes import CartesianServo, JointServo
-from .ring import RowBuilder, Snapshot, StateRing, snapshot
+from .ring import Snapshot, StateRing, snapshot
 from .robot import home_configuration
 
 PERIOD = 1e-3
@@ -58,6 +58,8 @@ GAZEBO_COMMANDS = "/velocity_controller/commands"
 GAZEBO_WRENCH = "/tool/wrench"
 HANDLE_WRENCH = "handle/measured_cf"
 _ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+_NAN3, _NAN6, _NAN9 = (np.full(n, np.nan) for n in (3, 6, 9))  # absent values in a row
 STATES = ("DISABLED", "ENABLED", "PAUSED", "FAULT")
 
 
@@ -87,18 +89,23 @@ class RobotNode:
         self.data = self.controller.new_data()
         self._eye = robot.eye
         self._centre = np.array(robot.eye.centre_in_base)
-        self._estimator = None
+        self._estimator = self._monitor = None
+        # FBG read + estimate (every cycle by default): the streaming monitor's step, one call
+        # into the C++ core (~10 µs; the estimate with the gratings it found faulty as dead)
+        self._force_every = max(1, round(1.0 / (cmd.check_rate("force", force_rate) * PERIOD))) \
+            if force_rate else 0
         if getattr(backend, "has_fbg", False):
-            from ..force import ForceEstimator
+            from ..force import ForceEstimator, ForceMonitor
             self._estimator = ForceEstimator.from_robot(robot)
+            if self._force_every:
+                self._monitor = ForceMonitor(self._estimator,
+                                             sample_period=self._force_every * PERIOD)
+        self._faults_said = 0
         from ..sim.handle import HandleSensor
         # the handle's force/torque sensor; no hand holds it in the server: bias and noise
         self._handle = HandleSensor(robot)
         self.home_q = home_configuration(robot)
-        # FBG read + estimate: the largest part of a cycle (~0.2 ms); every cycle by default
-        self._force_every = max(1, round(1.0 / (cmd.check_rate("force", force_rate) * PERIOD))) \
-            if force_rate else 0
-        self._forces_last = (np.zeros(3), np.zeros(3), False, None)
+        self._forces_last = (_ZERO3, _ZERO3, False, None)
 
         self.state = "DISABLED"
         self.is_homed = True
@@ -115,7 +122,6 @@ class RobotNode:
         self._inbox: collections.deque = collections.deque()
         self._lines: collections.deque = collections.deque()
         self._ring = StateRing()
-        self._row = RowBuilder()
         self._publisher = None  # started with the loop (topics.start)
         self._publisher_broken = False
         self._state = None  # a stepped robot's state after the last step (read once a cycle)
@@ -331,35 +337,27 @@ class RobotNode:
             self._tick.set()
 
     def _put_row(self, cycle, s, qd_cmd, tip_force, sclera_force, valid, fbg) -> None:
-        """This cycle's row into the ring, the doorbell rung (the publisher's: never waits).
-        The twist and the tool wrench only on the cycles their topics are due."""
-        r = self._row
-        r.row[1] = time.time()
-        r.set("q", s.q)
-        r.set("qd", s.qd)
-        r.set("qd_cmd", qd_cmd)
-        r.set("tip_pose", s.tip_pose.ravel())
-        r.set("tip_force", tip_force)
-        r.set("sclera_force", sclera_force)
-        r.row[45] = valid
-        r.set("fbg", np.nan if fbg is None else fbg)
+        """This cycle's row into the ring (its fields straight into the slot, one copy), the
+        doorbell rung (the publisher's: never waits). The twist and the tool and handle
+        wrenches only on the cycles their topics are due (NaN otherwise)."""
+        every = self._every
         true_tip = getattr(s, "tip_force_in_base", None)
         true_sclera = getattr(s, "sclera_force_in_base", None)
-        r.set("true_tip_force", np.nan if true_tip is None else true_tip)
-        r.set("true_sclera_force", np.nan if true_sclera is None else true_sclera)
-        every = self._every
-        if "measured_cv" in every:
-            r.set("twist", self.robot.jacobian(s.q) @ s.qd if cycle % every["measured_cv"] == 0
-                  else np.nan)
-        if GAZEBO_WRENCH in every:
-            r.set("tool_wrench", self._wrench_in_tool(s.q, s.tip_pose, tip_force, sclera_force,
-                                                      true_tip, true_sclera)
-                  if cycle % every[GAZEBO_WRENCH] == 0 else np.nan)
-        if HANDLE_WRENCH in every:  # the handle sensor's reading (H frame): bias and noise,
-            # no hand holds the server's handle
-            r.set("handle_wrench", self._handle.read(r.row[1], s.q, _ZERO3, _ZERO3).wrench
-                  if cycle % every[HANDLE_WRENCH] == 0 else np.nan)
-        self._ring.put(cycle, r.row)
+        wall = time.time()
+        n = every.get("measured_cv")
+        twist = self.robot.jacobian(s.q) @ s.qd if n and cycle % n == 0 else _NAN6
+        n = every.get(GAZEBO_WRENCH)
+        tool = self._wrench_in_tool(s.q, s.tip_pose, tip_force, sclera_force, true_tip,
+                                    true_sclera) if n and cycle % n == 0 else _NAN6
+        n = every.get(HANDLE_WRENCH)  # the handle sensor's reading (H frame): bias and
+        # noise, no hand holds the server's handle
+        handle = self._handle.read(wall, s.q, _ZERO3, _ZERO3).wrench \
+            if n and cycle % n == 0 else _NAN6
+        self._ring.put_parts(cycle, (
+            (wall,), s.q, s.qd, qd_cmd, s.tip_pose.ravel(), tip_force, sclera_force,
+            (1.0 if valid else 0.0,), _NAN9 if fbg is None else fbg, twist, tool,
+            _NAN3 if true_tip is None else true_tip,
+            _NAN3 if true_sclera is None else true_sclera, handle))
         p = self._publisher
         if p is not None:
             p.doorbell.ring()
@@ -372,17 +370,35 @@ class RobotNode:
         return wall if getattr(self.mode, "wall_clock", False) else state.t
 
     def _forces(self, state):
-        if self._estimator is None or not self._force_every:
-            return np.zeros(3), np.zeros(3), False, None
+        """(tip force in B, sclera force in B, both valid, the FBG shifts) of this cycle's
+        sample (N, N, -, m); zeros and not valid where the estimate is not finite."""
+        if self._monitor is None:
+            return _ZERO3, _ZERO3, False, None
         if self.cycles % self._force_every:
             return self._forces_last
-        fbg = np.array(state.fbg_shifts)
-        est = self._estimator.estimate(fbg, state.q)
+        fbg = state.fbg_shifts
+        monitor = self._monitor
+        try:
+            est = monitor.step(fbg, state.q)
+        except ValueError:  # shifts or joints the estimator cannot take: no estimate
+            self._forces_last = (_ZERO3, _ZERO3, False, None)
+            return self._forces_last
         tip = state.tip_pose[:3, :3] @ est.tip_force_in_tip[0]
-        tip, ok_tip = cmd.finite_or_zero(tip)
-        sclera, ok_sclera = cmd.finite_or_zero(est.sclera_force_in_base[0])
-        self._forces_last = (tip, sclera, ok_tip and ok_sclera, fbg)
+        sclera = est.sclera_force_in_base[0]
+        ok_tip = math.isfinite(sum(tip.tolist()))
+        ok_sclera = math.isfinite(sum(sclera.tolist()))
+        self._forces_last = (tip if ok_tip else _ZERO3, sclera.copy() if ok_sclera else _ZERO3,
+                             ok_tip and ok_sclera, fbg)
+        if len(monitor.faults) > self._faults_said:
+            self._say_faults()
         return self._forces_last
+
+    def _say_faults(self) -> None:
+        faults = list(self._monitor.faults.values())
+        for f in faults[self._faults_said:]:
+            self.line("warning", f"fbg: grating {f.grating} declared {f.kind} (sample "
+                      f"{f.sample}); estimated without it from now on")
+        self._faults_said = len(faults)
 
     def _idle_mode(self):
         return self.default_mode() if self.default_mode is not None else HoldMode(self._eye)

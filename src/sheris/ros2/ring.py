@@ -25,6 +25,10 @@ FIELDS = {"stamp": (0, 1), "wall": (1, 1), "q": (2, 7), "qd": (9, 7), "qd_cmd": 
           "force_valid": (45, 1), "fbg": (46, 9), "twist": (55, 6), "tool_wrench": (61, 6),
           "true_tip_force": (67, 3), "true_sclera_force": (70, 3), "handle_wrench": (73, 6)}
 WIDTH = 79
+# put_parts writes the fields one after the other: keep them contiguous, in order
+assert [a for a, _ in FIELDS.values()] == list(np.cumsum([0] + [n for _, n in FIELDS.values()])
+                                               [:-1]) and sum(n for _, n in FIELDS.values()) \
+    == WIDTH
 SLOTS = 256
 _HEAD = 8  # bytes before the rows: int64 head
 
@@ -103,6 +107,16 @@ class StateRing:
         slot = self.rows[cycle % self.slots]
         slot[0] = -1.0
         slot[1:] = row[1:]
+        slot[0] = cycle
+        self._head[0] = cycle
+
+    def put_parts(self, cycle: int, parts) -> None:
+        """Write cycle ``cycle``'s row from its fields after the stamp, in :data:`FIELDS`
+        order (arrays or sequences, :data:`WIDTH` - 1 numbers in all), straight into its slot:
+        one copy, no staging row."""
+        slot = self.rows[cycle % self.slots]
+        slot[0] = -1.0
+        np.concatenate(parts, out=slot[1:])
         slot[0] = cycle
         self._head[0] = cycle
 

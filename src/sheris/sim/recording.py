@@ -70,6 +70,29 @@ class SimState:
             put(self, name, _frozen(value))
         put(self, "_fbg", fbg_shifts if callable(fbg_shifts) else _frozen(fbg_shifts))
 
+    @classmethod
+    def packed(cls, t: float, q, qd, q_cmd, tip_pose, rcm_error: float, tip_force_in_base,
+               sclera_force_in_base, fbg_shifts, eye_rotation) -> SimState:
+        """The state of :meth:`__init__` from float64 arrays of the right shapes (a
+        simulation's own buffers), copied at once into one read-only block that the fields
+        view (a 1 kHz loop makes one a cycle: ~5 µs here, ~25 µs field by field)."""
+        block = np.concatenate((q, qd, q_cmd, tip_pose.ravel(), tip_force_in_base,
+                                sclera_force_in_base, eye_rotation))
+        block.setflags(write=False)
+        self = object.__new__(cls)
+        put = object.__setattr__
+        put(self, "t", float(t))
+        put(self, "rcm_error", float(rcm_error))
+        put(self, "q", block[0:7])
+        put(self, "qd", block[7:14])
+        put(self, "q_cmd", block[14:21])
+        put(self, "tip_pose", block[21:37].reshape(4, 4))
+        put(self, "tip_force_in_base", block[37:40])
+        put(self, "sclera_force_in_base", block[40:43])
+        put(self, "eye_rotation", block[43:46])
+        put(self, "_fbg", fbg_shifts if callable(fbg_shifts) else _frozen(fbg_shifts))
+        return self
+
     @property
     def fbg_shifts(self) -> np.ndarray:
         fbg = self._fbg

@@ -39,6 +39,8 @@ WIDTH = _start
 # add() writes the row by position: keep it in step with CHANNELS.
 assert (_COLUMNS["tip_pose"], _COLUMNS["fbg"], WIDTH) == (slice(22, 38), slice(45, 54), 57)
 FBG = _COLUMNS["fbg"]
+_Q, _POSE, _TIP, _SCLERA = (_COLUMNS[k] for k in ("q", "tip_pose", "tip_force_in_base",
+                                                 "sclera_force_in_base"))
 
 
 class SensorLog:
@@ -112,17 +114,20 @@ class SensorLog:
 
     def _compute_small(self, rows: np.ndarray, t: float) -> bool:
         """``_compute_fbg``'s numbers for a few rows, one core call each, written into their
-        FBG columns; False if a row is not finite (the batch path then says where)."""
-        core, sensor = self._sensor._core, self._sensor
-        q, pose, tip, sclera = (_COLUMNS[k] for k in ("q", "tip_pose", "tip_force_in_base",
-                                                      "sclera_force_in_base"))
+        FBG columns; False if a row is not finite (the batch path then says where). The noise
+        and the band edge as ``FbgSensor._finish`` does them (the same draws, one (n, 9)
+        block), without its per-call lookups: a 1 kHz loop reads one row a cycle."""
+        core, fbg_sim_shifts = self._sensor._core, _core.fbg_sim_shifts
         clamp = not self._noise
         for row in rows:
-            if not _core.fbg_sim_shifts(core, row[FBG], row[q], row[pose], row[tip],
-                                        row[sclera], t, t, t, clamp):
+            if not fbg_sim_shifts(core, row[FBG], row[_Q], row[_POSE], row[_TIP], row[_SCLERA],
+                                  t, t, t, clamp):
                 return False
-        if self._noise:  # the draws of a batch: one (n, 9) block is the same numbers
-            sensor._finish(rows[:, FBG], True, self._rng, sensor.params.noise_std)
+        if self._noise:
+            shifts = rows[:, FBG]
+            shifts += self._rng.normal(0.0, self._sensor.params.noise_std, shifts.shape)
+            limit = self._sensor.params.saturation
+            np.minimum(np.maximum(shifts, -limit, out=shifts), limit, out=shifts)
         return True
 
     def retire(self) -> None:

@@ -172,10 +172,10 @@ class Simulation:
         ``ValueError`` naming the joint if not finite or beyond its speed limit (never
         clamped)."""
         qd = checks.vector("qd", qd, 7)
-        vmax = self.robot.velocity_limit
-        bad = np.abs(qd) > vmax * (1.0 + 1e-12)
-        if bad.any():
-            i = int(np.argmax(bad))
+        # on Python floats (~1 µs; numpy's compare and any ~6 µs on 7 numbers): every cycle
+        if not all(map(float.__le__, map(abs, qd.tolist()), self._speed_limits)):
+            vmax = self.robot.velocity_limit
+            i = int(np.argmax(np.abs(qd) > vmax * (1.0 + 1e-12)))
             raise ValueError(f"qd[{i}] ({self.robot.joint_names[i]}): beyond the speed limit "
                              f"±{vmax[i]!r} (got {qd[i]!r})")
         self._cmd = qd
@@ -341,11 +341,9 @@ class Simulation:
             if self._compensator is not None:  # the snake at its modelled bend
                 q[5:7] = self._compensator.bend(q[5:7])
             tip_pose = self.robot.forward(q)
-        return SimState(t=self.time, q=q, qd=qd, q_cmd=self._cmd,
-                        tip_pose=tip_pose, rcm_error=stepper.rcm_error,
-                        tip_force_in_base=stepper.tip_force,
-                        sclera_force_in_base=stepper.sclera_force,
-                        fbg_shifts=self._log.fbg_reader(), eye_rotation=self._eye_rotation())
+        return SimState.packed(self.time, q, qd, self._cmd, tip_pose, stepper.rcm_error,
+                               stepper.tip_force, stepper.sclera_force, self._log.fbg_reader(),
+                               self._eye_rotation())
 
     @property
     def data(self) -> mujoco.MjData:
@@ -395,6 +393,7 @@ class Simulation:
                 and np.array_equal(self._dadr, np.arange(b, b + 7))):
             raise RuntimeError("MJCF: the 7 actuated joints must come first, in order")
         self._q = d.qpos[a:a + 7]
+        self._speed_limits = (self.robot.velocity_limit * (1.0 + 1e-12)).tolist()
         self._qd = d.qvel[b:b + 7]
         self._zero_rotation = _readonly(np.zeros(3))
         self._command_row = np.zeros(7)  # the log's command column, with a plant
