@@ -120,7 +120,7 @@ def stages(cycles: int) -> dict:
         v = row.tolist()
         stamp = (int(v[1]), 0)
         for name in rn._every:
-            if rn.cycles % rn._every[name] == 0:
+            if (rn.cycles - writer.offsets[name]) % rn._every[name] == 0:
                 a = pc()
                 data = writer._pack(name, v, stamp)
                 if data is not None:

@@ -178,6 +178,11 @@ def test_a_packed_state_is_the_state_built_field_by_field(sim):
             a.setflags(write=True)  # a view of the read-only block cannot be made writable
     assert s.q_cmd.tolist() == (0.5 * sim.robot.velocity_limit).tolist()
     assert s.t == ref.t and s.rcm_error == ref.rcm_error
+    now, st = sim.state(), sim._stepper  # the stepper's outputs read afresh: the same
+    for name, fresh in (("tip_pose", st.tip_pose), ("tip_force_in_base", st.tip_force),
+                        ("sclera_force_in_base", st.sclera_force)):
+        assert np.array_equal(getattr(now, name), fresh), name
+    assert not np.array_equal(now.tip_pose, s.tip_pose)  # it moved since s
 
 
 def test_a_command_at_the_speed_limit_is_taken_beyond_it_refused(sim):

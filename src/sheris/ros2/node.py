@@ -149,6 +149,10 @@ class RobotNode:
                     and not (name == "fbg/measured" and self._estimator is None)]
         self._every = {name: max(1, round(1.0 / (self.rates[name] * PERIOD)))
                        for name in streamed}
+        self._offsets = topics.offsets(self._every)
+        # the derived values' due cycles: (every, offset), or None when not published
+        self._due = {name: (self._every[name], self._offsets[name]) if name in self._every
+                     else None for name in topics.DERIVED}
         for name in ("error", "warning", "status"):
             self._writers[name] = n.publisher(t(name), m.String)
         self._writers["operating_state"] = n.publisher(t("operating_state"), m.OperatingState,
@@ -233,7 +237,7 @@ class RobotNode:
         """Start the topic publisher (its writers exist when this returns), then the loop."""
         self._publisher = topics.start(self.publisher_mode, self.node, self._ring, {
             "namespace": self.ns, "joint_names": list(self.robot.joint_names),
-            "every": self._every, "centre": self._centre.tolist(),
+            "every": self._every, "offsets": self._offsets, "centre": self._centre.tolist(),
             "priority": max(self.priority - 1, 0)})
         self._publish_state()
         for target, name in ((self._control_loop, "sheris-control"),
@@ -340,19 +344,19 @@ class RobotNode:
         """This cycle's row into the ring (its fields straight into the slot, one copy), the
         doorbell rung (the publisher's: never waits). The twist and the tool and handle
         wrenches only on the cycles their topics are due (NaN otherwise)."""
-        every = self._every
+        due = self._due
         true_tip = getattr(s, "tip_force_in_base", None)
         true_sclera = getattr(s, "sclera_force_in_base", None)
         wall = time.time()
-        n = every.get("measured_cv")
-        twist = self.robot.jacobian(s.q) @ s.qd if n and cycle % n == 0 else _NAN6
-        n = every.get(GAZEBO_WRENCH)
+        d = due["measured_cv"]
+        twist = self.robot.jacobian(s.q) @ s.qd if d and (cycle - d[1]) % d[0] == 0 else _NAN6
+        d = due[GAZEBO_WRENCH]
         tool = self._wrench_in_tool(s.q, s.tip_pose, tip_force, sclera_force, true_tip,
-                                    true_sclera) if n and cycle % n == 0 else _NAN6
-        n = every.get(HANDLE_WRENCH)  # the handle sensor's reading (H frame): bias and
-        # noise, no hand holds the server's handle
+                                    true_sclera) if d and (cycle - d[1]) % d[0] == 0 else _NAN6
+        d = due[HANDLE_WRENCH]  # the handle sensor's reading (H frame): bias and noise, no
+        # hand holds the server's handle
         handle = self._handle.read(wall, s.q, _ZERO3, _ZERO3).wrench \
-            if n and cycle % n == 0 else _NAN6
+            if d and (cycle - d[1]) % d[0] == 0 else _NAN6
         self._ring.put_parts(cycle, (
             (wall,), s.q, s.qd, qd_cmd, s.tip_pose.ravel(), tip_force, sclera_force,
             (1.0 if valid else 0.0,), _NAN9 if fbg is None else fbg, twist, tool,

@@ -12,7 +12,9 @@ cycle into its CDR bytes (:mod:`.fastcdr`) and writes them. It runs either
 - in a thread of the server (``publisher="thread"``): the arrangement before, kept as the
   baseline of ``benchmarks/ros2.py`` (the writes share the loop's GIL).
 
-A topic is due at cycle c when c is a multiple of its ``every`` (cycles per message).
+A topic is due at cycle c when c - offset is a multiple of its ``every`` (cycles per message);
+the offsets (0 but for the topics the loop computes for: :func:`offsets`) spread that work
+over the cycles.
 """
 
 from __future__ import annotations
@@ -42,6 +44,20 @@ TYPES = {"measured_js": m.JointState, "setpoint_js": m.JointState,
          "/tool/wrench": m.WrenchStamped, "handle/measured_cf": m.WrenchStamped}
 _START_TIMEOUT = 60.0
 _STOP_TIMEOUT = 5.0
+
+
+#: Topics whose values the loop computes only on their due cycles (the twist, the tool wrench,
+#: the handle sensor's reading): each a different cycle, so no cycle does all three.
+DERIVED = ("measured_cv", "/tool/wrench", "handle/measured_cf")
+
+
+def offsets(every: dict) -> dict:
+    """topic -> the cycle offset of its messages: the derived topics of equal rates spread
+    over their period (0, 1/3, 2/3 of it), the rest 0."""
+    out = {name: 0 for name in every}
+    for k, name in enumerate(n for n in DERIVED if n in every):
+        out[name] = (k * every[name]) // len(DERIVED)
+    return out
 
 
 def check_mode(mode) -> str:
@@ -102,10 +118,12 @@ class TopicWriter:
     """Writes the streamed topics of the rows it is given on a :class:`~sheris.ros2.dds.Node`.
 
     ``every``: topic -> cycles per message (only the topics to publish); ``centre``: the eye
-    centre in the base frame (m), the origin of ``measured_cp``."""
+    centre in the base frame (m), the origin of ``measured_cp``; ``offsets``: topic -> the
+    cycle offset of its messages (:func:`offsets`, the default)."""
 
-    def __init__(self, node, namespace: str, joint_names, every: dict, centre):
+    def __init__(self, node, namespace: str, joint_names, every: dict, centre, offsets_=None):
         self.every = dict(every)
+        self.offsets = offsets(self.every) if offsets_ is None else dict(offsets_)
         self._centre = [float(c) for c in centre]
         self._writers = {name: node.publisher(topic_name(namespace, name), TYPES[name])
                          for name in self.every}
@@ -127,8 +145,9 @@ class TopicWriter:
         wall = v[1]
         sec = int(wall)
         stamp = (sec, min(int(round((wall - sec) * 1e9)), 999_999_999))
+        offset = self.offsets
         for name, every in self.every.items():
-            if cycle % every == 0:
+            if (cycle - offset[name]) % every == 0:
                 data = self._pack(name, v, stamp)
                 if data is not None:
                     fastcdr.write(self._writers[name], data)
@@ -224,7 +243,7 @@ class ThreadPublisher:
 
     def __init__(self, node, ring: StateRing, config: dict):
         self._writer = TopicWriter(node, config["namespace"], config["joint_names"],
-                                   config["every"], config["centre"])
+                                   config["every"], config["centre"], config.get("offsets"))
         self._ring = ring
         self.doorbell = Doorbell()
         self._thread = None
@@ -316,7 +335,7 @@ def main(argv=None) -> int:
                 priority=config.get("priority", 0))
     try:
         writer = TopicWriter(node, config["namespace"], config["joint_names"],
-                             config["every"], config["centre"])
+                             config["every"], config["centre"], config.get("offsets"))
         writer.last = ring.head
         print("ready", flush=True)
         serve_doorbell(config["doorbell_fd"], ring, writer, parent=config["parent"])

@@ -126,6 +126,12 @@ class Simulation:
             self._plant.bind(self._q, self._qd, self._data.qfrc_applied[b + 5:b + 7],
                              self._data.ctrl)
         self._stepper = self._make_stepper()
+        # the core stepper's outputs are views of its own buffers, rewritten in place by each
+        # step: taken once (each property read makes a new array object); another stepper's
+        # (a test's oracle) are read each time
+        st = self._stepper
+        self._views = (st.tip_pose, st.tip_force, st.sclera_force) \
+            if type(st) is _core.SimStepper else None
         self._sensor_steps = options.sensor_steps
         self._control_steps = options.control_steps
         self.reset(np.clip(np.zeros(7), robot.lower, robot.upper))
@@ -335,14 +341,17 @@ class Simulation:
         bend when the plant's compensator is on) and the tip pose is their forward kinematics;
         the forces and the RCM error stay true."""
         stepper = self._stepper
-        q, qd, tip_pose = self._q, self._qd, stepper.tip_pose
+        views = self._views
+        tip_pose, tip_force, sclera_force = views if views is not None else (
+            stepper.tip_pose, stepper.tip_force, stepper.sclera_force)
+        q, qd = self._q, self._qd
         if self._plant is not None:
             q, qd = self._plant.measure(q, qd)
             if self._compensator is not None:  # the snake at its modelled bend
                 q[5:7] = self._compensator.bend(q[5:7])
             tip_pose = self.robot.forward(q)
         return SimState.packed(self.time, q, qd, self._cmd, tip_pose, stepper.rcm_error,
-                               stepper.tip_force, stepper.sclera_force, self._log.fbg_reader(),
+                               tip_force, sclera_force, self._log.fbg_reader(),
                                self._eye_rotation())
 
     @property
