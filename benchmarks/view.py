@@ -3,7 +3,9 @@
 The loop runs in its own thread, paced to 1 ms like ``sheris serve``'s (sleep to the next
 deadline): a :class:`~sheris.teleop.TeleopSession` driven by the target gizmo, which a
 stand-in browser (viser's websocket protocol on 127.0.0.1, ``tests/view/view_client.py``)
-drags on a 1 mm circle at 30 Hz while it receives every scene update. Two cases, interleaved
+drags on a 1 mm circle at 30 Hz while it receives every scene update, in its own process as a
+real browser is (in a thread of this one, its websocket reading took this process's GIL for
+every message: a cost of the benchmark, not of the view). Two cases, interleaved
 ``--repeats`` times in the same process:
 
 - ``bare``: the same loop and gizmo motion fed directly, no view;
@@ -28,6 +30,7 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -42,8 +45,9 @@ from sheris.view import GizmoDevice
 from sheris.view.loops import watch_session
 from sheris.view.server import COMMANDS, LiveView
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "view"))
-from view_client import Client, wait_for  # noqa: E402 (the browser stand-in)
+CLIENT = Path(__file__).resolve().parents[1] / "tests" / "view" / "view_client.py"
+sys.path.insert(0, str(CLIENT.parent))
+from view_client import wait_for  # noqa: E402
 
 PERIOD = 1e-3
 #: Cycles per block of the within-run comparison (drawing on, then paused, alternately).
@@ -98,28 +102,52 @@ def dragger(move, centre_in_eye, R, stop: threading.Event) -> threading.Thread:
     return th
 
 
+class BrowserProcess:
+    """The browser stand-in (``tests/view/view_client.py``) in its own process, as a real
+    browser is: receiving the scene and dragging the gizmo cost the view's process nothing of
+    its own (in a thread here they took this process's GIL for every message)."""
+
+    def __init__(self, port: int):
+        self.proc = subprocess.Popen(
+            [sys.executable, str(CLIENT), str(port)], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, text=True)
+        if self.proc.stdout.readline().strip() != "connected":
+            self.proc.kill()
+            raise RuntimeError("the browser stand-in did not connect")
+
+    def drag(self, position_mm, wxyz) -> None:
+        self.proc.stdin.write(" ".join(repr(float(v)) for v in (*position_mm, *wxyz)) + "\n")
+        self.proc.stdin.flush()
+
+    def close(self) -> int:
+        """Stop it; the messages it received."""
+        self.proc.stdin.close()
+        out = self.proc.stdout.read()
+        self.proc.wait(10)
+        return int(out.split()[-1]) if out.split() else 0
+
+
 def case(robot, duration: float, with_view: bool) -> dict:
     session = TeleopSession(robot)
     gizmo = GizmoDevice(session.teleop_config)
-    view = client = None
+    view = browser = None
     stop = threading.Event()
+    received = 0
     try:
         if with_view:
             view = LiveView(robot, "127.0.0.1", 0, controls=COMMANDS, gizmo=gizmo).start()
             watch_session(session, view, gizmo)
-            client = Client(view.port)
+            browser = BrowserProcess(view.port)
             wait_for(lambda: view.clients() == 1, what="the client")
             view.commands.append("enable")
             session.advance(())
             wait_for(lambda: view._gizmo.visible, what="the gizmo")
-
-            def move(p, wxyz):
-                client.move_gizmo("/gizmo", p * 1e3, wxyz)
+            p, R = gizmo.pose()
+            browser.drag(p * 1e3, Rotation.from_matrix(R).as_quat(scalar_first=True))
         else:
             gizmo.engage(session.sim.state().tip_pose, robot.eye.centre_in_base)
-            move = gizmo.set_pose
-        p, R = gizmo.pose()
-        dragger(move, p, R, stop)
+            p, R = gizmo.pose()
+            dragger(gizmo.set_pose, p, R, stop)
         updates0 = view.updates if view else 0
         wall0 = time.perf_counter()
         on_block = None
@@ -128,16 +156,20 @@ def case(robot, duration: float, with_view: bool) -> dict:
                 view.paused = k % 2 == 1
         periods, compute, cpu, overruns = loop(session, gizmo, duration, on_block)
         wall = time.perf_counter() - wall0
+        updates = view.updates - updates0 if view else 0
+        if browser is not None:
+            received, browser = browser.close(), None
         return {"periods": periods, "compute": compute, "cpu": cpu, "overruns": overruns,
                 # drawing half the time (on blocks only)
-                "frames_per_s": 2.0 * (view.updates - updates0) / wall if view else 0.0,
+                "frames_per_s": 2.0 * updates / wall if view else 0.0,
+                "messages_received": received,
                 "tip_moved": float(np.linalg.norm(session.sim.state().tip_pose[:3, 3]
                                                   - robot.eye.centre_in_base - p)),
                 "gizmo_moves": gizmo.moves}
     finally:
         stop.set()
-        if client is not None:
-            client.close()
+        if browser is not None:
+            browser.close()
         if view is not None:
             view.stop()
 
@@ -166,7 +198,8 @@ def main() -> int:
             "cpu_median": float(np.median(np.concatenate([r["cpu"] for r in rs]))),
             "overrun_share": sum(r["overruns"] for r in rs) / len(periods),
             "frames_per_s": statistics.median(r["frames_per_s"] for r in rs),
-            "gizmo_moves": sum(r["gizmo_moves"] for r in rs)}
+            "gizmo_moves": sum(r["gizmo_moves"] for r in rs),
+            "messages_received": sum(r["messages_received"] for r in rs)}
     # within the view's runs: each drawing block against the paused block after it
     block_ratio = {"period": [], "cpu": []}
     for r in runs["view"]:

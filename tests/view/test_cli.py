@@ -133,6 +133,9 @@ def test_serve_with_a_view_serves_the_page():
         port = int(re.search(r"view: http://127\.0\.0\.1:(\d+)", line).group(1))
         client = Client(port)
         wait_for(lambda: client.received > 0, what="the scene")
+        # the loop runs from "ready" on (its publisher process may take seconds to start on a
+        # loaded host; before the first cycle there is nothing new to draw)
+        assert "ready" in proc.stdout.readline()
         seen = client.received
         time.sleep(1.0)
         assert client.received > seen  # frames keep coming from the node's snapshots

@@ -10,17 +10,22 @@ from sheris.view.loops import apply_session_commands, observer, publishing, watc
 
 
 class FakeView:
-    """What the loops use of a LiveView: wants_frame, publish, commands."""
+    """What the loops use of a LiveView: wants_frame, publish, cycle_done, commands."""
 
     def __init__(self):
         import collections
 
         self.wants_frame = True
         self.frames = []
+        self.cycles_done = 0
         self.commands = collections.deque()
 
     def publish(self, frame):
         self.frames.append(frame)
+        self.wants_frame = False
+
+    def cycle_done(self):
+        self.cycles_done += 1
         self.wants_frame = False
 
 
@@ -126,8 +131,11 @@ def test_serve_buttons_are_state_commands_and_the_gizmo_teleoperates(robot):
         tip_pose = robot.forward(q)
 
     hook, teleop_hook = node.cycle_hooks[0], node.cycle_hooks[1]
+    assert view.source_cycles  # the view reads the source after a cycle, when it asked
     view.commands.extend(["enable", "hold", "resume"])
     hook(node, State, 0.0, np.zeros(3))
+    hook(node, State, 0.0, np.zeros(3))
+    assert view.cycles_done == 1  # once per frame asked for
     assert node.queued == [("state", "enable"), ("state", "pause"), ("state", "resume")]
     assert gizmo.engaged  # on the tip
     node.state = "ENABLED"

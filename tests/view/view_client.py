@@ -58,3 +58,49 @@ def wait_for(condition, timeout: float = 10.0, what: str = "condition") -> None:
         if time.monotonic() > t_end:
             raise AssertionError(f"timed out waiting for {what}")
         time.sleep(0.01)
+
+
+def drag_circle(client: Client, centre_mm, wxyz, stop: threading.Event, *, rate: float = 30.0,
+                radius_mm: float = 1.0, turn_hz: float = 0.25) -> None:
+    """Drag the gizmo ``/gizmo`` on a circle of ``radius_mm`` in E's x-y plane through
+    ``centre_mm`` (a hand on the mouse) at ``rate`` Hz until ``stop``."""
+    import math
+
+    t0 = time.perf_counter()
+    while not stop.wait(1.0 / rate):
+        a = 2.0 * math.pi * turn_hz * (time.perf_counter() - t0)
+        p = (centre_mm[0] + radius_mm * (math.cos(a) - 1.0),
+             centre_mm[1] + radius_mm * math.sin(a), centre_mm[2])
+        client.move_gizmo("/gizmo", p, wxyz)
+
+
+def main(argv=None) -> int:
+    """A browser in its own process (as a real one is: its websocket work is not the view's
+    process's): ``python view_client.py PORT`` connects, receives every message and prints
+    ``connected``; a line ``X Y Z W QX QY QZ`` on stdin (mm, wxyz) starts dragging the gizmo on
+    a 1 mm circle from there at 30 Hz; at EOF on stdin it prints the messages received and
+    exits."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    client = Client(int(args[0]))
+    stop = threading.Event()
+    dragger = None
+    print("connected", flush=True)
+    line = sys.stdin.readline()
+    if line.strip():
+        values = [float(x) for x in line.split()]
+        dragger = threading.Thread(target=drag_circle, args=(client, values[:3], values[3:],
+                                                             stop), daemon=True)
+        dragger.start()
+        sys.stdin.read()  # until the parent closes it
+    stop.set()
+    if dragger is not None:
+        dragger.join(timeout=5)
+    print(client.received, flush=True)
+    client.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

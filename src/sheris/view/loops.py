@@ -87,9 +87,12 @@ def watch_node(node, view, gizmo: GizmoDevice | None = None, teleop_config=None)
     to the node's command queue as ``state_command`` would (enable, pause for hold, resume);
     with a gizmo (and no other teleoperation) the gizmo teleoperates the node."""
     view.source = lambda: from_node(node)
+    view.source_cycles = True  # read right after a cycle (the hook below says when)
     commands = {"enable": "enable", "hold": "pause", "resume": "resume"}
 
     def cycle(node, state, wall, tip_force) -> None:
+        if view.wants_frame:
+            view.cycle_done()
         while view.commands:
             command = view.commands.popleft()
             node._queue("state", commands[command])

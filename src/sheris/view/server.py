@@ -42,8 +42,14 @@ SWITCH_INTERVAL = 2e-4
 COMMANDS = ("enable", "hold", "resume")
 #: Tip positions kept in the trail, and the move (mm) that adds one.
 TRAIL_POINTS, TRAIL_STEP = 600, 0.005
-#: Rate (Hz) of the panel's text and the trail, the larger messages.
+#: Rate (Hz) of the panel's text and the trail, the larger messages (each on a frame of its
+#: own: no frame carries both).
 SLOW_RATE = 5.0
+#: The longest the view's thread waits at a tick for the loop's next frame (s). It asks for one
+#: and draws as soon as it is there, right after the loop's cycle: the drawing then runs in the
+#: loop's sleep, not in the middle of its work (where the two threads would trade the
+#: interpreter every switch interval, stretching the cycle).
+FRESH_WAIT = 0.01
 GOOD, WARN, BAD = "#1a7f37", "#b07d00", "#cf222e"
 
 
@@ -108,6 +114,10 @@ class LiveView:
         self.paused = False
         #: a callable -> ViewFrame | None polled by the view's thread in place of publish()
         self.source = None
+        #: the loop calls :meth:`cycle_done` after its cycles (a ``source`` the view then
+        #: reads right after a cycle, as it draws a published frame)
+        self.source_cycles = False
+        self._fresh = threading.Event()  # a frame was published (or a cycle done) as asked
         self._drawn: ViewFrame | None = None
         self._trail: collections.deque = collections.deque(maxlen=TRAIL_POINTS)
         self._snap = None  # a gizmo pose to show (set by the loop's thread, drawn here)
@@ -162,6 +172,14 @@ class LiveView:
         """The latest frame (called from the loop; never blocks)."""
         self._frame = frame
         self.wants_frame = False
+        self._fresh.set()
+
+    def cycle_done(self) -> None:
+        """For a ``source``: the loop's cycle just ended (called from the loop; never
+        blocks): when the view asked for a frame, it reads the source now."""
+        if self.wants_frame:
+            self.wants_frame = False
+            self._fresh.set()
 
     def snap_gizmo(self, position_in_eye, R_in_eye) -> None:
         """Show the gizmo at this pose (m, 3x3), e.g. on the tip when teleoperation engages."""
@@ -225,6 +243,8 @@ class LiveView:
         self._forces = s.add_arrows("/forces", np.zeros((1, 2, 3)), (0, 0, 0), shaft_radius=0.05,
                                     head_radius=0.15, head_length=0.3, visible=False)
         self._forces_shown: tuple = ()
+        self._tip_shown: tuple = ()  # the last position, orientation... sent (no resend)
+        self._target_shown: tuple = ((), (), ())  # position, wxyz, direction
         self.server.initial_camera.position = tuple(self._orbit_position())
         self.server.initial_camera.look_at = (0.0, 0.0, 0.0)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
@@ -327,9 +347,20 @@ class LiveView:
             if time.perf_counter() - next_t > period:
                 next_t = time.perf_counter()
             try:
+                self._await_frame()
                 self.draw_pending()
             except Exception as exc:  # a view must never take the loop down: say it, go on
                 print(f"sheris view: update failed: {type(exc).__name__}: {exc}", flush=True)
+
+    def _await_frame(self) -> None:
+        """With someone watching: ask the loop for its next frame and wait for it (up to
+        :data:`FRESH_WAIT`; a loop that has stopped publishing leaves the last frame)."""
+        if self.paused or (self.source is not None and not self.source_cycles) \
+                or not self.clients():
+            return
+        self._fresh.clear()
+        self.wants_frame = True
+        self._fresh.wait(FRESH_WAIT)
 
     def draw_pending(self) -> bool:
         """Draw the latest frame if it is new and someone watches; True if drawn."""
@@ -348,7 +379,8 @@ class LiveView:
         self.draw(frame)
         self._drawn = frame
         self.updates += 1
-        self.wants_frame = True
+        # the next tick asks for the next frame (a frame built now would wait there unused)
+        self.wants_frame = self.source is not None and not self.source_cycles
         return True
 
     def clearances(self, frame: ViewFrame):
@@ -368,26 +400,44 @@ class LiveView:
         tool = ToolPose.of(self.robot, frame.q)
         if not self._trail or np.linalg.norm(self._trail[-1] - tool.tip) > TRAIL_STEP:
             self._trail.append(tool.tip)
-        # the panel and the trail (the large messages) at a few Hz, the scene every frame
-        slow = self.updates % max(1, round(self.rate / SLOW_RATE)) == 0
+        # the panel and the trail (the large messages) at a few Hz, on frames of their own;
+        # the scene every frame, each node only when it changed
+        every = max(2, round(self.rate / SLOW_RATE))
+        k = self.updates % every
         with self.server.atomic():
             self._tool.points = tool.segments()
-            self._tip.position = tuple(tool.tip)
-            if slow and len(self._trail) > 1:
+            tip = tuple(tool.tip.tolist())
+            if tip != self._tip_shown:
+                self._tip.position = self._tip_shown = tip
+            if k == 0 and len(self._trail) > 1:
                 trail = np.array(self._trail)
                 self._trail_node.points = np.stack([trail[:-1], trail[1:]], axis=1)
                 self._trail_node.visible = True
             if frame.target_in_eye is not None:
-                self._target.position = tuple(np.asarray(frame.target_in_eye) * MM)
-                if frame.target_direction is not None:
-                    self._target.wxyz = tuple(quaternion_z_to(frame.target_direction))
-                self._target.visible = True
+                self._draw_target(frame)
             self._draw_forces(frame, tool)
-            if slow:
+            if k == every // 2 or not self.updates:  # (the first frame: a trail of one)
                 text = self.panel_html(frame, self.clearances(frame))
                 if text != self._panel_text:
                     self._panel.content = text
                     self._panel_text = text
+
+    def _draw_target(self, frame: ViewFrame) -> None:
+        """The target's frame, its messages only for what changed."""
+        position = tuple((np.asarray(frame.target_in_eye, dtype=float) * MM).tolist())
+        shown = self._target_shown
+        if position != shown[0]:
+            self._target.position = position
+        wxyz = shown[1]
+        if frame.target_direction is not None:
+            direction = tuple(np.asarray(frame.target_direction, dtype=float).tolist())
+            if direction != shown[2]:
+                wxyz = tuple(quaternion_z_to(direction).tolist())
+                self._target.wxyz = wxyz
+                shown = (shown[0], wxyz, direction)
+        if not self._target.visible:
+            self._target.visible = True
+        self._target_shown = (position, wxyz, shown[2])
 
     def _draw_forces(self, frame: ViewFrame, tool: ToolPose) -> None:
         """The estimated and true tip forces at the tip, the sclera force at the trocar: one
