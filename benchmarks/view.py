@@ -20,7 +20,11 @@ then their median), the drawing / paused block ratios (the goal: period within 5
 view's frames drawn per second while drawing (the goal: >= 30), overruns, and the load
 average.
 
-    .venv/bin/python benchmarks/view.py [--repeats 3] [--duration 4] [--json]
+Then ``sheris serve``'s loop (``--serve`` s, default 10; the robot node, its publisher process,
+SCHED_FIFO) with the view reading its snapshots and a browser connected, its 500 ms blocks
+alternately drawing and paused: the period medians and p99 of both and their ratio.
+
+    .venv/bin/python benchmarks/view.py [--repeats 3] [--duration 4] [--serve 10] [--json]
 """
 
 from __future__ import annotations
@@ -174,10 +178,71 @@ def case(robot, duration: float, with_view: bool) -> dict:
             view.stop()
 
 
+def serve_case(robot, duration: float, priority: int) -> dict:
+    """``sheris serve``'s loop (the robot node on the simulation, its publisher process, the
+    loop under SCHED_FIFO ``priority`` if allowed) with the view (``watch_node``) and the
+    browser stand-in connected, ENABLED and holding; blocks of 500 ms alternately drawing and
+    paused. Its period medians per block (the node's own record of its cycles)."""
+    import random
+
+    from sheris.ros2 import dds
+    from sheris.ros2.node import RobotNode
+    from sheris.ros2.robot import SimulatedRobot
+    from sheris.view.loops import watch_node
+
+    participant = dds.Node(random.SystemRandom().randint(150, 230))
+    node = RobotNode(robot, SimulatedRobot(robot), participant, priority=priority)
+    gizmo = GizmoDevice()
+    view = LiveView(robot, "127.0.0.1", 0, controls=COMMANDS, gizmo=gizmo).start()
+    watch_node(node, view, gizmo)
+    browser = None
+    try:
+        node.start()
+        browser = BrowserProcess(view.port)
+        wait_for(lambda: view.clients() == 1, what="the client")
+        node._queue("state", "enable")
+        time.sleep(1.0)
+        marks, updates = [], []
+        for k in range(max(2, int(duration / 0.5)) // 2 * 2):
+            view.paused = k % 2 == 1
+            marks.append(node.cycles)
+            u0 = view.updates
+            time.sleep(0.5)
+            updates.append(view.updates - u0)
+        marks.append(node.cycles)
+        periods = np.array(node._periods)  # [i]: between cycles i + 1 and i + 2
+        blocks = [periods[a:b - 1] for a, b in zip(marks[:-1], marks[1:])]
+        ratios = [float(np.median(on) / np.median(off)) for on, off in zip(blocks[::2],
+                                                                            blocks[1::2])]
+        drawing = np.concatenate(blocks[::2])
+        paused = np.concatenate(blocks[1::2])
+        stats = node.loop_stats()
+        return {"blocks_ratio_period_median": statistics.median(ratios), "pairs": len(ratios),
+                "drawing_period_median": float(np.median(drawing)),
+                "drawing_period_p99": float(np.percentile(drawing, 99)),
+                "paused_period_median": float(np.median(paused)),
+                "paused_period_p99": float(np.percentile(paused, 99)),
+                "drawing_overrun_share": float(np.mean(drawing > 1.05e-3)),
+                "paused_overrun_share": float(np.mean(paused > 1.05e-3)),
+                "frames_per_s": statistics.median(u / 0.5 for u in updates[::2]),
+                "compute_median": stats["compute_median"]}
+    finally:
+        if browser is not None:
+            browser.close()
+        node.stop()
+        view.stop()
+        participant.close()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", type=float, default=4.0, help="s per case and repeat")
+    ap.add_argument("--serve", type=float, default=10.0,
+                    help="s of sheris serve's loop with the view, drawing and paused blocks "
+                    "(0: none; default 10)")
+    ap.add_argument("--priority", type=int, default=50,
+                    help="SCHED_FIFO priority of the serve loop (default 50, as sheris serve)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     robot = Robot.reference()
@@ -221,6 +286,9 @@ def main() -> int:
         float(np.median(v["compute"]) / np.median(b["compute"])) for b, v in pairs)
     result["ratio_cpu_median"] = statistics.median(
         float(np.median(v["cpu"]) / np.median(b["cpu"])) for b, v in pairs)
+    if args.serve > 0:
+        result["serve"] = serve_case(robot, args.serve, args.priority)
+        result["load_average_end"] = os.getloadavg()
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -241,6 +309,16 @@ def main() -> int:
           f"{BLOCK} cycles): period median {result['blocks_ratio_period_median']:.3f}, "
           f"loop-thread CPU median {result['blocks_ratio_cpu_median']:.3f} "
           "(goal: period within 5 %, >= 30 frames/s)")
+    if "serve" in result:
+        r = result["serve"]
+        print(f"  sheris serve's loop with the view ({r['pairs']} pairs of 500 ms blocks, load "
+              f"average at the end {' '.join(f'{x:.2f}' for x in result['load_average_end'])}):"
+              f" period median drawing {r['drawing_period_median'] * 1e3:.3f} ms (p99 "
+              f"{r['drawing_period_p99'] * 1e3:.3f}), paused {r['paused_period_median'] * 1e3:.3f}"
+              f" ms (p99 {r['paused_period_p99'] * 1e3:.3f}); drawing / paused "
+              f"{r['blocks_ratio_period_median']:.3f}; periods over 1.05 ms "
+              f"{r['drawing_overrun_share']:.1%} / {r['paused_overrun_share']:.1%}; view "
+              f"{r['frames_per_s']:.1f} frames/s")
     return 0
 
 

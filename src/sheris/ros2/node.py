@@ -127,6 +127,8 @@ class RobotNode:
         self._state = None  # a stepped robot's state after the last step (read once a cycle)
         self._tick = threading.Event()
         self._stop = threading.Event()
+        #: set while the control loop sleeps between its cycles (the live view draws then)
+        self.idle = threading.Event()
         self._threads: list[threading.Thread] = []
         self.cycles = 0
         self.overruns = 0
@@ -289,7 +291,9 @@ class RobotNode:
                         next_t = end
                 delay = next_t - time.perf_counter()
                 if delay > 0:
+                    self.idle.set()
                     time.sleep(delay)
+                    self.idle.clear()
         except Exception as exc:  # stop safely and say why
             self.line("error", f"control loop stopped: {type(exc).__name__}: {exc}")
         finally:

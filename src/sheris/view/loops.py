@@ -88,6 +88,7 @@ def watch_node(node, view, gizmo: GizmoDevice | None = None, teleop_config=None)
     with a gizmo (and no other teleoperation) the gizmo teleoperates the node."""
     view.source = lambda: from_node(node)
     view.source_cycles = True  # read right after a cycle (the hook below says when)
+    view.loop_idle = getattr(node, "idle", None)  # drawn in pieces while the loop sleeps
     commands = {"enable": "enable", "hold": "pause", "resume": "resume"}
 
     def cycle(node, state, wall, tip_force) -> None:

@@ -50,6 +50,9 @@ SLOW_RATE = 5.0
 #: loop's sleep, not in the middle of its work (where the two threads would trade the
 #: interpreter every switch interval, stretching the cycle).
 FRESH_WAIT = 0.01
+#: The longest a piece of a frame waits for the loop's sleep (s): a loop that stopped, or
+#: runs behind and never sleeps, does not stop the view.
+IDLE_WAIT = 0.003
 GOOD, WARN, BAD = "#1a7f37", "#b07d00", "#cf222e"
 
 
@@ -118,6 +121,9 @@ class LiveView:
         #: reads right after a cycle, as it draws a published frame)
         self.source_cycles = False
         self._fresh = threading.Event()  # a frame was published (or a cycle done) as asked
+        #: an Event the loop sets while it sleeps between cycles (None: none): the view draws
+        #: in pieces, each when it is set, so that it does not take the interpreter mid-cycle
+        self.loop_idle: threading.Event | None = None
         self._drawn: ViewFrame | None = None
         self._trail: collections.deque = collections.deque(maxlen=TRAIL_POINTS)
         self._snap = None  # a gizmo pose to show (set by the loop's thread, drawn here)
@@ -395,8 +401,17 @@ class LiveView:
         except ValueError:
             return None
 
+    def _between_cycles(self) -> None:
+        """Wait (up to a few ms) until the loop sleeps between its cycles, if it says when."""
+        idle = self.loop_idle
+        if idle is not None:
+            idle.wait(IDLE_WAIT)
+
     def draw(self, frame: ViewFrame) -> None:
-        """Move every node to ``frame`` (the view's thread)."""
+        """Move every node to ``frame`` (the view's thread), in pieces each started while the
+        loop sleeps (:attr:`loop_idle`)."""
+        wait = self._between_cycles
+        wait()
         tool = ToolPose.of(self.robot, frame.q)
         if not self._trail or np.linalg.norm(self._trail[-1] - tool.tip) > TRAIL_STEP:
             self._trail.append(tool.tip)
@@ -404,23 +419,31 @@ class LiveView:
         # the scene every frame, each node only when it changed
         every = max(2, round(self.rate / SLOW_RATE))
         k = self.updates % every
+        segments = tool.segments()
+        wait()
         with self.server.atomic():
-            self._tool.points = tool.segments()
+            self._tool.points = segments
             tip = tuple(tool.tip.tolist())
             if tip != self._tip_shown:
                 self._tip.position = self._tip_shown = tip
-            if k == 0 and len(self._trail) > 1:
-                trail = np.array(self._trail)
-                self._trail_node.points = np.stack([trail[:-1], trail[1:]], axis=1)
-                self._trail_node.visible = True
+        wait()
+        with self.server.atomic():
             if frame.target_in_eye is not None:
                 self._draw_target(frame)
             self._draw_forces(frame, tool)
-            if k == every // 2 or not self.updates:  # (the first frame: a trail of one)
-                text = self.panel_html(frame, self.clearances(frame))
-                if text != self._panel_text:
-                    self._panel.content = text
-                    self._panel_text = text
+        if k == 0 and len(self._trail) > 1:
+            wait()
+            trail = np.array(self._trail)
+            with self.server.atomic():
+                self._trail_node.points = np.stack([trail[:-1], trail[1:]], axis=1)
+                self._trail_node.visible = True
+        if k == every // 2 or not self.updates:  # (the first frame: a trail of one)
+            wait()
+            text = self.panel_html(frame, self.clearances(frame))
+            if text != self._panel_text:
+                wait()
+                self._panel.content = text
+                self._panel_text = text
 
     def _draw_target(self, frame: ViewFrame) -> None:
         """The target's frame, its messages only for what changed."""
