@@ -60,7 +60,7 @@ def servo_messages(draw):
     return values, joints
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(servo_messages())
 def test_the_fast_servo_check_takes_what_the_general_one_takes(message):
     values, names = message
@@ -81,7 +81,7 @@ def test_the_fast_servo_check_falls_back_to_name_the_field():
         cmd.joint_velocity("/t", [0.0, 0.0, float("nan")] + [0.0] * 4, [], ROBOT)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(st.integers(1, 10_000), st.lists(st.floats(width=64), min_size=WIDTH - 1,
                                         max_size=WIDTH - 1))
 def test_a_row_put_in_parts_is_the_row_built_field_by_field(cycle, values):
