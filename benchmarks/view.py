@@ -3,7 +3,9 @@
 The loop runs in its own thread, paced to 1 ms like ``sheris serve``'s (sleep to the next
 deadline): a :class:`~sheris.teleop.TeleopSession` driven by the target gizmo, which a
 stand-in browser (viser's websocket protocol on 127.0.0.1, ``tests/view/view_client.py``)
-drags on a 1 mm circle at 30 Hz while it receives every scene update. Two cases, interleaved
+drags on a 1 mm circle at 30 Hz while it receives every scene update, in its own process as a
+real browser is (in a thread of this one, its websocket reading took this process's GIL for
+every message: a cost of the benchmark, not of the view). Two cases, interleaved
 ``--repeats`` times in the same process:
 
 - ``bare``: the same loop and gizmo motion fed directly, no view;
@@ -18,7 +20,11 @@ then their median), the drawing / paused block ratios (the goal: period within 5
 view's frames drawn per second while drawing (the goal: >= 30), overruns, and the load
 average.
 
-    .venv/bin/python benchmarks/view.py [--repeats 3] [--duration 4] [--json]
+Then ``sheris serve``'s loop (``--serve`` s, default 10; the robot node, its publisher process,
+SCHED_FIFO) with the view reading its snapshots and a browser connected, its 500 ms blocks
+alternately drawing and paused: the period medians and p99 of both and their ratio.
+
+    .venv/bin/python benchmarks/view.py [--repeats 3] [--duration 4] [--serve 10] [--json]
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -42,8 +49,9 @@ from sheris.view import GizmoDevice
 from sheris.view.loops import watch_session
 from sheris.view.server import COMMANDS, LiveView
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "view"))
-from view_client import Client, wait_for  # noqa: E402 (the browser stand-in)
+CLIENT = Path(__file__).resolve().parents[1] / "tests" / "view" / "view_client.py"
+sys.path.insert(0, str(CLIENT.parent))
+from view_client import wait_for  # noqa: E402
 
 PERIOD = 1e-3
 #: Cycles per block of the within-run comparison (drawing on, then paused, alternately).
@@ -98,28 +106,52 @@ def dragger(move, centre_in_eye, R, stop: threading.Event) -> threading.Thread:
     return th
 
 
+class BrowserProcess:
+    """The browser stand-in (``tests/view/view_client.py``) in its own process, as a real
+    browser is: receiving the scene and dragging the gizmo cost the view's process nothing of
+    its own (in a thread here they took this process's GIL for every message)."""
+
+    def __init__(self, port: int):
+        self.proc = subprocess.Popen(
+            [sys.executable, str(CLIENT), str(port)], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, text=True)
+        if self.proc.stdout.readline().strip() != "connected":
+            self.proc.kill()
+            raise RuntimeError("the browser stand-in did not connect")
+
+    def drag(self, position_mm, wxyz) -> None:
+        self.proc.stdin.write(" ".join(repr(float(v)) for v in (*position_mm, *wxyz)) + "\n")
+        self.proc.stdin.flush()
+
+    def close(self) -> int:
+        """Stop it; the messages it received."""
+        self.proc.stdin.close()
+        out = self.proc.stdout.read()
+        self.proc.wait(10)
+        return int(out.split()[-1]) if out.split() else 0
+
+
 def case(robot, duration: float, with_view: bool) -> dict:
     session = TeleopSession(robot)
     gizmo = GizmoDevice(session.teleop_config)
-    view = client = None
+    view = browser = None
     stop = threading.Event()
+    received = 0
     try:
         if with_view:
             view = LiveView(robot, "127.0.0.1", 0, controls=COMMANDS, gizmo=gizmo).start()
             watch_session(session, view, gizmo)
-            client = Client(view.port)
+            browser = BrowserProcess(view.port)
             wait_for(lambda: view.clients() == 1, what="the client")
             view.commands.append("enable")
             session.advance(())
             wait_for(lambda: view._gizmo.visible, what="the gizmo")
-
-            def move(p, wxyz):
-                client.move_gizmo("/gizmo", p * 1e3, wxyz)
+            p, R = gizmo.pose()
+            browser.drag(p * 1e3, Rotation.from_matrix(R).as_quat(scalar_first=True))
         else:
             gizmo.engage(session.sim.state().tip_pose, robot.eye.centre_in_base)
-            move = gizmo.set_pose
-        p, R = gizmo.pose()
-        dragger(move, p, R, stop)
+            p, R = gizmo.pose()
+            dragger(gizmo.set_pose, p, R, stop)
         updates0 = view.updates if view else 0
         wall0 = time.perf_counter()
         on_block = None
@@ -128,24 +160,89 @@ def case(robot, duration: float, with_view: bool) -> dict:
                 view.paused = k % 2 == 1
         periods, compute, cpu, overruns = loop(session, gizmo, duration, on_block)
         wall = time.perf_counter() - wall0
+        updates = view.updates - updates0 if view else 0
+        if browser is not None:
+            received, browser = browser.close(), None
         return {"periods": periods, "compute": compute, "cpu": cpu, "overruns": overruns,
                 # drawing half the time (on blocks only)
-                "frames_per_s": 2.0 * (view.updates - updates0) / wall if view else 0.0,
+                "frames_per_s": 2.0 * updates / wall if view else 0.0,
+                "messages_received": received,
                 "tip_moved": float(np.linalg.norm(session.sim.state().tip_pose[:3, 3]
                                                   - robot.eye.centre_in_base - p)),
                 "gizmo_moves": gizmo.moves}
     finally:
         stop.set()
-        if client is not None:
-            client.close()
+        if browser is not None:
+            browser.close()
         if view is not None:
             view.stop()
+
+
+def serve_case(robot, duration: float, priority: int) -> dict:
+    """``sheris serve``'s loop (the robot node on the simulation, its publisher process, the
+    loop under SCHED_FIFO ``priority`` if allowed) with the view (``watch_node``) and the
+    browser stand-in connected, ENABLED and holding; blocks of 500 ms alternately drawing and
+    paused. Its period medians per block (the node's own record of its cycles)."""
+    import random
+
+    from sheris.ros2 import dds
+    from sheris.ros2.node import RobotNode
+    from sheris.ros2.robot import SimulatedRobot
+    from sheris.view.loops import watch_node
+
+    participant = dds.Node(random.SystemRandom().randint(150, 230))
+    node = RobotNode(robot, SimulatedRobot(robot), participant, priority=priority)
+    gizmo = GizmoDevice()
+    view = LiveView(robot, "127.0.0.1", 0, controls=COMMANDS, gizmo=gizmo).start()
+    watch_node(node, view, gizmo)
+    browser = None
+    try:
+        node.start()
+        browser = BrowserProcess(view.port)
+        wait_for(lambda: view.clients() == 1, what="the client")
+        node._queue("state", "enable")
+        time.sleep(1.0)
+        marks, updates = [], []
+        for k in range(max(2, int(duration / 0.5)) // 2 * 2):
+            view.paused = k % 2 == 1
+            marks.append(node.cycles)
+            u0 = view.updates
+            time.sleep(0.5)
+            updates.append(view.updates - u0)
+        marks.append(node.cycles)
+        periods = np.array(node._periods)  # [i]: between cycles i + 1 and i + 2
+        blocks = [periods[a:b - 1] for a, b in zip(marks[:-1], marks[1:])]
+        ratios = [float(np.median(on) / np.median(off)) for on, off in zip(blocks[::2],
+                                                                            blocks[1::2])]
+        drawing = np.concatenate(blocks[::2])
+        paused = np.concatenate(blocks[1::2])
+        stats = node.loop_stats()
+        return {"blocks_ratio_period_median": statistics.median(ratios), "pairs": len(ratios),
+                "drawing_period_median": float(np.median(drawing)),
+                "drawing_period_p99": float(np.percentile(drawing, 99)),
+                "paused_period_median": float(np.median(paused)),
+                "paused_period_p99": float(np.percentile(paused, 99)),
+                "drawing_overrun_share": float(np.mean(drawing > 1.05e-3)),
+                "paused_overrun_share": float(np.mean(paused > 1.05e-3)),
+                "frames_per_s": statistics.median(u / 0.5 for u in updates[::2]),
+                "compute_median": stats["compute_median"]}
+    finally:
+        if browser is not None:
+            browser.close()
+        node.stop()
+        view.stop()
+        participant.close()
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", type=float, default=4.0, help="s per case and repeat")
+    ap.add_argument("--serve", type=float, default=10.0,
+                    help="s of sheris serve's loop with the view, drawing and paused blocks "
+                    "(0: none; default 10)")
+    ap.add_argument("--priority", type=int, default=50,
+                    help="SCHED_FIFO priority of the serve loop (default 50, as sheris serve)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     robot = Robot.reference()
@@ -166,7 +263,8 @@ def main() -> int:
             "cpu_median": float(np.median(np.concatenate([r["cpu"] for r in rs]))),
             "overrun_share": sum(r["overruns"] for r in rs) / len(periods),
             "frames_per_s": statistics.median(r["frames_per_s"] for r in rs),
-            "gizmo_moves": sum(r["gizmo_moves"] for r in rs)}
+            "gizmo_moves": sum(r["gizmo_moves"] for r in rs),
+            "messages_received": sum(r["messages_received"] for r in rs)}
     # within the view's runs: each drawing block against the paused block after it
     block_ratio = {"period": [], "cpu": []}
     for r in runs["view"]:
@@ -188,6 +286,9 @@ def main() -> int:
         float(np.median(v["compute"]) / np.median(b["compute"])) for b, v in pairs)
     result["ratio_cpu_median"] = statistics.median(
         float(np.median(v["cpu"]) / np.median(b["cpu"])) for b, v in pairs)
+    if args.serve > 0:
+        result["serve"] = serve_case(robot, args.serve, args.priority)
+        result["load_average_end"] = os.getloadavg()
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -208,6 +309,16 @@ def main() -> int:
           f"{BLOCK} cycles): period median {result['blocks_ratio_period_median']:.3f}, "
           f"loop-thread CPU median {result['blocks_ratio_cpu_median']:.3f} "
           "(goal: period within 5 %, >= 30 frames/s)")
+    if "serve" in result:
+        r = result["serve"]
+        print(f"  sheris serve's loop with the view ({r['pairs']} pairs of 500 ms blocks, load "
+              f"average at the end {' '.join(f'{x:.2f}' for x in result['load_average_end'])}):"
+              f" period median drawing {r['drawing_period_median'] * 1e3:.3f} ms (p99 "
+              f"{r['drawing_period_p99'] * 1e3:.3f}), paused {r['paused_period_median'] * 1e3:.3f}"
+              f" ms (p99 {r['paused_period_p99'] * 1e3:.3f}); drawing / paused "
+              f"{r['blocks_ratio_period_median']:.3f}; periods over 1.05 ms "
+              f"{r['drawing_overrun_share']:.1%} / {r['paused_overrun_share']:.1%}; view "
+              f"{r['frames_per_s']:.1f} frames/s")
     return 0
 
 

@@ -126,6 +126,12 @@ class Simulation:
             self._plant.bind(self._q, self._qd, self._data.qfrc_applied[b + 5:b + 7],
                              self._data.ctrl)
         self._stepper = self._make_stepper()
+        # the core stepper's outputs are views of its own buffers, rewritten in place by each
+        # step: taken once (each property read makes a new array object); another stepper's
+        # (a test's oracle) are read each time
+        st = self._stepper
+        self._views = (st.tip_pose, st.tip_force, st.sclera_force) \
+            if type(st) is _core.SimStepper else None
         self._sensor_steps = options.sensor_steps
         self._control_steps = options.control_steps
         self.reset(np.clip(np.zeros(7), robot.lower, robot.upper))
@@ -172,10 +178,10 @@ class Simulation:
         ``ValueError`` naming the joint if not finite or beyond its speed limit (never
         clamped)."""
         qd = checks.vector("qd", qd, 7)
-        vmax = self.robot.velocity_limit
-        bad = np.abs(qd) > vmax * (1.0 + 1e-12)
-        if bad.any():
-            i = int(np.argmax(bad))
+        # on Python floats (~1 µs; numpy's compare and any ~6 µs on 7 numbers): every cycle
+        if not all(map(float.__le__, map(abs, qd.tolist()), self._speed_limits)):
+            vmax = self.robot.velocity_limit
+            i = int(np.argmax(np.abs(qd) > vmax * (1.0 + 1e-12)))
             raise ValueError(f"qd[{i}] ({self.robot.joint_names[i]}): beyond the speed limit "
                              f"±{vmax[i]!r} (got {qd[i]!r})")
         self._cmd = qd
@@ -335,17 +341,18 @@ class Simulation:
         bend when the plant's compensator is on) and the tip pose is their forward kinematics;
         the forces and the RCM error stay true."""
         stepper = self._stepper
-        q, qd, tip_pose = self._q, self._qd, stepper.tip_pose
+        views = self._views
+        tip_pose, tip_force, sclera_force = views if views is not None else (
+            stepper.tip_pose, stepper.tip_force, stepper.sclera_force)
+        q, qd = self._q, self._qd
         if self._plant is not None:
             q, qd = self._plant.measure(q, qd)
             if self._compensator is not None:  # the snake at its modelled bend
                 q[5:7] = self._compensator.bend(q[5:7])
             tip_pose = self.robot.forward(q)
-        return SimState(t=self.time, q=q, qd=qd, q_cmd=self._cmd,
-                        tip_pose=tip_pose, rcm_error=stepper.rcm_error,
-                        tip_force_in_base=stepper.tip_force,
-                        sclera_force_in_base=stepper.sclera_force,
-                        fbg_shifts=self._log.fbg_reader(), eye_rotation=self._eye_rotation())
+        return SimState.packed(self.time, q, qd, self._cmd, tip_pose, stepper.rcm_error,
+                               tip_force, sclera_force, self._log.fbg_reader(),
+                               self._eye_rotation())
 
     @property
     def data(self) -> mujoco.MjData:
@@ -395,6 +402,7 @@ class Simulation:
                 and np.array_equal(self._dadr, np.arange(b, b + 7))):
             raise RuntimeError("MJCF: the 7 actuated joints must come first, in order")
         self._q = d.qpos[a:a + 7]
+        self._speed_limits = (self.robot.velocity_limit * (1.0 + 1e-12)).tolist()
         self._qd = d.qvel[b:b + 7]
         self._zero_rotation = _readonly(np.zeros(3))
         self._command_row = np.zeros(7)  # the log's command column, with a plant
