@@ -602,15 +602,8 @@ void bind_control(nb::module_& m) {
           if (q.shape(0) != kJoints) throw std::invalid_argument("q");
           const Eigen::Map<const Vector7d> qv(q.data());
           const Command c = control_command(model, qv, x.data(), static_cast<int>(x.shape(0)));
-          int saturated = 0;  // as control_command's
-          if (c.status == CommandStatus::Ok || c.status == CommandStatus::Relaxed) {
-            Vector7d lo, hi;
-            velocity_bounds(model, qv, lo, hi);
-            for (int j = 0; j < kJoints; ++j) {
-              const double tol = 1e-6 * model.speed[j];
-              if (c.qd[j] >= hi[j] - tol || c.qd[j] <= lo[j] + tol) saturated |= 1 << j;
-            }
-          }
+          const bool command = c.status == CommandStatus::Ok || c.status == CommandStatus::Relaxed;
+          const int saturated = command ? saturated_mask(model, qv, c.qd) : 0;
           Eigen::Map<Vector7d>{qd.data()} = c.qd;
           Eigen::Map<Eigen::Vector4d>{slack.data()} = c.slack;
           return nb::make_tuple(static_cast<int>(c.status), c.relaxed_mask, c.joint, saturated);
@@ -646,6 +639,52 @@ void bind_control(nb::module_& m) {
         "solver"_a, "warm"_a,
         "DaqpQP.solve's update and solve: (exitflag, iterations), the solution in solver.x; "
         "warm: from the previous solve's active set, else from the cold sense.");
+
+  m.def("control_cycle",
+        [](const ControlModel& model, ControlWorkspace& ws, ControlDaqp& daqp, QIn q,
+           VecIn<3> position, std::optional<VecIn<3>> direction, VecIn<3> velocity,
+           VecIn<3> angular_velocity, bool warm, long long budget_ns, bool thread_clock,
+           Array<double, kJoints> qd, Array<double, kGroups> slack) {
+          check_workspace(model, ws);
+          CycleResult r;
+          if (q.shape(0) == kJoints) {
+            ControlTarget t;
+            t.position_in_eye = Eigen::Map<const Eigen::Vector3d>(position.data());
+            t.velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(velocity.data());
+            t.angular_velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(angular_velocity.data());
+            t.has_direction = direction.has_value();
+            if (direction) t.direction_in_eye = Eigen::Map<const Eigen::Vector3d>(direction->data());
+            CycleSolver solver;
+            solver.self = &daqp;
+            solver.solve = [](void* self, bool warm_start, int* iterations) {
+              const auto out = static_cast<ControlDaqp*>(self)->solve(warm_start);
+              *iterations = out.second;
+              return out.first == 1;
+            };
+            solver.x = daqp.x;
+            r = control_cycle(model, Eigen::Map<const Vector7d>(q.data()), t, ws, solver, warm,
+                              CycleBudget{budget_ns, thread_clock});
+            Eigen::Map<Vector7d>{qd.data()} = r.command.qd;
+            Eigen::Map<Eigen::Vector4d>{slack.data()} = r.command.slack;
+          }
+          const Clearances& c = ws.clearances;
+          return nb::make_tuple(static_cast<int>(r.outcome), static_cast<int>(r.qp_status),
+                                r.iterations, r.warm, static_cast<int>(r.command.status),
+                                r.command.relaxed_mask, r.command.joint, r.saturated,
+                                c.rcm_error, c.retina, c.lens, c.light_pipe, ws.position_error,
+                                ws.direction_error);
+        },
+        "model"_a, "workspace"_a, "daqp"_a, "q"_a, "position"_a, "direction"_a.none(),
+        "velocity"_a, "angular_velocity"_a, "warm"_a, "budget_ns"_a, "thread_clock"_a, "qd"_a,
+        "slack"_a,
+        "One control cycle in the core (Controller.step's fast path, control_cycle.cpp): the QP "
+        "built at q, solved by DAQP (warm when warm; a cold retry), within budget_ns on the "
+        "thread's (thread_clock) or the wall clock, and checked; the command into qd (7,) and "
+        "slack (4,) m/s. (outcome, qp_status, iterations, warm, command_status, relaxed_mask, "
+        "joint, saturated_mask, rcm_error, retina, lens, light_pipe, position_error, "
+        "direction_error); outcome as sheris::CycleOutcome: 0 command, 1 bad input (qp_status 1 "
+        "q, 2 target), 2 QP data not finite, 3 deadline before the solve, 4 deadline after a "
+        "failed warm start, 5 fault (joint), 6 not solved.");
 
   m.def("control_velocity_bounds",
         [](const ControlModel& model, const Vector7d& q) {

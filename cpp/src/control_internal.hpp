@@ -16,6 +16,11 @@ using Eigen::Vector3d;
 constexpr double kTinyDistance = 1e-12;  // m
 constexpr double kTinySquare = 1e-30;
 constexpr double kPi = 3.14159265358979323846;
+// The most snake points a workspace takes (the pruned lens search keeps its flags on the stack).
+constexpr int kMaxSnakePoints = 128;
+// A piece is left unsearched when its lower bound exceeds the nearest piece's distance by more
+// than this (m): far above the rounding of the bound and of the distances (~1e-15 m).
+constexpr double kPruneMargin = 1e-9;
 
 // Link frames and point-velocity data at q, from the chain of kinematics.cpp (no allocation:
 // tp's vectors are sized for the model).
@@ -31,10 +36,10 @@ Matrix6x7d tip_jacobian(const ControlModel& m, const ToolPoints& tp);
 
 // Distances of every snake point to the retina (depth inside the sphere), the lens (signed
 // distance to the ellipsoid, with its gradient in lens_normal) and the light pipe's axis
-// segment.
+// segment. Without lens, the lens entries are left as they are.
 void snake_distances(const ControlModel& m, const ToolPoints& tp,
                      std::vector<std::array<double, 3>>& dist,
-                     std::vector<Vector3d>& lens_normal);
+                     std::vector<Vector3d>& lens_normal, bool lens = true);
 // Gradient of snake point i's distance of a kind (0 retina, 1 lens, 2 light pipe).
 Vector3d distance_gradient(const ControlModel& m, const Vector3d& p, int kind);
 
@@ -44,6 +49,18 @@ void piece_distances(const ControlModel& m, const ToolPoints& tp,
                      const std::vector<std::array<double, 3>>& dist,
                      const std::vector<Vector3d>& lens_normal,
                      std::vector<std::array<PieceDistance, 2>>& pieces);
+
+// As piece_distances (the light pipe's for every piece), but the lens's searched only where it
+// can be the nearest piece's: a piece whose convexity lower bound (tangent planes of the lens
+// distance at the points known so far) lies above the nearest known piece's distance is
+// skipped, its entry holding that bound. The nearest piece (the first of equals, as a full
+// search finds) and its two neighbours are exact; so are their points' entries in dist and
+// lens_normal. base: snake point 0's lens distance. Returns the nearest piece.
+int lens_pieces_pruned(const ControlModel& m, const ToolPoints& tp,
+                       std::vector<std::array<double, 3>>& dist,
+                       std::vector<Vector3d>& lens_normal,
+                       std::vector<std::array<PieceDistance, 2>>& pieces,
+                       const LensDistance& base);
 
 // segment_lens_distance with the ends' lens distances already known (control_ellipsoid.cpp).
 SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d& a,
@@ -59,8 +76,10 @@ struct ShaftClearance {
   double pipe = 0;                       // segment-segment distance to the light pipe's axis
   Vector3d pipe_point, pipe_on_axis;     // the closest points
 };
+// at_base: the snake base's lens distance, if known.
 ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e,
-                               const Vector3d& rcm_offset = Vector3d::Zero());
+                               const Vector3d& rcm_offset = Vector3d::Zero(),
+                               const LensDistance* at_base = nullptr);
 
 // The clearances: retina at the snake points (a segment's deepest point inside a sphere is
 // one of its ends), lens and light pipe over the snake's pieces and the shaft.

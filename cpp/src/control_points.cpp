@@ -6,6 +6,7 @@
 // sum of the twists of the joints before it; the snake's columns use prefix sums of the
 // virtual joints' axes, W = sum w_k and M = sum w_k x o_k, as jacobian() does for the tip:
 // column = ratio (W x p - M). Exact, and O(1) per point.
+#include <limits>
 #include <stdexcept>
 
 #include "chain.hpp"
@@ -97,14 +98,16 @@ Matrix6x7d tip_jacobian(const ControlModel& m, const ToolPoints& tp) {
 
 void snake_distances(const ControlModel& m, const ToolPoints& tp,
                      std::vector<std::array<double, 3>>& dist,
-                     std::vector<Vector3d>& lens_normal) {
+                     std::vector<Vector3d>& lens_normal, bool lens) {
   const ControlParams& c = m.p;
   for (int i = 0; i < m.snake_points; ++i) {
     const Vector3d& p = tp.snake[i];
     dist[i][0] = c.eye_radius - (p - c.eye_centre).norm();
-    const LensDistance lens = lens_distance(m, p);
-    dist[i][1] = lens.distance;
-    lens_normal[i] = lens.normal;
+    if (lens) {
+      const LensDistance d = lens_distance(m, p);
+      dist[i][1] = d.distance;
+      lens_normal[i] = d.normal;
+    }
     Vector3d rel = p - c.pipe_trocar;
     rel -= clamp01(rel.dot(m.pipe_d_over_len2)) * m.pipe_d;
     dist[i][2] = rel.norm();
@@ -159,38 +162,115 @@ double segment_segment(const Vector3d& p0, const Vector3d& p1, const Vector3d& q
 }
 }  // namespace
 
-void piece_distances(const ControlModel& m, const ToolPoints& tp,
-                     const std::vector<std::array<double, 3>>& dist,
-                     const std::vector<Vector3d>& lens_normal,
-                     std::vector<std::array<PieceDistance, 2>>& pieces) {
+namespace {
+void lens_piece(const ControlModel& m, const ToolPoints& tp, int k,
+                const std::vector<std::array<double, 3>>& dist,
+                const std::vector<Vector3d>& lens_normal, PieceDistance& lens) {
+  const SegmentLensDistance seg = segment_lens_distance(
+      m, tp.snake[k], tp.snake[k + 1], LensDistance{dist[k][1], lens_normal[k]},
+      LensDistance{dist[k + 1][1], lens_normal[k + 1]});
+  lens.distance = seg.d.distance;
+  lens.s = seg.t;
+  lens.point = seg.point;
+  lens.gradient = seg.d.normal;
+}
+
+void pipe_pieces(const ControlModel& m, const ToolPoints& tp,
+                 std::vector<std::array<PieceDistance, 2>>& pieces) {
   const ControlParams& c = m.p;
   for (int k = 0; k + 1 < m.snake_points; ++k) {
-    const Vector3d &a = tp.snake[k], &b = tp.snake[k + 1];
-    PieceDistance& lens = pieces[k][0];
-    const SegmentLensDistance seg = segment_lens_distance(
-        m, a, b, LensDistance{dist[k][1], lens_normal[k]},
-        LensDistance{dist[k + 1][1], lens_normal[k + 1]});
-    lens.distance = seg.d.distance;
-    lens.s = seg.t;
-    lens.point = seg.point;
-    lens.gradient = seg.d.normal;
     PieceDistance& pipe = pieces[k][1];
     Vector3d on_axis;
-    pipe.distance = segment_segment(a, b, c.pipe_trocar, c.pipe_tip, pipe.point, on_axis, &pipe.s);
+    pipe.distance = segment_segment(tp.snake[k], tp.snake[k + 1], c.pipe_trocar, c.pipe_tip,
+                                    pipe.point, on_axis, &pipe.s);
     // away from the light pipe's axis (envelope theorem: the closest points' slide along the
     // two segments does not count)
     pipe.gradient = (pipe.point - on_axis) / std::max(pipe.distance, kTinyDistance);
   }
 }
+}  // namespace
+
+void piece_distances(const ControlModel& m, const ToolPoints& tp,
+                     const std::vector<std::array<double, 3>>& dist,
+                     const std::vector<Vector3d>& lens_normal,
+                     std::vector<std::array<PieceDistance, 2>>& pieces) {
+  for (int k = 0; k + 1 < m.snake_points; ++k) lens_piece(m, tp, k, dist, lens_normal, pieces[k][0]);
+  pipe_pieces(m, tp, pieces);
+}
+
+int lens_pieces_pruned(const ControlModel& m, const ToolPoints& tp,
+                       std::vector<std::array<double, 3>>& dist,
+                       std::vector<Vector3d>& lens_normal,
+                       std::vector<std::array<PieceDistance, 2>>& pieces,
+                       const LensDistance& base) {
+  const int P = m.snake_points - 1;
+  // the snake has at most a few dozen points (kMaxSnakePoints, checked in ControlWorkspace)
+  std::array<bool, kMaxSnakePoints> point_known{}, piece_known{};
+  std::array<int, kMaxSnakePoints> planes;
+  int n_planes = 0;
+  auto know = [&](int i) {
+    if (point_known[i]) return;
+    const LensDistance d = i == 0 ? base : lens_distance(m, tp.snake[i]);
+    dist[i][1] = d.distance;
+    lens_normal[i] = d.normal;
+    point_known[i] = true;
+    planes[n_planes++] = i;
+  };
+  auto exact = [&](int k) {
+    if (piece_known[k]) return;
+    know(k);
+    know(k + 1);
+    lens_piece(m, tp, k, dist, lens_normal, pieces[k][0]);
+    piece_known[k] = true;
+  };
+  // The signed distance to a convex body is convex: at a known point s it is bounded below by
+  // its tangent plane, d_s + n_s . (p - s), and over a piece by the smaller of that bound at
+  // its two ends (the bound is linear along it).
+  auto bound = [&](int k) {
+    double lb = -std::numeric_limits<double>::infinity();
+    for (int j = 0; j < n_planes; ++j) {
+      const int s = planes[j];
+      const Vector3d& n = lens_normal[s];
+      const double at_a = dist[s][1] + n.dot(tp.snake[k] - tp.snake[s]);
+      const double at_b = dist[s][1] + n.dot(tp.snake[k + 1] - tp.snake[s]);
+      lb = std::max(lb, std::min(at_a, at_b));
+    }
+    return lb;
+  };
+  know(0);
+  int best = -1;
+  for (;;) {
+    int next = -1;
+    double next_lb = 0.0;
+    for (int k = 0; k < P; ++k) {
+      if (piece_known[k]) continue;
+      const double lb = bound(k);
+      pieces[k][0].distance = lb;  // a lower bound until the piece is known
+      if (next < 0 || lb < next_lb) next = k, next_lb = lb;
+    }
+    if (next < 0 || (best >= 0 && next_lb > pieces[best][0].distance + kPruneMargin)) break;
+    exact(next);
+    const double d = pieces[next][0].distance;
+    if (best < 0 || d < pieces[best][0].distance || (d == pieces[best][0].distance && next < best))
+      best = next;
+  }
+  // the rows' pieces: the nearest and its two neighbours, within 0..P - 1 (as constraint_rows)
+  const int first = std::min(std::max(best - 1, 0), P - 3);
+  for (int k = first; k < first + 3; ++k) exact(k);
+  pipe_pieces(m, tp, pieces);
+  return best;
+}
 
 ShaftClearance shaft_clearance(const ControlModel& m, const ToolPoints& tp, const Vector3d& e,
-                               const Vector3d& rcm_offset) {
+                               const Vector3d& rcm_offset, const LensDistance* at_base) {
   const ControlParams& c = m.p;
   ShaftClearance sh;
   sh.b = tp.snake[0];
   sh.a = m.kin.trocar + rcm_offset + e;  // the shaft line's point nearest the pivot
   if (tp.R_base_tool.col(2).dot(sh.b - sh.a) <= 0.0) sh.a = sh.b;
-  const SegmentLensDistance lens = segment_lens_distance(m, sh.a, sh.b);
+  const SegmentLensDistance lens =
+      at_base == nullptr ? segment_lens_distance(m, sh.a, sh.b)
+                         : segment_lens_distance(m, sh.a, sh.b, lens_distance(m, sh.a), *at_base);
   sh.lens = lens.d.distance;
   sh.lens_point = lens.point;
   sh.lens_gradient = lens.d.normal;

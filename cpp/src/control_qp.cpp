@@ -93,6 +93,10 @@ ControlModel::ControlModel(const Model& kinematics, const ControlParams& params)
 }
 
 ControlWorkspace::ControlWorkspace(const ControlModel& m) : model(&m) {
+  if (m.snake_points > control_detail::kMaxSnakePoints)
+    throw std::invalid_argument("ControlWorkspace: the snake has more than " +
+                                std::to_string(control_detail::kMaxSnakePoints - 2) +
+                                " virtual joints");
   H.setZero();
   H.bottomRightCorner<kGroups, kGroups>().setIdentity();  // strictly convex in the slacks
   g.setZero();

@@ -53,9 +53,12 @@ void constraint_rows(const ControlModel& m, const Vector3d& e, const Matrix3x7d&
     b[k] = m.eta[k] * (m.rcm_delta - n.dot(e));
   }
 
-  snake_distances(m, tp, ws.dist, ws.lens_normal);
-  piece_distances(m, tp, ws.dist, ws.lens_normal, ws.pieces);
-  const ShaftClearance shaft = shaft_clearance(m, tp, e, ws.rcm_offset);
+  // The lens distances only where they can matter: the nearest piece and the rows' (the same
+  // rows and clearances as the full search, without ~25 segment searches per cycle).
+  snake_distances(m, tp, ws.dist, ws.lens_normal, false);
+  const LensDistance base = lens_distance(m, tp.snake[0]);
+  lens_pieces_pruned(m, tp, ws.dist, ws.lens_normal, ws.pieces, base);
+  const ShaftClearance shaft = shaft_clearance(m, tp, e, ws.rcm_offset, &base);
   ws.clearances = clearances_of(m, ws.dist, ws.pieces, shaft, e);
 
   const int tip = m.snake_points - 1;

@@ -182,4 +182,45 @@ struct Command {
 };
 Command control_command(const ControlModel& model, const Vector7d& q, const double* x, int n);
 
+// Bit j set when joint j's command qd[j] is at its box at q (within 1e-6 of its speed): what the
+// box allows, not what the tracking asked for.
+int saturated_mask(const ControlModel& model, const Vector7d& q, const Vector7d& qd);
+
+// One control cycle in the core: sheris.control.Controller.step's work from the QP's build to
+// the checked command (control_cycle.cpp; the Python path of Controller.step is its oracle).
+// The solver: solve(self, warm, &iterations) -> solved (from the previous active set when warm,
+// else from the cold start), its solution in x.
+struct CycleSolver {
+  void* self = nullptr;
+  bool (*solve)(void* self, bool warm, int* iterations) = nullptr;
+  const double* x = nullptr;
+};
+// The cycle's budget: budget_ns on the thread's CPU clock (thread_clock) or the wall clock,
+// from the call's start; the wall clock is read first and bounds the thread's.
+struct CycleBudget {
+  long long budget_ns = 0;
+  bool thread_clock = true;
+};
+enum class CycleOutcome : int {
+  Command = 0,              // a checked command: ok or relaxed (command.status)
+  BadInput = 1,             // qp_status QNotFinite or TargetNotFinite: nothing done
+  DataNotFinite = 2,        // the QP data is not finite: a safe stop
+  DeadlineBeforeSolve = 3,  // the budget was spent before the solve
+  DeadlineAfterWarm = 4,    // ... after a failed warm-started solve (iterations: its)
+  Fault = 5,                // the solution is beyond the robot's real limits (command.joint)
+  NotSolved = 6,            // not solved (or not finite) after the cold retry: a safe stop
+};
+struct CycleResult {
+  CycleOutcome outcome = CycleOutcome::BadInput;
+  QPStatus qp_status = QPStatus::QNotFinite;
+  int iterations = 0;  // over both attempts
+  bool warm = false;   // whether the next solve may start from this one's active set
+  Command command;
+  int saturated = 0;   // saturated_mask of a command
+};
+// warm: the solver's warm flag on entry (DaqpQP.warm).
+CycleResult control_cycle(const ControlModel& model, const Vector7d& q,
+                          const ControlTarget& target, ControlWorkspace& ws,
+                          const CycleSolver& solver, bool warm, const CycleBudget& budget);
+
 }  // namespace sheris
