@@ -7,7 +7,11 @@ on the standard trajectories.
    in this thread's CPU time (``time.thread_time_ns``) and in wall time: median, p99, p99.9,
    max. Solvers:
    * ``daqp``: DAQP, warm started from the previous active set (the default), reading the
-     core's QP buffers in place, called from the core (daqp's own C functions, no Python glue);
+     core's QP buffers in place, called from the core (daqp's own C functions, no Python glue),
+     the whole cycle one core call (``_core.control_cycle``);
+   * ``daqp_stepwise``: the same cycle called part by part from Python
+     (``Controller.step_python``: the core's build, DAQP's solve, the command check; the path
+     before the core cycle, the baseline of that change, the same outputs bit for bit);
    * ``daqp_python``: the same through daqp's Python interface (the path before the direct
      calls: the baseline of this change, the same iterations and commands bit for bit);
    * ``daqp_copying``: the same with the former glue, the QP copied from the core's read-only
@@ -28,8 +32,9 @@ on the standard trajectories.
      from a plant pressed against the boundary (slacks and rows active);
    * ``switching``: a target swept back and forth across the lens's and the light pipe's
      clearance and RCM errors injected, so rows enter and leave the active set.
-   And a profile of the default cycle's parts from Python: the core's QP build, the solve, the
-   command check, and the rest (the output, the clocks).
+   And a profile of the default cycle from Python: the one core call, the Python around it,
+   and the core call's parts called alone (the QP build, the solve, the command check, a
+   thread-clock read).
 2. Simulation on the standard trajectories (``sheris.evaluation``): tip RMS error, max RCM
    error, constraint violations, against the goals (<= 20 um, <= 50 um, 0).
 
@@ -57,8 +62,8 @@ from sheris.control.qp import DaqpQP
 
 GOALS = {"median_us": 30.0, "p99_us": 80.0, "cpu_max_us": 1000.0, "cpu_p999_us": 250.0,
          "tip_rms_um": 20.0, "rcm_max_um": 50.0, "violations": 0}
-SOLVERS = ("daqp", "daqp_python", "daqp_copying", "proxqp", "proxqp_today", "quadprog",
-           "qpsolvers")
+SOLVERS = ("daqp", "daqp_stepwise", "daqp_python", "daqp_copying", "proxqp", "proxqp_today",
+           "quadprog", "qpsolvers")
 CASES = ("standard", "shuffled", "random_jumps", "infeasible", "switching")
 
 
@@ -126,7 +131,7 @@ def controllers(robot):
     out = {}
     for name in SOLVERS:
         solver = {"proxqp_today": "proxqp", "qpsolvers": "proxqp", "daqp_copying": "daqp",
-                  "daqp_python": "daqp"}.get(name, name)
+                  "daqp_python": "daqp", "daqp_stepwise": "daqp"}.get(name, name)
         c = Controller(robot, ControllerConfig(solver=solver))
         data = c.new_data()
         if name == "daqp_python":  # bound, but through daqp's Python interface
@@ -139,6 +144,8 @@ def controllers(robot):
             data.qp._solver.settings.max_iter_in = 1500  # proxsuite's default: not capped by us
         if name == "qpsolvers":
             data.qp.solve = _qpsolvers_solve
+        if name == "daqp_stepwise":
+            c.step = c.step_python
         out[name] = (c, data)
     return out
 
@@ -202,31 +209,47 @@ def time_case(robot, cycles, names=SOLVERS, repeats=1) -> dict:
 
 
 def profile(robot, cycles) -> dict:
-    """The default (DAQP) cycle's parts from Python, thread CPU time (us, medians)."""
+    """The default cycle's parts from Python, thread CPU time (us, medians): ``step`` (the whole
+    cycle), ``core_cycle`` (the one core call alone, its clock reads included), and the core
+    call's parts called one by one: ``build`` (the QP), ``solve`` (DAQP on it), ``command``
+    (the check), ``clock`` (one read of the thread clock, a system call); ``python`` is step
+    minus core_cycle (the output, the checks around the call)."""
     from sheris import _core
 
     c = Controller(robot)
-    data, full = c.new_data(), c.new_data()
+    full, core, parts_data = c.new_data(), c.new_data(), c.new_data()
+    direct, solver = core.qp.core_solver, parts_data.qp.core_solver
+    budget, qd, slack = c._budget_ns, np.empty(7), np.empty(4)
     thread = time.thread_time_ns
-    parts = {"step": [], "build": [], "solve": [], "command": []}
+    parts = {"step": [], "core_cycle": [], "build": [], "solve": [], "command": [], "clock": []}
     gc.disable()
     try:
         for q, t in cycles:
             t0 = thread()
             c.step(full, q, t)
             t1 = thread()
-            c.build(data, q, t)
+            r = _core.control_cycle(c._model, core.workspace, direct, q, t.position_in_eye,
+                                    t.direction_in_eye, t.velocity_in_eye,
+                                    t.angular_velocity_in_eye, core.qp.warm, budget, True, qd,
+                                    slack)
+            core.qp.warm = r[3]
             t2 = thread()
-            x, _, _ = data.qp.solve(*data.problem)
+            _core.control_qp(c._model, parts_data.workspace, q, t.position_in_eye,
+                             t.direction_in_eye, t.velocity_in_eye, t.angular_velocity_in_eye)
             t3 = thread()
-            _core.control_command(c._model, q, x)
+            flag, _ = _core.daqp_direct_solve(solver, parts_data.qp.warm)
             t4 = thread()
-            for k, v in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
+            parts_data.qp.warm = flag == 1
+            _core.control_command_into(c._model, q, solver.x, qd, slack)
+            t5 = thread()
+            thread()
+            t6 = thread()
+            for k, v in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)):
                 parts[k].append(v)
     finally:
         gc.enable()
     out = {k: float(np.median(v)) * 1e-3 for k, v in parts.items()}
-    out["rest"] = out["step"] - out["build"] - out["solve"] - out["command"]
+    out["python"] = out["step"] - out["core_cycle"]
     return out
 
 
@@ -258,6 +281,10 @@ def controller_cycle(stride: int, n_random: int) -> dict:
                                      / s["daqp"]["wall_us"]["median"])
     out["ratio_python_over_daqp_cpu"] = (s["daqp_python"]["cpu_us"]["median"]
                                          / s["daqp"]["cpu_us"]["median"])
+    out["ratio_stepwise_over_daqp"] = (s["daqp_stepwise"]["wall_us"]["median"]
+                                       / s["daqp"]["wall_us"]["median"])
+    out["ratio_stepwise_over_daqp_cpu"] = (s["daqp_stepwise"]["cpu_us"]["median"]
+                                           / s["daqp"]["cpu_us"]["median"])
     # issue 9's bound, over every case: thread CPU p99.9 and max of the default solver
     cpu = np.concatenate([case["daqp_cpu_ns"] for case in out["cases"].values()]) * 1e-3
     out["daqp_cpu_over_cases_us"] = {"p999": float(np.percentile(cpu, 99.9)),
@@ -342,8 +369,9 @@ def main() -> int:
                   f"  {st}; max |qd - daqp| {s['qd_diff_max']:.2g}")
     p = c["profile_us"]
     print(f"  profile of the default cycle (thread CPU medians): step {p['step']:.1f} us = "
-          f"build {p['build']:.1f} + solve {p['solve']:.1f} + command {p['command']:.1f} + "
-          f"rest {p['rest']:.1f}")
+          f"core cycle {p['core_cycle']:.1f} + Python {p['python']:.1f}; the core cycle's parts "
+          f"called alone: build {p['build']:.1f}, solve {p['solve']:.1f}, command "
+          f"{p['command']:.1f}, a thread-clock read {p['clock']:.1f}")
     print("  worst thread-CPU cycle over all cases: " + ", ".join(
         f"{k} {v:.0f} us" for k, v in c["cpu_max_us_over_cases"].items()))
     std = c["cases"]["standard"]["solvers"]["daqp"]
@@ -353,6 +381,9 @@ def main() -> int:
           f" ({c['cpu_max_us_over_cases']['daqp']:.0f}), p99.9 <= {GOALS['cpu_p999_us']:.0f} us "
           f"({c['daqp_cpu_over_cases_us']['p999']:.0f}, {c['daqp_cpu_over_cases_us']['cycles']} "
           f"cycles of all cases)")
+    print(f"  ratios of medians (standard): daqp_stepwise / daqp = "
+          f"{c['ratio_stepwise_over_daqp']:.2f} wall, {c['ratio_stepwise_over_daqp_cpu']:.2f} "
+          f"thread CPU (the cycle in one core call against the stepwise Python path)")
     print(f"  ratios of medians (standard): daqp_python / daqp = "
           f"{c['ratio_python_over_daqp']:.2f} wall, {c['ratio_python_over_daqp_cpu']:.2f} thread "
           f"CPU (the direct calls against daqp's Python interface)")

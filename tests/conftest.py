@@ -108,6 +108,7 @@ SLOW = (
     "tests/control/test_fault_campaign.py::test_ci_subset_of_200_streams_passes",
     "tests/control/test_keepout_segments.py",
     "tests/control/test_cycle_bound.py",
+    "tests/control/test_cycle_core.py::test_the_core_cycle_on_random_states",
     "tests/force/test_monitor.py::test_every_grating_fault_is_flagged_within_100_samples",
     "tests/force/test_monitor.py::test_property_any_fault_any_onset",
     "tests/ros2/test_serve.py",

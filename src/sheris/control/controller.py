@@ -49,7 +49,7 @@ import numpy as np
 from .. import _core
 from .config import ControllerConfig
 from .constraints import GROUPS, ROWS, Clearances, ConstraintModel
-from .qp import make_solver
+from .qp import DaqpQP, make_solver
 from .target import TipTarget
 
 #: The relaxed groups for each bit mask of the core's command check (bit k: GROUPS[k]).
@@ -61,6 +61,12 @@ STATUSES = ("ok", "relaxed", "safe_stop", "fault", "deadline")
 _CLOCKS = {"thread": time.thread_time_ns, "wall": time.perf_counter_ns}
 _NO_SLACK = np.zeros(len(GROUPS))
 _NO_SLACK.setflags(write=False)
+_tuple_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (the hot path)
+_empty = np.empty
+_perf_counter_ns = time.perf_counter_ns
+#: _core.control_cycle's outcomes (sheris::CycleOutcome)
+_COMMAND, _BAD_INPUT, _DATA_NOT_FINITE, _DEADLINE_BEFORE, _DEADLINE_AFTER_WARM, _FAULT, \
+    _NOT_SOLVED = range(7)
 
 
 class ControlOutput(NamedTuple):
@@ -150,6 +156,8 @@ class Controller:
         # the thread clock is not read (a system call: 0.5-8 us on a loaded VM, per reading).
         self._wall = time.perf_counter_ns
         self._budget_ns = int(round(config.cycle_budget * 1e9))
+        self._thread_clock = config.cycle_clock == "thread"
+        self._core_clock = self._clock  # the clock the core reads (a test may replace _clock)
         names = tuple(robot.joint_names)
         #: The saturated joints for each bit mask of the core's command check (bit j: joint j).
         self._saturated = tuple(tuple(n for j, n in enumerate(names) if mask >> j & 1)
@@ -194,7 +202,62 @@ class Controller:
     def step(self, data: ControllerData, q, target: TipTarget) -> ControlOutput:
         """One control cycle: the joint velocity command (7,) for joints q (7,) toward
         ``target``, within ``cycle_budget`` (see the module doc). ``ValueError`` if q is not 7
-        finite numbers or target not a TipTarget."""
+        finite numbers or target not a TipTarget.
+
+        With DAQP called from the core (the default) the cycle is one call into the core
+        (``_core.control_cycle``: the same steps as :meth:`step_python`, in C++); otherwise, or
+        with a latched fault, it is :meth:`step_python`."""
+        qp = data.qp
+        direct = qp.core_solver if qp.__class__ is DaqpQP else None
+        if (direct is None or data.fault or self._clock is not self._core_clock
+                or self._wall is not _perf_counter_ns or target.__class__ is not TipTarget):
+            return self.step_python(data, q, target)
+        qd, slack = _empty(7), _empty(4)
+        try:
+            (outcome, qp_status, iterations, qp.warm, code, mask, joint, saturated, c0, c1, c2, c3,
+             err_p, err_d) = _core.control_cycle(
+                self._model, data.workspace, direct, q, target.position_in_eye,
+                target.direction_in_eye, target.velocity_in_eye, target.angular_velocity_in_eye,
+                qp.warm, self._budget_ns, self._thread_clock, qd, slack)
+        except TypeError:  # q not a 1-D float array: the Python path converts or refuses it
+            return self.step_python(data, q, target)
+        clear = _tuple_new(Clearances, (c0, c1, c2, c3))
+        if outcome == _COMMAND:
+            data.last_qd = qd
+            if not saturated:
+                data.lag_cycles = 0
+                data.last_position_error = err_p
+                if not code:
+                    return _tuple_new(ControlOutput, (qd, "ok", (), slack, clear, err_p, err_d,
+                                                      iterations, "", (), False))
+            return self._command(data, qd, code, slack, mask, saturated, clear, err_p, err_d,
+                                 iterations)
+        return self._cycle_outcome(data, q, target, outcome, qp_status, code, joint, qd,
+                                   iterations, clear, err_p, err_d)
+
+    def _cycle_outcome(self, data, q, target, outcome, qp_status, code, joint, qd, iterations,
+                       clear, err_p, err_d) -> ControlOutput:
+        """The output of a core cycle without a command, as :meth:`step_python` gives it."""
+        if outcome == _BAD_INPUT:
+            if qp_status == 1:
+                raise ValueError(f"q: expected 7 finite numbers (got {np.asarray(q, dtype=float)!r})")
+            raise ValueError(f"target: not finite (got {target!r})")
+        if outcome == _DATA_NOT_FINITE:
+            return _stop(data, clear, err_p, err_d, "safe_stop", "QP data not finite", 0)
+        if outcome in (_DEADLINE_BEFORE, _DEADLINE_AFTER_WARM):
+            when = ("before the solve" if outcome == _DEADLINE_BEFORE
+                    else f"after {iterations} warm-started iterations")
+            return self._deadline(data, np.asarray(q, dtype=float), clear, err_p, err_d,
+                                  iterations, when)
+        if outcome == _FAULT:
+            return self._fault(data, qd, code, joint, clear, err_p, err_d, iterations)
+        return _stop(data, clear, err_p, err_d, "safe_stop",
+                     f"QP not solved in {iterations} iterations", iterations)
+
+    def step_python(self, data: ControllerData, q, target: TipTarget) -> ControlOutput:
+        """:meth:`step` with each part called from Python (the build, the solver's
+        :meth:`~sheris.control.qp.DaqpQP.solve`, the command check): the path of every solver
+        but DAQP in the core, and that path's oracle in the tests."""
         start, wall = self._clock(), self._wall()
         q = np.asarray(q, dtype=float)
         status, clear, err_p, err_d = self._build(data, q, target)
@@ -225,14 +288,19 @@ class Controller:
                 return self._command(data, qd, code, slack, mask, saturated, clear, err_p, err_d,
                                      iterations)
             if code >= 3:  # beyond the robot's real limits: the box lies strictly inside them
-                name = self.robot.joint_names[joint]
-                data.fault = (f"internal error: {name} speed {float(qd[joint])!r} over its limit"
-                              if code == 3 else f"internal error: {name} command "
-                              f"{float(qd[joint])!r} leaves its position limits")
-                return _stop(data, clear, err_p, err_d, "fault", data.fault, iterations)
+                return self._fault(data, qd, code, joint, clear, err_p, err_d, iterations)
         qp.reset()  # not solved, or a solution that is not finite
         return _stop(data, clear, err_p, err_d, "safe_stop",
                      f"QP not solved in {iterations} iterations", iterations)
+
+    def _fault(self, data, qd, code, joint, clear, err_p, err_d, iterations) -> ControlOutput:
+        """A solution beyond the robot's real limits (command check code 3: speed, 4: position):
+        an internal error, latched."""
+        name = self.robot.joint_names[joint]
+        data.fault = (f"internal error: {name} speed {float(qd[joint])!r} over its limit"
+                      if code == 3 else f"internal error: {name} command "
+                      f"{float(qd[joint])!r} leaves its position limits")
+        return _stop(data, clear, err_p, err_d, "fault", data.fault, iterations)
 
     def _spent(self, start: int, wall: int) -> bool:
         """Whether the cycle's budget is spent since ``start`` on its clock (``wall`` on the

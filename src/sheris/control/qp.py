@@ -86,6 +86,15 @@ class DaqpQP:
         """True when DAQP reads a workspace's buffers in place (:meth:`bind`)."""
         return self._source is not None
 
+    @property
+    def core_solver(self):
+        """The core's DAQP (``_core.DaqpDirect``) when a whole cycle may run in the core: bound
+        to a workspace with the direct calls, and :meth:`solve` not replaced (a fault injected
+        by a test); else None."""
+        if self._direct is None or "solve" in self.__dict__:
+            return None
+        return self._direct
+
     def bind(self, problem, buffers, workspace=None) -> None:
         """Read ``problem`` (the core workspace's read-only views H, g, C, u, lower, upper) in
         place: ``buffers`` are writable views of the same memory in DAQP's layout (H, g, C,
