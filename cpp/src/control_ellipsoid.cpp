@@ -35,6 +35,13 @@ constexpr double kEps = std::numeric_limits<double>::epsilon();
 }  // namespace
 
 LensDistance lens_distance(const ControlModel& m, const Vector3d& p) {
+  double root = 0.0;
+  return control_detail::lens_distance_from(m, p, root);
+}
+
+namespace control_detail {
+
+LensDistance lens_distance_from(const ControlModel& m, const Vector3d& p, double& root) {
   const ControlParams& cp = m.p;
   const Vector3d y = p - cp.lens_centre;
   const Vector3d& a = cp.lens_semi_axes;
@@ -73,10 +80,13 @@ LensDistance lens_distance(const ControlModel& m, const Vector3d& p) {
       const Vector3d n = x.cwiseQuotient(a.cwiseAbs2());
       out.distance = -(y - x).norm();
       out.normal = n / n.norm();
+      root = 0.0;
       return out;
     }
   }
-  double u = lo, step_old = hi - lo, step = step_old;
+  // From the hint when it lies inside the bracket (a nearby point's root: a step or two),
+  // else from the bracket's left end.
+  double u = root > lo && root < hi ? root : lo, step_old = hi - lo, step = step_old;
   for (int it = 0; it < kRootIterations; ++it) {
     double f = -1.0, df = 0.0;
     for (int i = 0; i < 3; ++i) {
@@ -109,6 +119,7 @@ LensDistance lens_distance(const ControlModel& m, const Vector3d& p) {
     u = next;
     if (std::abs(step) <= 2.0 * kEps * u || hi - lo <= 2.0 * kEps * u) break;
   }
+  root = u;
   const double t = u - m.lens_a2_min;
   Vector3d v;
   for (int i = 0; i < 3; ++i) v[i] = std::abs(y[i]) / (d[i] + u);
@@ -117,6 +128,8 @@ LensDistance lens_distance(const ControlModel& m, const Vector3d& p) {
   for (int i = 0; i < 3; ++i) out.normal[i] = (y[i] < 0.0 ? -v[i] : v[i]) / len;
   return out;
 }
+
+}  // namespace control_detail
 
 SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d& a,
                                           const Vector3d& b) {
@@ -141,10 +154,11 @@ SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d&
     out.d = at_b;
     return out;
   }
+  double root = 0.0;  // the last point's root: the next one's start (the points converge)
   auto at = [&](double t) {
     out.t = t;
     out.point = a + t * ab;
-    out.d = lens_distance(m, out.point);
+    out.d = lens_distance_from(m, out.point, root);
     return out.d.normal.dot(ab);
   };
   // Illinois: regula falsi on the increasing f', the retained end's value halved when an end

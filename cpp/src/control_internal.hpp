@@ -62,6 +62,10 @@ int lens_pieces_pruned(const ControlModel& m, const ToolPoints& tp,
                        std::vector<std::array<PieceDistance, 2>>& pieces,
                        const LensDistance& base);
 
+// lens_distance with a start for its root (root: on entry a nearby point's root, <= 0 for
+// none; on return this point's): the same distance to rounding, in fewer Newton steps.
+LensDistance lens_distance_from(const ControlModel& m, const Vector3d& p, double& root);
+
 // segment_lens_distance with the ends' lens distances already known (control_ellipsoid.cpp).
 SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d& a,
                                           const Vector3d& b, const LensDistance& at_a,
