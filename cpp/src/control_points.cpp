@@ -194,7 +194,8 @@ void piece_distances(const ControlModel& m, const ToolPoints& tp,
                      const std::vector<std::array<double, 3>>& dist,
                      const std::vector<Vector3d>& lens_normal,
                      std::vector<std::array<PieceDistance, 2>>& pieces) {
-  for (int k = 0; k + 1 < m.snake_points; ++k) lens_piece(m, tp, k, dist, lens_normal, pieces[k][0]);
+  for (int k = 0; k + 1 < m.snake_points; ++k)
+    lens_piece(m, tp, k, dist, lens_normal, pieces[k][0]);
   pipe_pieces(m, tp, pieces);
 }
 

@@ -18,7 +18,12 @@ The QP is built in the C++ core, one call per cycle (``_core.control_qp``: the k
 the constraint rows of :mod:`.constraints`, the objective and the box, into a preallocated
 workspace); DAQP (or ProxQP, quadprog: ``ControllerConfig.solver``) solves it with its work
 capped (:mod:`.qp`; DAQP reads the workspace's buffers in place, nothing is copied per cycle);
-the core checks the command (``_core.control_command``).
+the core checks the command (``_core.control_command``). With DAQP called from the core (the
+default) the whole cycle is one core call (``_core.control_cycle``: the build, the solve with
+its warm start and cold retry, the budget, the check, into arrays made for the output), and
+Python only wraps its numbers in the :class:`ControlOutput`; :meth:`Controller.step_python` is
+the same cycle called part by part (the other solvers' path, and the core cycle's oracle in the
+tests).
 
 The joint box (speeds and position limits) is never relaxed; the slacks make the QP always
 feasible. A slack above the solver's noise means no command met every constraint: the cycle
@@ -240,7 +245,8 @@ class Controller:
         """The output of a core cycle without a command, as :meth:`step_python` gives it."""
         if outcome == _BAD_INPUT:
             if qp_status == 1:
-                raise ValueError(f"q: expected 7 finite numbers (got {np.asarray(q, dtype=float)!r})")
+                q = np.asarray(q, dtype=float)
+                raise ValueError(f"q: expected 7 finite numbers (got {q!r})")
             raise ValueError(f"target: not finite (got {target!r})")
         if outcome == _DATA_NOT_FINITE:
             return _stop(data, clear, err_p, err_d, "safe_stop", "QP data not finite", 0)
