@@ -486,6 +486,18 @@ nb::tuple clearance_tuple(const Clearances& c) {
 
 using QIn = Array<const double>;
 
+// The controller's target from its four arrays (m, unit direction, m/s, rad/s; eye frame).
+ControlTarget control_target(const VecIn<3>& position, const std::optional<VecIn<3>>& direction,
+                             const VecIn<3>& velocity, const VecIn<3>& angular_velocity) {
+  ControlTarget t;
+  t.position_in_eye = Eigen::Map<const Eigen::Vector3d>(position.data());
+  t.velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(velocity.data());
+  t.angular_velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(angular_velocity.data());
+  t.has_direction = direction.has_value();
+  if (direction) t.direction_in_eye = Eigen::Map<const Eigen::Vector3d>(direction->data());
+  return t;
+}
+
 void check_workspace(const ControlModel& model, const ControlWorkspace& ws) {
   if (ws.model != &model) throw std::invalid_argument("workspace: made for another ControlModel");
 }
@@ -547,12 +559,7 @@ void bind_control(nb::module_& m) {
           check_workspace(model, ws);
           QPStatus status = QPStatus::QNotFinite;
           if (q.shape(0) == kJoints) {
-            ControlTarget t;
-            t.position_in_eye = Eigen::Map<const Eigen::Vector3d>(position.data());
-            t.velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(velocity.data());
-            t.angular_velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(angular_velocity.data());
-            t.has_direction = direction.has_value();
-            if (direction) t.direction_in_eye = Eigen::Map<const Eigen::Vector3d>(direction->data());
+            const ControlTarget t = control_target(position, direction, velocity, angular_velocity);
             status = control_qp(model, Eigen::Map<const Vector7d>(q.data()), t, ws);
           }
           const Clearances& c = ws.clearances;
@@ -648,12 +655,7 @@ void bind_control(nb::module_& m) {
           check_workspace(model, ws);
           CycleResult r;
           if (q.shape(0) == kJoints) {
-            ControlTarget t;
-            t.position_in_eye = Eigen::Map<const Eigen::Vector3d>(position.data());
-            t.velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(velocity.data());
-            t.angular_velocity_in_eye = Eigen::Map<const Eigen::Vector3d>(angular_velocity.data());
-            t.has_direction = direction.has_value();
-            if (direction) t.direction_in_eye = Eigen::Map<const Eigen::Vector3d>(direction->data());
+            const ControlTarget t = control_target(position, direction, velocity, angular_velocity);
             CycleSolver solver;
             solver.self = &daqp;
             solver.solve = [](void* self, bool warm_start, int* iterations) {
