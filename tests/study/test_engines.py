@@ -115,15 +115,14 @@ def test_killed_study_resumes_with_the_same_results(small_reference, tmp_path, s
 
 @pytest.mark.slow
 def test_ctrl_c_on_the_command_stops_with_a_summary(tmp_path, small_study):
-    # 80 runs: the small study's 6 could all finish between its first record and the signal
-    # (seen once: exit 0, nothing to interrupt)
-    longer = tmp_path / "longer.toml"
-    longer.write_text(small_study.read_text().replace("samples = 3", "samples = 40"))
     out = tmp_path / "int"
-    cmd = [sys.executable, "-m", "sheris.cli.main", "study", str(longer), "-o", str(out),
+    cmd = [sys.executable, "-m", "sheris.cli.main", "study", str(small_study), "-o", str(out),
            "--workers", "2"]
+    # SIGINT back to its default in the child: under a shell's background job (`make test &`)
+    # it is inherited as ignored, and Python then installs no KeyboardInterrupt handler
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "COLUMNS": "200"})
+                            env={**os.environ, "COLUMNS": "200"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list(out.glob("runs/*.json")):
         time.sleep(0.05)
