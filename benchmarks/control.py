@@ -139,7 +139,7 @@ def controllers(robot):
         if name == "daqp_copying":  # not bound to the workspace: copies every cycle
             cfg = c.config
             data.qp = DaqpQP(data.qp.n, data.qp.m, cfg.solver_tolerance,
-                             cfg.solver_max_iterations)
+                             cfg.solver_max_iterations, cold_lower=range(7, data.qp.n))
         if name == "proxqp_today":
             data.qp._solver.settings.max_iter_in = 1500  # proxsuite's default: not capped by us
         if name == "qpsolvers":

@@ -74,9 +74,13 @@ struct Solver {
   int cold[M] = {};  // the sense of a cold start (Model.setup's, reused as DaqpQP does)
   double x[N] = {}, lam[M] = {};
 
+  // cold_sense: M entries, the sense of a cold start (DaqpQP's; DAQP's flags, e.g. 3 =
+  // ACTIVE | LOWER: a simple bound active at its lower end)
   Solver(const std::string& library, double* H, double* f, double* A, double* bupper,
-         double* blower, double primal_tol, int iter_limit, double time_limit)
+         double* blower, double primal_tol, int iter_limit, double time_limit,
+         const int* cold_sense)
       : api(load(library)) {
+    for (int i = 0; i < M; ++i) cold[i] = cold_sense[i];
     work = static_cast<DAQPWorkspace*>(std::calloc(1, sizeof(DAQPWorkspace)));
     if (work == nullptr) throw std::bad_alloc();
     api.allocate_settings(work);  // defaults, then DaqpQP's three settings

@@ -626,12 +626,15 @@ void bind_control(nb::module_& m) {
                           "a ControlWorkspace's QP in place; x: the last solution (view).")
       .def("__init__",
            [](ControlDaqp* self, ControlWorkspace& w, const std::string& library,
-              double primal_tol, int iter_limit, double time_limit) {
+              double primal_tol, int iter_limit, double time_limit,
+              nb::ndarray<const int, nb::numpy, nb::shape<kQPVars + kRows>, nb::c_contig,
+                          nb::device::cpu> cold_sense) {
              new (self) ControlDaqp(library, w.H.data(), w.g.data(), w.C.data(),
                                     w.bounds_upper.data(), w.bounds_lower.data(), primal_tol,
-                                    iter_limit, time_limit);
+                                    iter_limit, time_limit, cold_sense.data());
            },
            "workspace"_a, "library"_a, "primal_tol"_a, "iter_limit"_a, "time_limit"_a,
+           "cold_sense"_a,
            nb::keep_alive<1, 2>())
       .def_prop_ro("x",
                    [](ControlDaqp& s) {

@@ -30,8 +30,15 @@ using control_detail::Vector3d;
 
 namespace {
 constexpr int kRootIterations = 80;     // a cap: a few Newton steps are the rule
-constexpr int kSegmentIterations = 120;  // a cap (a kink inside the lens: ~55 bisections)
+constexpr int kSegmentIterations = 120;  // a cap (a kink inside the lens: ~40 bisections)
 constexpr double kEps = std::numeric_limits<double>::epsilon();
+// Inside the lens the segment's search stops when its bracket is this short (m): the signed
+// distance is 1-Lipschitz, so the end kept is then within this of the minimum. There f' may
+// jump across zero (the medial axis) and the search bisects; run on to 4 eps in t, it made
+// the controller's worst cycles (issue 9: the slowest build of the random-jump cases went
+// from 210 to 60 us with this stop). Outside, f is smooth, the search converges
+// superlinearly and goes on to 4 eps in t (the rows' gradients).
+constexpr double kSegmentLength = 1e-15;
 }  // namespace
 
 LensDistance lens_distance(const ControlModel& m, const Vector3d& p) {
@@ -170,7 +177,11 @@ SegmentLensDistance segment_lens_distance(const ControlModel& m, const Vector3d&
   double t0 = 0.0, t1 = 1.0, f0 = g0, f1 = g1, g_lo = g0, g_hi = g1;
   int kept = 0;
   double width_before = 2.0, width_last = 1.0;  // bracket widths one and two steps back
-  for (int it = 0; it < kSegmentIterations && t1 - t0 > 4.0 * kEps; ++it) {
+  // inside the lens the search may sit on a kink: stop at kSegmentLength there (see above)
+  const double inside_tol = std::max(4.0 * kEps, kSegmentLength / std::sqrt(ab.squaredNorm()));
+  for (int it = 0; it < kSegmentIterations &&
+                   t1 - t0 > (out.d.distance < 0.0 ? inside_tol : 4.0 * kEps);
+       ++it) {
     double t = (t0 * f1 - t1 * f0) / (f1 - f0);
     // bisect when outside the bracket or when two steps did not halve it (a kink of f)
     if (!(t > t0 && t < t1) || t1 - t0 > 0.5 * width_before) t = 0.5 * (t0 + t1);

@@ -69,6 +69,34 @@ def test_daqp_warm_start_after_jumps_needs_no_long_retries(robot, jumps):
     assert max(iterations) <= 60
 
 
+def test_a_cold_start_begins_with_the_slacks_bounds_active(robot, jumps):
+    """The cold working set (the slacks at 0, DaqpQP's cold_lower): fewer active-set changes
+    than DAQP's empty set on every-cycle cold starts, the same solutions (a strictly convex QP
+    has one), through the core and through daqp's own Python interface alike."""
+    controller = Controller(robot)
+    runs = {}
+    for name, sense in (("slacks", 3), ("empty", 0)):
+        data = controller.new_data()
+        data.qp._direct = None  # daqp's Python interface reads the sense given here
+        data.qp._cold[7:11] = sense
+        runs[name] = [(data.qp.reset(), controller.step(data, q, t))[1] for q, t in jumps]
+    core = controller.new_data()
+    fast = [(core.qp.reset(), controller.step(core, q, t))[1] for q, t in jumps]
+    slacks, empty = runs["slacks"], runs["empty"]
+    assert [o.iterations for o in fast] == [o.iterations for o in slacks]
+    assert sum(o.iterations for o in slacks) < 0.95 * sum(o.iterations for o in empty)
+    for a, b in zip(slacks, empty):
+        assert a.status == b.status
+        np.testing.assert_allclose(a.qd, b.qd, rtol=0, atol=1e-9 * np.max(controller.speed))
+
+
+def test_cold_lower_names_a_bad_index():
+    from sheris.control.qp import DaqpQP
+
+    with pytest.raises(ValueError, match=r"cold_lower: .* \(got 11\)"):
+        DaqpQP(11, 18, 1e-9, 100, cold_lower=[11])
+
+
 def _fake_clock(step_ns, start_ns=0):
     counter = itertools.count(start_ns, step_ns)
     return lambda: next(counter)

@@ -41,7 +41,11 @@ def test_the_cycle_reproduces_the_recorded_commands(robot, golden, name):
     assert len(rec["q"]) == 310
     for k, controller, data, out in _replay(robot, CONFIGS[name], rec):
         assert STATUSES.index(out.status) == rec["status"][k], (k, out.message)
-        assert out.iterations == rec["iterations"][k], k
+        if k == 0:  # a cold start: since the cold working set has the slacks' bounds active
+            # (DaqpQP's cold_lower) it takes at most the recorded iterations (30 -> 28 once)
+            assert out.iterations <= rec["iterations"][k], k
+        else:
+            assert out.iterations == rec["iterations"][k], k
         np.testing.assert_allclose(out.qd, rec["qd"][k], rtol=0,
                                    atol=JUMP_ATOL if k < JUMPS else ATOL, err_msg=str(k))
         np.testing.assert_allclose(out.slack, rec["slack"][k], rtol=0, atol=ATOL)
@@ -62,7 +66,8 @@ class _CopyingDaqp(DaqpQP):
 
     def __init__(self, controller):
         c = controller.config
-        super().__init__(11, 18, c.solver_tolerance, c.solver_max_iterations)
+        super().__init__(11, 18, c.solver_tolerance, c.solver_max_iterations,
+                         cold_lower=range(7, 11))
 
 
 def test_the_bound_solver_gives_the_copying_solver_s_commands(robot, golden):

@@ -33,7 +33,8 @@ checked against the robot's real limits before it leaves: a violation is an inte
 latches a ``fault`` (zero velocity until :meth:`ControllerData.reset`), never a silent clamp.
 
 The cycle is bounded: the solver's iterations are capped (``solver_max_iterations``), a warm
-start that fails is retried once from a cold start, and the cycle has a budget
+start that fails is retried once from a cold start (the slacks' bounds active, where almost
+every solution has them), and the cycle has a budget
 (``cycle_budget`` s on ``cycle_clock``). When the budget is spent before a solution is found,
 the cycle returns at once with status ``deadline``: the last safe command scaled by
 ``deadline_scale`` and, if need be, further until it lies within the current box (widened to
@@ -124,7 +125,8 @@ class ControllerData:
         # iteration cap bounds its work.
         self.qp = make_solver(c.solver, 7 + len(GROUPS), ROWS, c.solver_tolerance,
                               c.solver_max_iterations,
-                              c.cycle_budget if c.cycle_clock == "wall" else 0.0)
+                              c.cycle_budget if c.cycle_clock == "wall" else 0.0,
+                              cold_lower=range(7, 7 + len(GROUPS)))  # the slacks, at 0
         if hasattr(self.qp, "bind"):  # DAQP reads the core's QP in place: no copies per cycle
             self.qp.bind(self.problem, ws.solver_buffers, ws)
         self.fault: str = ""

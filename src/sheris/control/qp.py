@@ -31,6 +31,7 @@ import numpy as np
 from .. import _core
 
 _INF = 1e20  # "no bound" for ProxQP and DAQP
+_ACTIVE_LOWER = 1 | 2  # DAQP's constraint sense: ACTIVE | LOWER
 #: The daqp release whose C structures the core's direct calls know (cpp/third_party/daqp)
 DIRECT_DAQP_VERSION = "0.11.0"
 
@@ -59,7 +60,7 @@ class DaqpQP:
     name = "daqp"
 
     def __init__(self, n: int, m: int, tolerance: float, max_iterations: int,
-                 time_limit: float = 0.0):
+                 time_limit: float = 0.0, cold_lower=()):
         import daqp  # a runtime dependency; imported here so the others work without it
 
         self._model = daqp.Model()
@@ -72,7 +73,14 @@ class DaqpQP:
         self._upper = np.ones(n + m)
         self._lower = np.full(n + m, -_INF)
         self._lower[:n] = -1.0
+        # A cold start's working set: the simple bounds of the variables in cold_lower active
+        # at their lower ends (DAQP's sense ACTIVE | LOWER), the controller's slacks at 0,
+        # where almost every solution has them (3 fewer iterations of some 18 after a jump)
         self._cold = np.zeros(n + m, dtype=np.intc)
+        for i in cold_lower:
+            if not 0 <= i < n:
+                raise ValueError(f"cold_lower: expected variable indices in [0, {n}) (got {i})")
+            self._cold[i] = _ACTIVE_LOWER
         self._model.setup(self._H, self._g, self._C, self._upper, self._lower, self._cold)
         self._settings = {"primal_tol": float(tolerance), "iter_limit": int(max_iterations),
                           "time_limit": float(time_limit)}
@@ -119,7 +127,7 @@ class DaqpQP:
             s = self._settings
             try:
                 self._direct = _core.DaqpDirect(workspace, library, s["primal_tol"],
-                                                s["iter_limit"], s["time_limit"])
+                                                s["iter_limit"], s["time_limit"], self._cold)
             except (ValueError, RuntimeError):  # a build without DAQP's C symbols: Python
                 self._direct = None
             else:
@@ -152,7 +160,7 @@ class DaqpQP:
         return x, solved, info["iterations"]
 
     def reset(self) -> None:
-        """Forget the warm start (the next solve starts from the unconstrained minimum)."""
+        """Forget the warm start (the next solve starts from the cold working set)."""
         self.warm = False
 
 
@@ -250,14 +258,15 @@ SOLVERS = {"daqp": DaqpQP, "proxqp": ProxQP, "quadprog": QuadprogQP}
 
 
 def make_solver(name: str, n: int, m: int, tolerance: float, max_iterations: int,
-                time_limit: float = 0.0):
+                time_limit: float = 0.0, cold_lower=()):
     """The solver named ``name`` (one of :data:`SOLVERS`) for n variables and m rows;
-    ``time_limit`` (s of wall time, 0 for none) is passed to DAQP, the only one that has one."""
+    ``time_limit`` (s of wall time, 0 for none) and ``cold_lower`` (the variables whose lower
+    bounds a cold start takes as active) are passed to DAQP, the only one that has them."""
     if name not in SOLVERS:
         raise ValueError(f"solver: expected one of {list(SOLVERS)} (got {name!r})")
     try:
         if name == "daqp":
-            return DaqpQP(n, m, tolerance, max_iterations, time_limit)
+            return DaqpQP(n, m, tolerance, max_iterations, time_limit, cold_lower)
         return SOLVERS[name](n, m, tolerance, max_iterations)
     except ImportError as exc:
         raise ValueError(f"solver: {name!r} is not installed ({exc}); pip install {name}") from None
