@@ -96,6 +96,7 @@ def cli_error(capsys):
 #: prefix: marked ``slow`` here, in one place, so that ``make test-fast`` (``pytest -m "not
 #: slow"``) runs the rest in under 2 minutes on 2 cores; ``make test`` runs them all.
 SLOW = (
+    "tests/control/test_teleop_golden.py::test_every_cycle_reproduces_the_recording",
     "tests/cli/test_long_runs.py::test_the_per_sample_estimate_bounds_the_real_peak",
     "tests/cli/test_long_runs.py::test_ctrl_c_stops",
     "tests/cli/test_long_runs.py::test_ctrl_c_between_evaluate_trajectories",

@@ -1,0 +1,63 @@
+"""The fast teleoperation cycle against the former one: fixed-seed fuzzed streams through a
+:class:`~sheris.teleop.TeleopSession` (``teleop_golden.py``: every event kind of the fuzzer,
+grating faults, measured-state jumps, a hold mid-run, two force rates) reproduce the recorded
+commands, statuses, messages, feedback, estimates and counters of every cycle bit for bit."""
+
+import json
+
+import numpy as np
+import pytest
+
+from .teleop_golden import FLAGS, FLOATS, PATH, STREAMS, STRINGS, record
+
+
+@pytest.fixture(scope="module")
+def golden():
+    with np.load(PATH) as z:
+        return {k: z[k] for k in z.files}
+
+
+@pytest.fixture(scope="module")
+def replayed(robot):
+    return record(robot)
+
+
+def test_the_recording_covers_what_it_should(golden):
+    """Not a vacuous oracle: the streams hold rejected samples of every reason the mapping
+    sees (the player drops those going back in time), watchdog trips, safe stops from
+    measurement jumps, flagged estimates and rendered (and saturated) force."""
+    rejections, trips, messages, flagged, force, saturated = {}, 0, set(), 0, 0.0, 0
+    for k in range(STREAMS):
+        c = json.loads(str(golden[f"{k}/counters"]))
+        for reason, n in c["rejections"].items():
+            rejections[reason] = rejections.get(reason, 0) + n
+        trips += c["watchdog_trips"]
+        messages |= {m.split(":")[0] for m in golden[f"{k}/message_values"]}
+        flagged += int(np.sum(golden[f"{k}/valid"] == False))  # noqa: E712
+        force = max(force, float(np.max(np.abs(golden[f"{k}/feedback"]))))
+        saturated += int(np.sum(golden[f"{k}/saturated"]))
+    assert {"not_finite", "out_of_reach", "bad_quaternion", "future"} <= set(rejections)
+    assert trips >= STREAMS
+    assert "measurement jump" in messages
+    assert flagged > 0 and force > 0.0 and saturated > 0
+
+
+def test_every_cycle_reproduces_the_recording(golden, replayed):
+    assert set(replayed) == set(golden)
+    for k in range(STREAMS):
+        for name in FLOATS:
+            a, b = replayed[f"{k}/{name}"], golden[f"{k}/{name}"]
+            assert a.shape == b.shape, (k, name)
+            bad = ~((a == b) | (np.isnan(a) & np.isnan(b)))
+            assert not bad.any(), (k, name, np.argwhere(bad)[:3].tolist())
+        for name in FLAGS + STRINGS:
+            a, b = (_values(replayed, k, name), _values(golden, k, name)) if name in STRINGS \
+                else (replayed[f"{k}/{name}"], golden[f"{k}/{name}"])
+            assert a.shape == b.shape and (a == b).all(), (k, name, np.flatnonzero(a != b)[:3])
+        assert json.loads(str(replayed[f"{k}/counters"])) == \
+            json.loads(str(golden[f"{k}/counters"])), k
+
+
+def _values(rec, k, name):
+    """Stream k's strings of a field, cycle by cycle."""
+    return rec[f"{k}/{name}_values"][rec[f"{k}/{name}"]]
