@@ -19,6 +19,7 @@ message names the exception; the next cycle tries again. Only the controller lat
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -170,8 +171,10 @@ class ControlLoop:
         self._accepted: tuple[float, np.ndarray, np.ndarray] | None = None
         self._rejecting = False
         self._settled = 0  # cycles in a row back within reach (and steady) while rejecting
-        self._seen: np.ndarray | None = None  # the latest measurement checked
+        self._seen: list | None = None  # the latest measurement checked
         self._reach = JUMP_MARGIN * np.asarray(controller.robot.velocity_limit, dtype=float)
+        self._reach_list = self._reach.tolist()
+        self._limit_list = (self._reach / JUMP_MARGIN).tolist()  # the speed limits (m/s, rad/s)
 
     def set_mode(self, mode) -> None:
         self.mode = mode
@@ -215,20 +218,32 @@ class ControlLoop:
         """Why the measured joints are not believed ("" if they are)."""
         q = np.asarray(state.q, dtype=float)
         t = float(state.t)
-        if self._accepted is None or q.shape != (7,) or not np.all(np.isfinite(q)):
-            if q.shape == (7,) and np.all(np.isfinite(q)):
-                self._accept(t, q, state)
+        # on Python floats: numpy's all/abs/minimum cost ~3 us each on 7 numbers, every cycle
+        q_list = q.tolist() if q.shape == (7,) else None
+        usable = q_list is not None and all(map(math.isfinite, q_list))
+        if self._accepted is None or not usable:
+            if usable:
+                self._accept(t, q, q_list, state)
             return ""  # the controller refuses a bad q itself (a safe stop with its message)
         t0, q0, speed0 = self._accepted
         step = self.controller.config.timestep
         dt = max(t - t0, step)
+        if not self._rejecting:  # the common case: within reach of the last believed one
+            self._seen = q_list
+            if all(abs(a - b) - r * dt <= 1e-12 for a, b, r in zip(q_list, q0, self._reach_list)):
+                self._accept(t, q, q_list, state)
+                return ""
+        # the same tests on arrays (element by element the same numbers), to name the joint
+        q0 = np.array(q0)
         reach = self._reach * dt
         steady = True
         if self._rejecting:  # told to stop since: one cycle, then the coast
-            reach = np.minimum(reach, self._reach * step + JUMP_MARGIN * speed0 * STOPPING_TIME)
+            reach = np.minimum(reach, self._reach * step + JUMP_MARGIN * np.array(speed0)
+                               * STOPPING_TIME)
             # a step since the last measurement (a glitch starting or ending) restarts the count
-            steady = bool(np.all(np.abs(q - self._seen) <= self._reach * step + 1e-12))
-        self._seen = q.copy()
+            steady = bool(np.all(np.abs(q - np.array(self._seen))
+                                 <= self._reach * step + 1e-12))
+        self._seen = q_list
         off = np.abs(q - q0) - reach
         if np.all(off <= 1e-12):
             if self._rejecting:
@@ -236,7 +251,7 @@ class ControlLoop:
                 if self._settled < RESUME_CYCLES:
                     return (f"measurement settling after a jump: back within reach and steady "
                             f"for {self._settled} of {RESUME_CYCLES} cycles")
-            self._accept(t, q, state)
+            self._accept(t, q, q_list, state)
             return ""
         self._settled = 0
         j = int(np.argmax(off))
@@ -244,13 +259,21 @@ class ControlLoop:
         return (f"measurement jump: {name} moved {float(q[j] - q0[j])!r} in {dt:.3g} s, beyond "
                 f"its reach {float(reach[j])!r}")
 
-    def _accept(self, t: float, q: np.ndarray, state) -> None:
-        qd = np.asarray(getattr(state, "qd", None) if getattr(state, "qd", None) is not None
-                        else np.full(7, np.nan), dtype=float)
+    def _accept(self, t: float, q: np.ndarray, q_list: list, state) -> None:
+        """Believe q (its floats ``q_list``): the reference of the next cycles' jump test,
+        with its speed (lists of floats: the test runs on them)."""
+        qd = getattr(state, "qd", None)
+        qd_list = None
+        if qd is not None:
+            qd = np.asarray(qd, dtype=float)
+            qd_list = qd.tolist() if qd.shape == (7,) else None
         # an unknown or implausible speed: the limit's (the bound the reach had before)
-        limit = self._reach / JUMP_MARGIN
-        speed = np.abs(qd) if qd.shape == (7,) and np.all(np.isfinite(qd)) else limit
-        self._accepted = (t, q.copy(), np.minimum(speed, limit))
+        limit = self._limit_list
+        if qd_list is not None and all(map(math.isfinite, qd_list)):
+            speed = [min(abs(v), m) for v, m in zip(qd_list, limit)]
+        else:
+            speed = limit
+        self._accepted = (t, q_list, speed)
         self._rejecting = False
         self._settled = 0
 

@@ -57,6 +57,8 @@ class OneEuroFilter:
         self._t = t
         dx = (x - self._x) / dt
         self._dx += _alpha(self.d_cutoff, dt) * (dx - self._dx)
-        cutoff = self.min_cutoff + self.beta * float(np.linalg.norm(self._dx))
+        # np.linalg.norm's own steps (the same bits) without its ~5 us of Python
+        d = self._dx.ravel(order="K")
+        cutoff = self.min_cutoff + self.beta * math.sqrt(d.dot(d))
         self._x += _alpha(cutoff, dt) * (x - self._x)
         return self._x.copy()

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from ..force.status import Status, format_status
-from .mapping import ForceFeedback, TeleopConfig, force_feedback
+from .mapping import ForceFeedback, TeleopConfig, all_finite, force_feedback, norm
 
 #: Status bits that are conditions, not faults: the outputs that remain are valid (the lateral
 #: tip force without its axial part, an unknown insertion depth or sclera force). Every other
@@ -87,10 +87,10 @@ class HapticFeedback:
         std = np.asarray(estimate.tip_force_std_in_tip[index], dtype=float)
         if status & _FAULTS:
             return self.reject(f"estimate flagged: {format_status(status & _FAULTS)}")
-        if not (np.all(np.isfinite(f_tip)) and np.all(np.isfinite(std))):
+        if not (all_finite(f_tip) and all_finite(std)):
             return self.reject("estimate not finite")
         f_eye = tip_force_in_eye(f_tip, tip_pose_in_base)
-        if not np.all(np.isfinite(f_eye)):
+        if not all_finite(f_eye):
             return self.reject("tip pose not finite")
         var_in = float(std @ std)
         if self._filtered is None or self._t_estimate is None or not t > self._t_estimate:
@@ -104,9 +104,9 @@ class HapticFeedback:
         self._t_estimate = t
         deadband = self.deadband
         goal = force_feedback(self._filtered, self.config, deadband=deadband)
-        if not np.any(goal.force_in_device):
+        if not any(goal.force_in_device.tolist()):  # (np.any's ~3 us: on floats)
             goal = ForceFeedback(goal.force_in_device, False, True,
-                                 f"no contact: {float(np.linalg.norm(self._filtered)) * 1e3:.2f}"
+                                 f"no contact: {norm(self._filtered) * 1e3:.2f}"
                                  f" mN within the dead band {deadband * 1e3:.2f} mN")
         self._goal = goal
         return goal
@@ -124,7 +124,7 @@ class HapticFeedback:
         self._t = t if self._t is None else max(self._t, t)
         goal = self._goal
         delta = goal.force_in_device - self._out
-        n = float(np.linalg.norm(delta))
+        n = norm(delta)
         step = self.config.force_rate_limit * dt
         self._out = self._out + delta * (step / n) if n > step else goal.force_in_device.copy()
         return ForceFeedback(self._out.copy(), goal.saturated, goal.valid, goal.reason)

@@ -95,10 +95,15 @@ class TeleopConfig:
         check_vector("device_rpy", list(self.device_rpy), 3)
         if not isinstance(self.orientation, bool):
             raise ParameterError("orientation", "expected true or false", self.orientation)
+        # made once (read-only): the feedback turns every estimate into the device frame
+        R = rotation_rpy(self.device_rpy)
+        R.setflags(write=False)
+        object.__setattr__(self, "_R_eye_device", R)
 
     @property
     def R_eye_device(self) -> np.ndarray:
-        return rotation_rpy(self.device_rpy)
+        """R_ED (3x3): device-frame vectors into the eye frame (a new array)."""
+        return self._R_eye_device.copy()
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], path: str = "teleop") -> TeleopConfig:
@@ -146,16 +151,16 @@ def force_feedback(tip_force_in_eye, config: TeleopConfig,
     scaled and saturated. Memoryless: :class:`~sheris.teleop.haptics.HapticFeedback` adds the
     filter, the dead band from the estimate's std and the rate limit."""
     f = np.asarray(tip_force_in_eye, dtype=float)
-    if f.shape != (3,) or not np.all(np.isfinite(f)):
+    if f.shape != (3,) or not all_finite(f):
         return ForceFeedback(np.zeros(3), False, False, "estimate not finite")
     band = config.force_deadband if deadband is None else float(deadband)
-    n = float(np.linalg.norm(f))
+    n = norm(f)
     if n <= band:
         return ForceFeedback(np.zeros(3), False, True, "within the dead band")
     # remove the dead band smoothly (no step at its edge)
     f = f * ((n - band) / n) * config.force_scale
-    out = config.R_eye_device.T @ f
-    m = float(np.linalg.norm(out))
+    out = config._R_eye_device.T @ f
+    m = norm(out)
     if m > config.force_limit:
         return ForceFeedback(out * (config.force_limit / m), True, True)
     return ForceFeedback(out, False, True)
@@ -209,7 +214,7 @@ class TeleopMapping:
         if self._tripped:  # back after the watchdog: what the filters remember is stale (the
             self._pos_filter.reset()  # stylus may have moved or turned meanwhile), and the
             self._rot_filter.reset()  # new anchor takes the stylus as it is now
-        quat = quat / np.linalg.norm(quat)
+        quat = quat / norm(quat)
         prev = self._rot_filter.value
         if prev is not None and float(prev @ quat) < 0.0:
             quat = -quat  # keep the quaternion on one hemisphere for the filter
@@ -239,11 +244,14 @@ class TeleopMapping:
         if (not isinstance(t, (int, float)) or isinstance(t, bool) or p.shape != (3,)
                 or quat.shape != (4,)):
             return "malformed"
-        if not (math.isfinite(t) and np.all(np.isfinite(p)) and np.all(np.isfinite(quat))):
+        # on Python floats: numpy's all/max/norm cost ~5 us each on 3 or 4 numbers, per sample
+        p_list, q_list = p.tolist(), quat.tolist()
+        if not (math.isfinite(t) and all(map(math.isfinite, p_list))
+                and all(map(math.isfinite, q_list))):
             return "not_finite"
-        if float(np.max(np.abs(p))) > DEVICE_REACH or float(np.linalg.norm(p)) > DEVICE_REACH:
+        if max(map(abs, p_list)) > DEVICE_REACH or norm(p) > DEVICE_REACH:
             return "out_of_reach"  # (the max first: the norm of a huge vector overflows)
-        if float(np.max(np.abs(quat))) > 2.0 or not abs(float(np.linalg.norm(quat)) - 1.0) < 0.05:
+        if max(map(abs, q_list)) > 2.0 or not abs(norm(quat) - 1.0) < 0.05:
             return "bad_quaternion"
         if self._last_t is not None and t < self._last_t:
             return "backwards"
@@ -322,14 +330,14 @@ class TeleopMapping:
 
 def _slew(current: np.ndarray, goal: np.ndarray, step: float) -> np.ndarray:
     delta = goal - current
-    n = float(np.linalg.norm(delta))
+    n = norm(delta)
     return goal if n <= step else current + delta * (step / n)
 
 
 def _unit(v) -> np.ndarray:
     """A new unit vector along v (ValueError if v is zero or not finite)."""
     v = np.array(v, dtype=float)
-    n = float(np.linalg.norm(v))
+    n = norm(v)
     if not (math.isfinite(n) and n > 1e-12):
         raise ValueError(f"direction: expected a finite non-zero vector (got {v.tolist()!r})")
     return v / n
@@ -360,10 +368,25 @@ def _cross(a, b) -> np.ndarray:
 
 def _quaternion_matrix(quat) -> np.ndarray:
     """The rotation matrix of a quaternion (w, x, y, z), normalised first."""
-    w, x, y, z = (float(v) for v in quat)
+    w, x, y, z = np.asarray(quat, dtype=float).tolist()
     n = w * w + x * x + y * y + z * z
     s = 2.0 / n
     return np.array([
         [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
         [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
         [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)]])
+
+
+def norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a float array, bit for bit (its own steps: the dot product of the
+    flattened array, then the square root) without its ~5 us of Python around them: the 1 kHz
+    cycle takes a dozen norms of 3- and 4-vectors."""
+    x = v.ravel(order="K")
+    return math.sqrt(x.dot(x))
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """``np.all(np.isfinite(a))`` of a float array: a sum of floats is finite only if every
+    term is (NaN and inf propagate; ~0.3 us against numpy's ~3 us); a finite array whose sum
+    overflows falls through to numpy."""
+    return math.isfinite(sum(a.ravel().tolist())) or bool(np.isfinite(a).all())
