@@ -230,7 +230,10 @@ class ControlLoop:
         dt = max(t - t0, step)
         if not self._rejecting:  # the common case: within reach of the last believed one
             self._seen = q_list
-            if all(abs(a - b) - r * dt <= 1e-12 for a, b, r in zip(q_list, q0, self._reach_list)):
+            for a, b, r in zip(q_list, q0, self._reach_list):
+                if not abs(a - b) - r * dt <= 1e-12:
+                    break
+            else:
                 self._accept(t, q, q_list, state)
                 return ""
         # the same tests on arrays (element by element the same numbers), to name the joint

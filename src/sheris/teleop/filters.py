@@ -55,10 +55,28 @@ class OneEuroFilter:
         if dt <= 0.0:  # a repeated timestamp: nothing to integrate
             return self._x.copy()
         self._t = t
+        if x.ndim != 1 or x.shape != self._x.shape:  # (numpy broadcasts, or says why not)
+            return self._step_arrays(x, dt)
+        # element by element on Python floats (the same operations, the same bits as on the
+        # arrays; numpy's ~1 us per operation on 3 or 4 numbers is most of the filter's cost)
+        x_list, prev, a_d = x.tolist(), self._x.tolist(), _alpha(self.d_cutoff, dt)
+        self._dx = np.array([d + a_d * ((v - s) / dt - d)
+                             for v, s, d in zip(x_list, prev, self._dx.tolist())])
+        a = _alpha(self.min_cutoff + self.beta * norm(self._dx), dt)
+        self._x = np.array([s + a * (v - s) for v, s in zip(x_list, prev)])
+        return self._x.copy()
+
+    def _step_arrays(self, x: np.ndarray, dt: float) -> np.ndarray:
         dx = (x - self._x) / dt
         self._dx += _alpha(self.d_cutoff, dt) * (dx - self._dx)
-        # np.linalg.norm's own steps (the same bits) without its ~5 us of Python
-        d = self._dx.ravel(order="K")
-        cutoff = self.min_cutoff + self.beta * math.sqrt(d.dot(d))
+        cutoff = self.min_cutoff + self.beta * norm(self._dx)
         self._x += _alpha(cutoff, dt) * (x - self._x)
         return self._x.copy()
+
+
+def norm(v: np.ndarray) -> float:
+    """``np.linalg.norm`` of a float array, bit for bit (its own steps: the dot product of the
+    flattened array, then the square root) without its ~5 us of Python around them: the 1 kHz
+    teleoperation cycle takes a dozen norms of 3- and 4-vectors."""
+    x = v.ravel(order="K")
+    return math.sqrt(x.dot(x))

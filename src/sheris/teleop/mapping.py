@@ -39,7 +39,7 @@ from ..control.target import TipTarget
 from ..geometry import rotation_rpy
 from ..model.fields import ParameterError, Table, check_number, check_vector
 from .device import DeviceSample
-from .filters import OneEuroFilter
+from .filters import OneEuroFilter, norm
 
 #: A stylus position farther than this from the device's origin (m) is a glitch, not a pose:
 #: haptic devices reach a few decimetres (a Phantom Omni about 0.16 m by 0.12 m by 0.07 m).
@@ -195,26 +195,26 @@ class TeleopMapping:
         self._anchor_tip = None  # (position, direction) of the target at engagement
         self._desired = None
         self._out = None  # (t, position, direction): the slewed target
+        self._anchor_cache = None  # (anchor_dev, anchor_tip, their terms): _anchor_terms
         self._clutch = False
 
     # ---- input ---------------------------------------------------------------------------------
     def update(self, sample: DeviceSample) -> bool:
         """Take one device sample; False (and counted in :attr:`rejected` and, by reason, in
         :attr:`rejections`) if it is not usable. Never raises on a bad sample."""
-        reason = self._check(sample)
+        reason, p, quat, quat_norm = self._check(sample)
         if reason:
             self.rejected += 1
             self.rejections[reason] = self.rejections.get(reason, 0) + 1
             return False
         t = float(sample.t)
-        p = np.array(sample.position_in_device, dtype=float)
-        quat = np.array(sample.quaternion_in_device, dtype=float)
+        p = np.array(p)  # the mapping's own copy
         self.accepted += 1
         self._last_t = t
         if self._tripped:  # back after the watchdog: what the filters remember is stale (the
             self._pos_filter.reset()  # stylus may have moved or turned meanwhile), and the
             self._rot_filter.reset()  # new anchor takes the stylus as it is now
-        quat = quat / norm(quat)
+        quat = quat / quat_norm  # a new array
         prev = self._rot_filter.value
         if prev is not None and float(prev @ quat) < 0.0:
             quat = -quat  # keep the quaternion on one hemisphere for the filter
@@ -233,33 +233,36 @@ class TeleopMapping:
         self._desired = (p_f, R_f)
         return True
 
-    def _check(self, sample) -> str:
-        """Why a sample is not usable (a key of :attr:`rejections`), or "" if it is."""
+    def _check(self, sample) -> tuple[str, Any, Any, float]:
+        """Why a sample is not usable (a key of :attr:`rejections`), or "" if it is; with its
+        position (3,) and quaternion (4,) as float arrays (they may be the sample's own) and
+        the quaternion's norm, when it gets that far."""
         try:
             t = sample.t
             p = np.asarray(sample.position_in_device, dtype=float)
             quat = np.asarray(sample.quaternion_in_device, dtype=float)
         except (AttributeError, TypeError, ValueError):
-            return "malformed"
+            return "malformed", None, None, 0.0
         if (not isinstance(t, (int, float)) or isinstance(t, bool) or p.shape != (3,)
                 or quat.shape != (4,)):
-            return "malformed"
+            return "malformed", p, quat, 0.0
         # on Python floats: numpy's all/max/norm cost ~5 us each on 3 or 4 numbers, per sample
         p_list, q_list = p.tolist(), quat.tolist()
         if not (math.isfinite(t) and all(map(math.isfinite, p_list))
                 and all(map(math.isfinite, q_list))):
-            return "not_finite"
+            return "not_finite", p, quat, 0.0
         if max(map(abs, p_list)) > DEVICE_REACH or norm(p) > DEVICE_REACH:
-            return "out_of_reach"  # (the max first: the norm of a huge vector overflows)
-        if max(map(abs, q_list)) > 2.0 or not abs(norm(quat) - 1.0) < 0.05:
-            return "bad_quaternion"
+            return "out_of_reach", p, quat, 0.0  # (the max first: a huge vector's norm overflows)
+        n = norm(quat)
+        if max(map(abs, q_list)) > 2.0 or not abs(n - 1.0) < 0.05:
+            return "bad_quaternion", p, quat, n
         if self._last_t is not None and t < self._last_t:
-            return "backwards"
+            return "backwards", p, quat, n
         if self._clock is not None and t > self._clock + self.config.watchdog_timeout:
             # a sample from the future would keep the watchdog fed while every real sample
             # after it is rejected as going back in time
-            return "future"
-        return ""
+            return "future", p, quat, n
+        return "", p, quat, n
 
     # ---- output --------------------------------------------------------------------------------
     def target(self, t: float, tip_pose_in_base) -> TipTarget | None:
@@ -276,17 +279,28 @@ class TeleopMapping:
             self._anchor_tip = (p_out, d_out)
         p_goal, d_goal = p_out, d_out
         if self._engaged and not self._clutch and self._desired is not None:
-            (p0, R0), (pa, da) = self._anchor_dev, self._anchor_tip
+            (p0, _), (pa, _) = self._anchor_dev, self._anchor_tip
             p_dev, R_dev = self._desired
             p_goal = pa + c.scale * (self._R @ (p_dev - p0))
             if c.orientation:
-                d_goal = self._R @ (R_dev @ R0.T) @ (self._R.T @ da)
+                R0_T, da_in_device = self._anchor_terms()
+                d_goal = self._R @ (R_dev @ R0_T) @ da_in_device
         dt = max(t - t_prev, 0.0)
         p_new = _slew(p_out, p_goal, c.max_target_speed * dt)
         d_new = _slew_direction(d_out, d_goal, c.max_target_angular_speed * dt)
         velocity = (p_new - p_out) / dt if dt > 0.0 else np.zeros(3)
         self._out = (t, p_new, d_new)
         return TipTarget.make(p_new, d_new if c.orientation else None, velocity)
+
+    def _anchor_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """R0^T and R_ED^T d_anchor of the orientation map: fixed while the anchors are (the
+        same products, made once per engagement instead of every cycle)."""
+        key = self._anchor_dev, self._anchor_tip
+        if self._anchor_cache is None or self._anchor_cache[0] is not key[0] \
+                or self._anchor_cache[1] is not key[1]:
+            (_, R0), (_, da) = key
+            self._anchor_cache = (*key, (R0.T, self._R.T @ da))
+        return self._anchor_cache[2]
 
     def watchdog(self, t: float) -> bool:
         """Advance the clock to t (s) and check the watchdog: True (and disengaged, counted
@@ -361,8 +375,8 @@ def _slew_direction(current: np.ndarray, goal: np.ndarray, step: float) -> np.nd
 
 def _cross(a, b) -> np.ndarray:
     """a x b of two 3-vectors (numpy's cross costs ~20x more for one pair)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    a0, a1, a2 = np.asarray(a, dtype=float).tolist()
+    b0, b1, b2 = np.asarray(b, dtype=float).tolist()
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
@@ -375,14 +389,6 @@ def _quaternion_matrix(quat) -> np.ndarray:
         [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
         [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
         [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)]])
-
-
-def norm(v: np.ndarray) -> float:
-    """``np.linalg.norm`` of a float array, bit for bit (its own steps: the dot product of the
-    flattened array, then the square root) without its ~5 us of Python around them: the 1 kHz
-    cycle takes a dozen norms of 3- and 4-vectors."""
-    x = v.ravel(order="K")
-    return math.sqrt(x.dot(x))
 
 
 def all_finite(a: np.ndarray) -> bool:

@@ -125,9 +125,13 @@ class TeleopSession:
         c, m = out.clearances, self.min_clearances
         self.max_rcm_error = max(self.max_rcm_error, state.rcm_error)
         if all(map(math.isfinite, c)):  # a failed cycle may not know them
-            self.min_clearances = c if m is None else Clearances(
-                max(m.rcm_error, c.rcm_error), min(m.retina, c.retina), min(m.lens, c.lens),
-                min(m.light_pipe, c.light_pipe))
+            if m is None:
+                self.min_clearances = c
+            elif (c.rcm_error > m.rcm_error or c.retina < m.retina or c.lens < m.lens
+                  or c.light_pipe < m.light_pipe):  # (else the same numbers: no new tuple)
+                self.min_clearances = Clearances(
+                    max(m.rcm_error, c.rcm_error), min(m.retina, c.retina), min(m.lens, c.lens),
+                    min(m.light_pipe, c.light_pipe))
         if self.cycles % self.force_every == 0:
             self._estimate_force(state, fbg_fault)
         self.feedback = self.haptics.step(state.t)

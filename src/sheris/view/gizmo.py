@@ -36,6 +36,7 @@ class GizmoDevice:
         self._lock = threading.Lock()
         self._position_in_eye = np.zeros(3)
         self._rotation_in_eye = np.eye(3)
+        self._stylus = self._to_stylus(self._position_in_eye, self._rotation_in_eye)
         self.engaged = False
         self._anchor = None  # the engage pose, the first sample after engaging
         self.connected = True  # the view sets it from its clients
@@ -46,7 +47,8 @@ class GizmoDevice:
         """Put the gizmo on the tip (4x4 in B) and start making samples."""
         pose = np.asarray(tip_pose_in_base, dtype=float)
         self._put(pose[:3, 3] - np.asarray(centre_in_base, dtype=float), pose[:3, :3])
-        self._anchor = self.pose()
+        with self._lock:
+            self._anchor = self._stylus
         self.engaged = True
         if self.on_snap is not None:
             self.on_snap(*self.pose())
@@ -69,9 +71,20 @@ class GizmoDevice:
         self.moves += 1
 
     def _put(self, p, R) -> None:
+        p, R = np.array(p, dtype=float), np.array(R, dtype=float)
+        stylus = self._to_stylus(p, R)
         with self._lock:
-            self._position_in_eye = np.array(p, dtype=float)
-            self._rotation_in_eye = np.array(R, dtype=float)
+            self._position_in_eye, self._rotation_in_eye = p, R
+            self._stylus = stylus
+
+    def _to_stylus(self, p, R) -> tuple[np.ndarray, np.ndarray]:
+        """The virtual stylus (position in D, m; quaternion w, x, y, z) of the gizmo pose p, R
+        in E: made when the pose is set (30 Hz at most, on the web server's thread), not per
+        sample (1 kHz, on the loop's: scipy's Rotation costs ~30 us a call)."""
+        R_ed = self._R_ed
+        position = R_ed.T @ p / self._scale
+        quaternion = Rotation.from_matrix(R_ed.T @ R @ R_ed).as_quat(scalar_first=True)
+        return position, quaternion
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The gizmo's position in E (m) and rotation (3x3)."""
@@ -85,9 +98,7 @@ class GizmoDevice:
             return None
         # the mapping anchors on its first sample: it must be the tip's pose, even if the
         # gizmo was dragged before the loop's next cycle
-        anchor, self._anchor = self._anchor, None
-        p, R = self.pose() if anchor is None else anchor
-        R_ed = self._R_ed
-        position = R_ed.T @ p / self._scale
-        quaternion = Rotation.from_matrix(R_ed.T @ R @ R_ed).as_quat(scalar_first=True)
-        return DeviceSample(float(t), position, quaternion, False)
+        with self._lock:
+            anchor, self._anchor = self._anchor, None
+            position, quaternion = self._stylus if anchor is None else anchor
+        return DeviceSample(float(t), position.copy(), quaternion.copy(), False)
