@@ -21,6 +21,16 @@ def _fmt(a) -> str:
     return "None" if a is None else "[" + ", ".join(f"{x:.6g}" for x in a) + "]"
 
 
+def _frozen(a, given):
+    """The checked field ``a`` read-only: a copy if it is the caller's array ``given``."""
+    if a is _ZERO3:
+        return a
+    if a is given:
+        a = a.copy()
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True, eq=False)
 class TipTarget:
     """A tip target in the eye frame E (B's orientation, origin at the eye centre).
@@ -53,19 +63,19 @@ class TipTarget:
             n = math.sqrt(x.dot(x))
             if n < 1e-9:
                 raise ValueError(f"direction_in_eye: must not be zero (got {d.tolist()!r})")
-            d = d / n
+            d = d / n  # a new array
             d.setflags(write=False)
         v = _ZERO3 if self.velocity_in_eye is None else checks.vector(
             "velocity_in_eye", self.velocity_in_eye, 3)
         w = _ZERO3 if self.angular_velocity_in_eye is None else checks.vector(
             "angular_velocity_in_eye", self.angular_velocity_in_eye, 3)
-        for name, a in (("position_in_eye", p), ("direction_in_eye", d),
-                        ("velocity_in_eye", v), ("angular_velocity_in_eye", w)):
-            if a is not None and a is not _ZERO3:
-                if a is getattr(self, name):  # never alias (and freeze) the caller's array
-                    a = a.copy()
-                a.setflags(write=False)
-            object.__setattr__(self, name, a)
+        # every field frozen, never the caller's array (copied where the check passed it
+        # through); set in the instance's dict at once (a 1 kHz loop makes one a cycle, and
+        # the frozen class's object.__setattr__ costs ~0.3 us a field)
+        self.__dict__.update(position_in_eye=_frozen(p, self.position_in_eye),
+                             direction_in_eye=d,
+                             velocity_in_eye=_frozen(v, self.velocity_in_eye),
+                             angular_velocity_in_eye=_frozen(w, self.angular_velocity_in_eye))
 
     @classmethod
     def make(cls, position_in_eye, direction_in_eye=None, velocity_in_eye=None,

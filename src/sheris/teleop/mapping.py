@@ -216,7 +216,7 @@ class TeleopMapping:
             self._rot_filter.reset()  # new anchor takes the stylus as it is now
         quat = quat / quat_norm  # a new array
         prev = self._rot_filter.value
-        if prev is not None and float(prev @ quat) < 0.0:
+        if prev is not None and float(prev.dot(quat)) < 0.0:
             quat = -quat  # keep the quaternion on one hemisphere for the filter
         p_f = self._pos_filter(t, p)
         q_f = self._rot_filter(t, quat)
@@ -362,15 +362,21 @@ def _slew_direction(current: np.ndarray, goal: np.ndarray, step: float) -> np.nd
     normal); returns a new array."""
     goal = _unit(goal)
     axis = _cross(current, goal)
-    s = math.sqrt(float(axis @ axis))
-    angle = math.atan2(s, float(current @ goal))
+    # (a vector's .dot is numpy's inner product that ``@`` switches to, at half its cost)
+    s = math.sqrt(float(axis.dot(axis)))
+    angle = math.atan2(s, float(current.dot(goal)))
     if angle <= step:
         return goal
     if s < 1e-12:  # opposite: no common normal, stay (the goal is 180 deg away)
         return np.array(current, dtype=float)
     # rotation about the unit normal k = axis / s, which is perpendicular to current:
-    # R current = cos(step) current + sin(step) (k x current)
-    return math.cos(step) * current + math.sin(step) * _cross(axis / s, current)
+    # R current = cos(step) current + sin(step) (k x current), element by element on floats
+    # (the same operations as on the arrays)
+    k0, k1, k2 = (a / s for a in axis.tolist())
+    c0, c1, c2 = np.asarray(current, dtype=float).tolist()
+    cos, sin = math.cos(step), math.sin(step)
+    return np.array([cos * c0 + sin * (k1 * c2 - k2 * c1), cos * c1 + sin * (k2 * c0 - k0 * c2),
+                     cos * c2 + sin * (k0 * c1 - k1 * c0)])
 
 
 def _cross(a, b) -> np.ndarray:
