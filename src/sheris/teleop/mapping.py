@@ -253,8 +253,10 @@ class TeleopMapping:
             return "not_finite", p, quat, 0.0
         if max(map(abs, p_list)) > DEVICE_REACH or norm(p) > DEVICE_REACH:
             return "out_of_reach", p, quat, 0.0  # (the max first: a huge vector's norm overflows)
+        if max(map(abs, q_list)) > 2.0:  # (before the norm, which would overflow)
+            return "bad_quaternion", p, quat, 0.0
         n = norm(quat)
-        if max(map(abs, q_list)) > 2.0 or not abs(n - 1.0) < 0.05:
+        if not abs(n - 1.0) < 0.05:
             return "bad_quaternion", p, quat, n
         if self._last_t is not None and t < self._last_t:
             return "backwards", p, quat, n
