@@ -92,7 +92,7 @@ class HapticFeedback:
         f_eye = tip_force_in_eye(f_tip, tip_pose_in_base)
         if not all_finite(f_eye):
             return self.reject("tip pose not finite")
-        var_in = float(std @ std)
+        var_in = float(std.dot(std))  # (numpy's inner product that @ switches to)
         if self._filtered is None or self._t_estimate is None or not t > self._t_estimate:
             if self._filtered is None:
                 self._filtered, self._variance = f_eye, var_in

@@ -352,7 +352,7 @@ def _slew(current: np.ndarray, goal: np.ndarray, step: float) -> np.ndarray:
 
 def _unit(v) -> np.ndarray:
     """A new unit vector along v (ValueError if v is zero or not finite)."""
-    v = np.array(v, dtype=float)
+    v = np.asarray(v, dtype=float)  # (the division makes the new array)
     n = norm(v)
     if not (math.isfinite(n) and n > 1e-12):
         raise ValueError(f"direction: expected a finite non-zero vector (got {v.tolist()!r})")
