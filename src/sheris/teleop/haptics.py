@@ -99,7 +99,9 @@ class HapticFeedback:
         else:
             dt = t - self._t_estimate
             a = dt / (dt + self._tau)
-            self._filtered = self._filtered + a * (f_eye - self._filtered)
+            # element by element on floats (the same operations as on the arrays)
+            self._filtered = np.array([f + a * (e - f) for f, e in
+                                       zip(self._filtered.tolist(), f_eye.tolist())])
             self._variance = (1.0 - a) ** 2 * self._variance + a * a * var_in
         self._t_estimate = t
         deadband = self.deadband
