@@ -23,7 +23,7 @@ Cases:
 Reported per case and path: the cycle's wall time and the thread's CPU time per cycle
 (median, p99), the ratio new / old of the medians, and the load average.
 
-    .venv/bin/python benchmarks/teleop.py [--cycles 3000] [--repeats 3] [--baseline REV]
+    .venv/bin/python benchmarks/teleop.py [--cycles 2500] [--repeats 2] [--baseline REV]
 """
 
 from __future__ import annotations
@@ -120,7 +120,7 @@ def run_case(old_pkg, new_pkg, case: str, cycles: int, repeats: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--cycles", type=int, default=3000, help="cycles per case and repeat")
+    ap.add_argument("--cycles", type=int, default=2500, help="cycles per case and repeat")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--baseline", default=BASELINE, help="git revision of the old path")
     ap.add_argument("--json", action="store_true")
