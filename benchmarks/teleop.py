@@ -45,8 +45,15 @@ import sheris
 import sheris._core
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The commit "teleop: record the session's golden outputs": the path before the speed-up.
-BASELINE = "3f0a883"
+GOLDEN = "tests/control/data/teleop_golden.npz"
+
+
+def golden_commit() -> str:
+    """The commit that added the golden recording ("teleop: record the session's golden
+    outputs", 3f0a883 on its branch): the path before the speed-up."""
+    out = subprocess.run(["git", "-C", str(ROOT), "log", "--diff-filter=A", "--format=%h",
+                          "--", GOLDEN], check=True, capture_output=True, text=True).stdout
+    return out.split()[-1]
 
 
 def load_baseline(rev: str, into: Path):
@@ -122,9 +129,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cycles", type=int, default=2500, help="cycles per case and repeat")
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--baseline", default=BASELINE, help="git revision of the old path")
+    ap.add_argument("--baseline", default=None,
+                    help="git revision of the old path (default: the golden's commit)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.baseline is None:
+        args.baseline = golden_commit()
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         old = load_baseline(args.baseline, Path(tmp))
