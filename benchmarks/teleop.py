@@ -16,6 +16,10 @@ Cases:
 - ``gizmo``: a 1 kHz device stream (the scripted circle; the view's gizmo and the Omni report
   at the loop's rate), the force estimated every 10th cycle (the session's default): the loop
   of ``sheris teleop`` / ``sheris serve`` / ``benchmarks/view.py``;
+- ``view``: the same loop driven by the browser's target gizmo
+  (:class:`~sheris.view.GizmoDevice`: a sample every cycle, the pose dragged on a 1 mm circle
+  every 33rd cycle, as ``benchmarks/view.py``'s 30 Hz drag; the drag itself, on the web
+  server's thread there, is not timed), the sample's making timed with the cycle;
 - ``fuzz``: adversarial streams (:func:`sheris.teleop.fuzz.adversarial_stream`: NaN samples,
   jumps, bad quaternions, dropouts, ...), the force estimated every cycle: the fault
   campaign's (``sheris fuzz``).
@@ -89,22 +93,46 @@ def make(pkg, force_every: int):
     return session_mod.TeleopSession(robot, controller_config=config, force_every=force_every)
 
 
+class Gizmo:
+    """The view's gizmo as a player: a sample each cycle, dragged on a circle now and then."""
+
+    def __init__(self, pkg, session):
+        self.gizmo = importlib.import_module(pkg.__name__ + ".view").GizmoDevice(
+            session.teleop_config)
+        self.centre = session.robot.eye.centre_in_base
+        pose = session.sim.state().tip_pose
+        self.gizmo.engage(pose, self.centre)
+        self.start, self.R = pose[:3, 3] - self.centre, pose[:3, :3]
+
+    def drag(self, k: int) -> None:
+        from scipy.spatial.transform import Rotation
+        a = 2.0 * np.pi * 0.25 * k * 1e-3
+        self.gizmo.set_pose(self.start + 1e-3 * np.array([np.cos(a) - 1.0, np.sin(a), 0.0]),
+                            Rotation.from_matrix(self.R).as_quat(scalar_first=True))
+
+
 def run_case(old_pkg, new_pkg, case: str, cycles: int, repeats: int) -> dict:
     times = {"old": ([], []), "new": ([], [])}
     for r in range(repeats):
         runs = {}
         for name, pkg in (("old", old_pkg), ("new", new_pkg)):
-            samples, force_every = streams(pkg, case, cycles, 1000 + r)
+            samples, force_every = streams(pkg, "gizmo" if case == "view" else case, cycles,
+                                           1000 + r)
             session = make(pkg, force_every)
-            player = importlib.import_module(pkg.__name__ + ".teleop.device").StreamPlayer(
-                samples)
+            player = Gizmo(pkg, session) if case == "view" else importlib.import_module(
+                pkg.__name__ + ".teleop.device").StreamPlayer(samples)
             runs[name] = (session, player)
         for k in range(cycles):
             outs = []
             for name in ("old", "new") if k % 2 == 0 else ("new", "old"):
                 session, player = runs[name]
+                if case == "view" and k % 33 == 0:
+                    player.drag(k)
                 w0, c0 = time.perf_counter(), time.thread_time()
-                session.play(player)
+                if case == "view":
+                    session.advance((player.gizmo.sample(session.sim.time),))
+                else:
+                    session.play(player)
                 c1, w1 = time.thread_time(), time.perf_counter()
                 times[name][0].append(w1 - w0)
                 times[name][1].append(c1 - c0)
@@ -140,7 +168,7 @@ def main(argv=None) -> int:
         old = load_baseline(args.baseline, Path(tmp))
         result = {"baseline": args.baseline, "cycles": args.cycles, "repeats": args.repeats,
                   "cases": {c: run_case(old, sheris, c, args.cycles, args.repeats)
-                            for c in ("gizmo", "fuzz")}}
+                            for c in ("gizmo", "view", "fuzz")}}
     result["load_average"] = {"before": load_before, "after": os.getloadavg()}
     if args.json:
         print(json.dumps(result, indent=2))

@@ -41,6 +41,7 @@ class KeyboardDevice:
         self.step, self.turn = step, turn
         self.position = np.zeros(3)
         self.rotation = Rotation.identity()
+        self._quaternion = None  # (rotation, its quaternion): made when the rotation changes
         self.clutch = False
         self.hold = False
         self.quit = False
@@ -77,5 +78,8 @@ class KeyboardDevice:
 
     def sample(self, t: float) -> DeviceSample:
         """The virtual stylus now, as a device sample."""
-        return DeviceSample.at(t, self.position, self.rotation.as_quat(scalar_first=True),
-                               self.clutch)
+        # the loop asks every cycle and scipy's as_quat costs ~100 us: one per rotation (a
+        # Rotation is immutable, so the same object has the same quaternion)
+        if self._quaternion is None or self._quaternion[0] is not self.rotation:
+            self._quaternion = (self.rotation, self.rotation.as_quat(scalar_first=True))
+        return DeviceSample.at(t, self.position, self._quaternion[1], self.clutch)
