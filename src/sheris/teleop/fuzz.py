@@ -190,7 +190,9 @@ def run_stream(session, samples, duration: float | None = None, *, measured=None
     _check_positive("duration", duration)
     dt = session.sim.options.timestep
     steps = int(round(duration / dt))
-    limit = np.asarray(session.robot.velocity_limit, dtype=float)
+    # the speed check on floats, its bound made once (numpy's abs, compare and any cost ~6 us
+    # a cycle on 7 numbers)
+    bound = (np.asarray(session.robot.velocity_limit, dtype=float) * (1.0 + 1e-9)).tolist()
     timeout = session.mapping.config.watchdog_timeout
     escaped, messages, late, max_late, speed = 0, [], 0, 0, 0
     cycles = 0
@@ -206,7 +208,7 @@ def run_stream(session, samples, duration: float | None = None, *, measured=None
         out = session.loop.last
         if out.message.startswith("exception") and out.message not in messages:
             messages.append(out.message)
-        if np.any(np.abs(out.qd) > limit * (1.0 + 1e-9)):
+        if any(abs(v) > b for v, b in zip(out.qd.tolist(), bound)):
             speed += 1
         t = session.sim.time - dt  # the cycle's time: the state it was computed from
         last = session.mapping.last_sample_time
