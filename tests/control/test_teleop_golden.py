@@ -1,7 +1,8 @@
 """The fast teleoperation cycle against the former one: fixed-seed fuzzed streams through a
 :class:`~sheris.teleop.TeleopSession` (``teleop_golden.py``: every event kind of the fuzzer,
 grating faults, measured-state jumps, a hold mid-run, two force rates) reproduce the recorded
-commands, statuses, messages, feedback, estimates and counters of every cycle bit for bit."""
+commands, statuses, messages, feedback, estimates and counters of every cycle (bit for bit on
+the recording's machine; see RTOL)."""
 
 import json
 
@@ -42,14 +43,25 @@ def test_the_recording_covers_what_it_should(golden):
     assert flagged > 0 and force > 0.0 and saturated > 0
 
 
+#: The floats' tolerance, relative to each array's largest entry. On the machine that made the
+#: recording the replay is bit for bit (0 differences: the refactors of the cycle were checked
+#: that way, and benchmarks/teleop.py stops at the first differing bit). Another CPU may take
+#: other SIMD paths in numpy's reductions and MuJoCo's step (last-bit differences), so the
+#: suite holds the floats to rounding and everything discrete (statuses, messages, flags,
+#: counters) exactly.
+RTOL = 1e-9
+
+
 def test_every_cycle_reproduces_the_recording(golden, replayed):
     assert set(replayed) == set(golden)
     for k in range(STREAMS):
         for name in FLOATS:
             a, b = replayed[f"{k}/{name}"], golden[f"{k}/{name}"]
             assert a.shape == b.shape, (k, name)
-            bad = ~((a == b) | (np.isnan(a) & np.isnan(b)))
-            assert not bad.any(), (k, name, np.argwhere(bad)[:3].tolist())
+            scale = float(np.max(np.abs(b[np.isfinite(b)]), initial=0.0))
+            with np.errstate(invalid="ignore"):
+                same = (a == b) | (np.isnan(a) & np.isnan(b)) | (np.abs(a - b) <= RTOL * scale)
+            assert same.all(), (k, name, np.argwhere(~same)[:3].tolist())
         for name in FLAGS + STRINGS:
             a, b = (_values(replayed, k, name), _values(golden, k, name)) if name in STRINGS \
                 else (replayed[f"{k}/{name}"], golden[f"{k}/{name}"])
