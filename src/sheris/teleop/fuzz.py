@@ -141,7 +141,8 @@ def adversarial_stream(rng: np.random.Generator, duration: float = 2.0, rate: fl
         elif value == -1.0:  # a random non-unit 4-vector
             quat[i] = rng.normal(size=4) * rng.uniform(0.0, 3.0)
         else:
-            quat[i] = quat[i] * value
+            with np.errstate(invalid="ignore"):  # inf * 0: the NaN quaternion is the glitch
+                quat[i] = quat[i] * value
     return [DeviceSample.at(times[i], p[i], quat[i], clutch[i]) for i in np.flatnonzero(keep)]
 
 
