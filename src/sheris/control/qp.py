@@ -55,7 +55,8 @@ class DaqpQP:
     """A DAQP workspace (``daqp.Model``: allocated once, updated every cycle) for problems of
     ``n`` variables and ``m`` inequality rows (mutable: the active set of the previous solve is
     the next one's warm start). ``time_limit`` (s of wall time, 0 for none) stops a solve that
-    runs past it."""
+    runs past it. ``cold_lower``: the variables whose lower bounds a cold start takes as active
+    (the controller's slacks); the others start free."""
 
     name = "daqp"
 
@@ -75,7 +76,8 @@ class DaqpQP:
         self._lower[:n] = -1.0
         # A cold start's working set: the simple bounds of the variables in cold_lower active
         # at their lower ends (DAQP's sense ACTIVE | LOWER), the controller's slacks at 0,
-        # where almost every solution has them (3 fewer iterations of some 18 after a jump)
+        # where almost every solution has them (~2 fewer active-set changes of some 18 after a
+        # jump, docs/control.md)
         self._cold = np.zeros(n + m, dtype=np.intc)
         for i in cold_lower:
             if not 0 <= i < n:
