@@ -29,4 +29,8 @@ nanobind_add_module(_core NB_STATIC cpp/bindings/module.cpp ${SHERIS_CORE_SOURCE
 target_include_directories(_core PRIVATE cpp/include)
 target_link_libraries(_core PRIVATE Eigen3::Eigen)
 target_compile_options(_core PRIVATE -O3 -Wall -Wextra)
+# The sources that equal Python's float arithmetic bit for bit: no fused multiply-add, whatever
+# the target (one rounding where Python has two).
+set_source_files_properties(cpp/src/fbg.cpp cpp/src/fbg_monitor_step.cpp cpp/src/plant.cpp
+                            cpp/src/sim_beam.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)
 install(TARGETS _core LIBRARY DESTINATION sheris)

@@ -3,10 +3,10 @@
 // Python's order (numpy's elementwise float64 arithmetic and Python's float arithmetic are
 // both plain IEEE double), so the state and the estimates equal the Python's bit for bit
 // (tests/force/test_monitor_step.py).
+// CMakeLists.txt compiles this file with -ffp-contract=off (not GCC's `#pragma GCC optimize`,
+// which also stopped the inlining of every function after it, Eigen's included).
 #if defined(__clang__)
 #pragma clang fp contract(off)
-#elif defined(__GNUC__)
-#pragma GCC optimize("fp-contract=off")
 #endif
 
 #include <cmath>

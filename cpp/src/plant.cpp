@@ -3,10 +3,10 @@
 //
 // A contracted a * b + c (one FMA, one rounding) would differ from Python's two roundings: keep
 // the compiler from fusing, whatever the target.
+// CMakeLists.txt compiles this file with -ffp-contract=off (not GCC's `#pragma GCC optimize`,
+// which also stopped the inlining of every function after it, Eigen's included).
 #if defined(__clang__)
 #pragma clang fp contract(off)
-#elif defined(__GNUC__)
-#pragma GCC optimize("fp-contract=off")
 #endif
 
 #include "sheris/plant.hpp"

@@ -1,8 +1,8 @@
 // The shaft beam (sheris/beam.hpp): sheris.force.beam's arithmetic.
+// CMakeLists.txt compiles this file with -ffp-contract=off (not GCC's `#pragma GCC optimize`,
+// which also stopped the inlining of every function after it, Eigen's included).
 #if defined(__clang__)
 #pragma clang fp contract(off)
-#elif defined(__GNUC__)
-#pragma GCC optimize("fp-contract=off")
 #endif
 #include "sheris/beam.hpp"
 
