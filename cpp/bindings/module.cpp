@@ -969,7 +969,24 @@ struct FbgReadout {
   double shifts[fbg::kGratings];
   double values[fbg::kEstimateValues];
   bool flags[1 + fbg::kGratings];
+  double variance = 0.0;  // fbg_read's (OneSampleReadout's noise model)
 };
+
+// fbg_readout's work: the status, or -1 (buffers untouched) unless q and both forces are finite.
+std::int64_t readout_into(FbgReadout& r, const double* q, const double* f_tip,
+                          const double* f_sclera, double variance, int dead, const double dT[3],
+                          const double* noise) {
+  if (!finite(q, 7) || !finite(f_tip, 3) || !finite(f_sclera, 3)) return -1;
+  const Eigen::Map<const Vector7d> qv(q);
+  const fbg::ShaftColumns g = fbg::shaft_columns(*r.sensor->model, r.sensor->s.shaft, qv);
+  fbg::wavelength_shifts(r.sensor->s, g, f_tip, f_sclera, dT, r.shifts);
+  if (noise)  // sensor.py's _finish: the noise, then the band edge
+    for (int k = 0; k < fbg::kGratings; ++k) r.shifts[k] += noise[k];
+  fbg::clamp_to_band(r.sensor->s.saturation, r.shifts);
+  const fbg::ShaftColumns g2 =
+      r.same_shaft ? g : fbg::shaft_columns(*r.estimator->model, r.estimator->e.shaft, qv);
+  return estimate_into(*r.estimator, r.shifts, g2, qv, variance, dead, r.values, r.flags);
+}
 
 bool same_shaft(const FbgSensorCore& s, const FbgEstimatorCore& e) {
   const fbg::Shaft &a = s.s.shaft, &b = e.e.shaft;
@@ -1177,9 +1194,10 @@ void bind_fbg(nb::module_& m) {
                          "fbg_shifts and fbg_estimate; rewritten by every fbg_readout.")
       .def("__init__",
            [](FbgReadout* self, const FbgSensorCore& s, const FbgEstimatorCore& e) {
-             new (self) FbgReadout{&s, &e, same_shaft(s, e), {}, {}, {}};
+             new (self) FbgReadout{&s, &e, same_shaft(s, e), {}, {}, {}, 0.0};
            },
            "sensor"_a, "estimator"_a, nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>())
+      .def_rw("variance", &FbgReadout::variance, "fbg_read's variance (fbg_estimate's)")
       .def_prop_ro("shifts", [](FbgReadout& r) { return Out1(r.shifts, {fbg::kGratings}); },
                    nb::rv_policy::reference_internal)
       .def_prop_ro("values", [](FbgReadout& r) { return Out1(r.values, {fbg::kEstimateValues}); },
@@ -1194,24 +1212,37 @@ void bind_fbg(nb::module_& m) {
         [](FbgReadout& r, VecIn<7> q, VecIn<3> f_tip, VecIn<3> f_sclera, double variance, int dead,
            double t0, double t1, double t2, std::optional<VecIn<fbg::kGratings>> noise)
             -> std::int64_t {
-          if (!finite(q.data(), 7) || !finite(f_tip.data(), 3) || !finite(f_sclera.data(), 3))
-            return -1;
-          const Eigen::Map<const Vector7d> qv(q.data());
           const double dT[3] = {t0, t1, t2};
-          const fbg::ShaftColumns g = fbg::shaft_columns(*r.sensor->model, r.sensor->s.shaft, qv);
-          fbg::wavelength_shifts(r.sensor->s, g, f_tip.data(), f_sclera.data(), dT, r.shifts);
-          if (noise)  // sensor.py's _finish: the noise, then the band edge
-            for (int k = 0; k < fbg::kGratings; ++k) r.shifts[k] += noise->data()[k];
-          fbg::clamp_to_band(r.sensor->s.saturation, r.shifts);
-          const fbg::ShaftColumns g2 =
-              r.same_shaft ? g : fbg::shaft_columns(*r.estimator->model, r.estimator->e.shaft, qv);
-          return estimate_into(*r.estimator, r.shifts, g2, qv, variance, dead, r.values, r.flags);
+          return readout_into(r, q.data(), f_tip.data(), f_sclera.data(), variance, dead, dT,
+                              noise ? noise->data() : nullptr);
         },
         "readout"_a, "q"_a, "tip_force_in_tip"_a, "sclera_force_in_base"_a, "variance"_a,
         "dead"_a, "t0"_a = 0.0, "t1"_a = 0.0, "t2"_a = 0.0, "noise"_a = nb::none(),
         "One sample's shifts (fbg_shifts, clamped; noise (9,) m added before the band edge) and "
         "their estimate (fbg_estimate) into the readout's buffers, the geometry computed once: "
         "the status, or -1 (buffers untouched) unless q and both forces are finite.");
+  // OneSampleReadout's call without noise: four positional arguments (nanobind's cheapest
+  // call) read in place, the variance the readout's own.
+  m.def("fbg_read",
+        [](FbgReadout& r, nb::handle q, nb::handle f_tip, nb::handle f_sclera,
+           nb::handle temperature_change) -> std::int64_t {
+          PyObject* const f64 = fast_array::types().float64;
+          std::size_t n;
+          const auto* qp = static_cast<const double*>(fast_array::direct(q.ptr(), f64, false, 7, &n));
+          const auto* tp = static_cast<const double*>(fast_array::direct(f_tip.ptr(), f64, false, 3, &n));
+          const auto* sp =
+              static_cast<const double*>(fast_array::direct(f_sclera.ptr(), f64, false, 3, &n));
+          if (!qp || !tp || !sp || !PyFloat_CheckExact(temperature_change.ptr())) return -2;
+          const double t = PyFloat_AS_DOUBLE(temperature_change.ptr());
+          if (!std::isfinite(t)) return -2;
+          const double dT[3] = {t, t, t};
+          return readout_into(r, qp, tp, sp, r.variance, 0, dT, nullptr);
+        },
+        "One sample as fbg_readout with the readout's variance, no grating declared dead, one "
+        "temperature change (a float, K) and no noise, for q (7,), tip_force_in_tip (3,) and "
+        "sclera_force_in_base (3,) float64 C-contiguous numpy arrays: the status; -1 (buffers "
+        "untouched) unless q and both forces are finite; -2 (untouched) for any other kind of "
+        "argument (fbg_readout takes those).");
 
   // ---- ForceMonitor's step on its state
   nb::class_<FbgMonitorStepper>(m, "FbgMonitorState",

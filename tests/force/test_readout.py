@@ -102,3 +102,46 @@ def test_bad_input_is_named_and_the_buffers_untouched(robot, sensor, estimator, 
         OneSampleReadout(estimator, estimator)
     with pytest.raises(ValueError, match="n_averaged"):
         OneSampleReadout(sensor, estimator, n_averaged=0)
+
+
+def test_every_argument_kind_gives_the_lean_calls_numbers(robot, sensor, estimator):
+    """The lean call (four positional arguments, float64 arrays read in place) refuses every
+    other kind of argument; the checked path then gives the same numbers bit for bit."""
+    rng = np.random.default_rng(41)
+    q = random_configurations(robot, rng, 20)
+    tip, sclera = random_loads(rng, 20)
+    lean, other = OneSampleReadout(sensor, estimator), OneSampleReadout(sensor, estimator)
+    for i in range(20):
+        t = float(rng.uniform(-5.0, 5.0))
+        lean(q[i], tip[i], sclera[i], temperature_change=t)
+        wide = np.stack([q[i], q[i]], axis=1)[:, 0]            # a strided view
+        kinds = ((wide, tip[i], sclera[i], t),
+                 (q[i].tolist(), tuple(tip[i]), sclera[i], t),
+                 (q[i], tip[i], sclera[i], np.float64(t)),
+                 (q[i], tip[i], sclera[i], np.array(t)),
+                 (q[i], tip[i], sclera[i], [t, t, t]))
+        for k, (qq, ff, ss, tt) in enumerate(kinds):
+            other(qq, ff, ss, temperature_change=tt)
+            same(other.shifts, lean.shifts, f"sample {i} kind {k}")
+            same(other._values, lean._values, f"sample {i} kind {k}")
+            same(other._flags, lean._flags, f"sample {i} kind {k}")
+            assert other.status == lean.status
+    whole = 7.0
+    lean(q[0], tip[0], sclera[0], temperature_change=whole)
+    other(q[0], tip[0], sclera[0], temperature_change=7)   # an int: the checked path
+    same(other.shifts, lean.shifts)
+    for bad in (np.nan, np.inf):
+        with pytest.raises(ValueError, match="temperature_change"):
+            lean(q[0], tip[0], sclera[0], temperature_change=bad)
+
+
+def test_the_readout_takes_its_averaging(robot, sensor, estimator):
+    rng = np.random.default_rng(43)
+    q = random_configurations(robot, rng, 30)
+    tip, sclera = random_loads(rng, 30)
+    shifts = sensor.wavelength_shifts_batch(q, tip, sclera)
+    readout = OneSampleReadout(sensor, estimator, n_averaged=16)
+    batch = estimator.estimate(shifts, q, n_averaged=16)
+    for i in range(30):
+        readout(q[i], tip[i], sclera[i])
+        check(readout, estimator, shifts, batch, i)

@@ -17,6 +17,8 @@ from ..kinematics import checks
 from .estimator import ForceEstimate, ForceEstimator, OneSampleEstimate
 from .sensor import FbgSensor, _one_per_segment
 
+_read = _core.fbg_read
+
 
 class OneSampleReadout:
     """The sensor and the estimator of one sample, per call.
@@ -46,6 +48,7 @@ class OneSampleReadout:
         sigma = estimator._sigma(n_averaged)  # checks n_averaged
         self._variance = estimator._variance(n_averaged, sigma)
         self._core = core = _core.FbgReadout(sensor._core, estimator._core)
+        core.variance = self._variance
         self.shifts = core.shifts
         v, f = self._values, self._flags = core.values, core.flags
         self.tip_force_in_tip, self.tip_force_std_in_tip = v[0:3], v[3:6]
@@ -64,16 +67,20 @@ class OneSampleReadout:
         ``noise`` (9,) m added to the shifts before the band edge (None: noise-free). Returns
         the status; ``ValueError`` names a bad field (nothing is written then)."""
         t = temperature_change
-        if type(t) is float and t - t == 0.0:
-            try:  # arrays of 7, 3 and 3 finite numbers (and 9 noise values) straight to the core
+        if noise is None:  # float64 arrays and a float temperature change: one lean core call
+            status = _read(self._core, q, tip_force_in_tip, sclera_force_in_base, t)
+        elif type(t) is float and t - t == 0.0:
+            try:  # arrays of 7, 3, 3 and 9 finite numbers straight to the core
                 status = _core.fbg_readout(self._core, q, tip_force_in_tip,
                                            sclera_force_in_base, self._variance, 0, t, t, t,
                                            noise)
             except TypeError:
                 status = -1
-            if status >= 0:
-                self.status = status
-                return status
+        else:
+            status = -1
+        if status >= 0:
+            self.status = status
+            return status
         # the checks (the sensor's, in its order) name the bad field
         q = checks.vector("q", q, 7)
         f_tip = checks.vector("tip_force_in_tip", tip_force_in_tip, 3)
