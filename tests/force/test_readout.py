@@ -145,3 +145,15 @@ def test_the_readout_takes_its_averaging(robot, sensor, estimator):
     for i in range(30):
         readout(q[i], tip[i], sclera[i])
         check(readout, estimator, shifts, batch, i)
+
+
+def test_none_and_other_objects_are_named(robot, sensor, estimator):
+    readout = OneSampleReadout(sensor, estimator)
+    q = random_configurations(robot, np.random.default_rng(5), 1)[0]
+    f = np.array([1e-3, 0.0, 0.0])
+    for args, kwargs, match in (((None, f, f), {}, "q"), ((q, None, f), {}, "tip_force_in_tip"),
+                                ((q, f, "x"), {}, "sclera_force_in_base"),
+                                ((q, f, f), {"temperature_change": None}, "temperature_change")):
+        with pytest.raises(ValueError, match=match):
+            readout(*args, **kwargs)
+    assert readout.status == 0  # nothing was written

@@ -68,7 +68,10 @@ class OneSampleReadout:
         the status; ``ValueError`` names a bad field (nothing is written then)."""
         t = temperature_change
         if noise is None:  # float64 arrays and a float temperature change: one lean core call
-            status = _read(self._core, q, tip_force_in_tip, sclera_force_in_base, t)
+            try:
+                status = _read(self._core, q, tip_force_in_tip, sclera_force_in_base, t)
+            except TypeError:  # None for an argument: the checks name it
+                status = -2
         elif type(t) is float and t - t == 0.0:
             try:  # arrays of 7, 3, 3 and 9 finite numbers straight to the core
                 status = _core.fbg_readout(self._core, q, tip_force_in_tip,
