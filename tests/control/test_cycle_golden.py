@@ -19,7 +19,7 @@ ATOL = 1e-12
 #: lens distances, now converged in fewer Newton steps, differ from the former ones in the last
 #: bit) moves the command by up to ~1e-10 (one cycle of 80: 1.5e-11 rad/s, 8.6e-11 rad/s under
 #: the position task). Their QP data is compared at rounding level like every other cycle's.
-JUMPS, JUMP_ATOL = 80, 2e-10
+JUMPS, JUMP_ATOL, JUMP_ITERATIONS = 80, 2e-10, 3
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +44,11 @@ def test_the_cycle_reproduces_the_recorded_commands(robot, golden, name):
         if k == 0:  # a cold start: since the cold working set has the slacks' bounds active
             # (DaqpQP's cold_lower) it takes at most the recorded iterations (30 -> 28 once)
             assert out.iterations <= rec["iterations"][k], k
+        elif k < JUMPS:
+            # the same nearly degenerate QPs: on another CPU (seen on an AMD EPYC) the last
+            # bits of their data differ and DAQP may take another way through the active set
+            # (22 against 24 iterations once, the command the same to 1e-15)
+            assert abs(out.iterations - rec["iterations"][k]) <= JUMP_ITERATIONS, k
         else:
             assert out.iterations == rec["iterations"][k], k
         np.testing.assert_allclose(out.qd, rec["qd"][k], rtol=0,

@@ -5,6 +5,7 @@ commands, statuses, messages, feedback, estimates and counters of every cycle (b
 the recording's machine; see RTOL)."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -47,8 +48,9 @@ def test_the_recording_covers_what_it_should(golden):
 #: recording the replay is bit for bit (0 differences: the refactors of the cycle were checked
 #: that way, and benchmarks/teleop.py stops at the first differing bit). Another CPU may take
 #: other SIMD paths in numpy's reductions and MuJoCo's step (last-bit differences), so the
-#: suite holds the floats to rounding and everything discrete (statuses, messages, flags,
-#: counters) exactly.
+#: suite holds the floats to rounding (those printed in messages and counters too: seen on an AMD
+#: EPYC, last-bit differences in a measurement jump's size and the least RCM error) and
+#: everything discrete (statuses, the messages' words, flags, counts) exactly.
 RTOL = 1e-9
 
 
@@ -62,12 +64,50 @@ def test_every_cycle_reproduces_the_recording(golden, replayed):
             with np.errstate(invalid="ignore"):
                 same = (a == b) | (np.isnan(a) & np.isnan(b)) | (np.abs(a - b) <= RTOL * scale)
             assert same.all(), (k, name, np.argwhere(~same)[:3].tolist())
-        for name in FLAGS + STRINGS:
-            a, b = (_values(replayed, k, name), _values(golden, k, name)) if name in STRINGS \
-                else (replayed[f"{k}/{name}"], golden[f"{k}/{name}"])
+        for name in FLAGS:
+            a, b = replayed[f"{k}/{name}"], golden[f"{k}/{name}"]
             assert a.shape == b.shape and (a == b).all(), (k, name, np.flatnonzero(a != b)[:3])
-        assert json.loads(str(replayed[f"{k}/counters"])) == \
-            json.loads(str(golden[f"{k}/counters"])), k
+        for name in STRINGS:
+            a, b = _values(replayed, k, name), _values(golden, k, name)
+            assert a.shape == b.shape, (k, name)
+            for i, (x, y) in enumerate(zip(a, b)):
+                assert _same_text(str(x), str(y)), (k, name, i, x, y)
+        assert _same_values(json.loads(str(replayed[f"{k}/counters"])),
+                            json.loads(str(golden[f"{k}/counters"]))), k
+
+
+#: A number inside a message or a counter (the messages print floats in full).
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _close(x: float, y: float) -> bool:
+    """Equal to rounding: within RTOL of the larger, or within 1e-15 (m, rad: a few ulps of a
+    position of centimetres, where a small distance such as the RCM error is a difference)."""
+    return x == y or abs(x - y) <= RTOL * max(abs(x), abs(y)) or abs(x - y) <= 1e-15
+
+
+def _same_text(a: str, b: str) -> bool:
+    """The same words exactly, the same numbers to rounding."""
+    if _NUMBER.split(a) != _NUMBER.split(b):
+        return False
+    xs, ys = _NUMBER.findall(a), _NUMBER.findall(b)
+    return len(xs) == len(ys) and all(_close(float(x), float(y)) for x, y in zip(xs, ys))
+
+
+def _same_values(a, b) -> bool:
+    """Counters: the same keys, ints and strings exactly (numbers in strings to rounding),
+    floats to rounding."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_values(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same_values(x, y) for x, y in zip(a, b))
+    if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, int) and isinstance(b, int):
+        return a == b
+    if isinstance(a, float) and isinstance(b, float):
+        return _close(a, b)
+    if isinstance(a, str) and isinstance(b, str):
+        return _same_text(a, b)
+    return a == b
 
 
 def _values(rec, k, name):
