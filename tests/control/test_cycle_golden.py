@@ -1,7 +1,8 @@
 """The fast control cycle against the former one: the recorded outputs of
 ``cycle_golden.py`` (fixed-seed jumping states, a plant following a moving target, a plant pushed
 at an infeasible target; three configurations) are reproduced to 1e-12 (the jumping states' few
-ill-conditioned QPs to 2e-10, see JUMP_ATOL), with the same statuses and solver iterations, and
+ill-conditioned QPs to 2e-10, see JUMP_ATOL), with the same statuses and solver iterations (the
+jumping states' within JUMP_ITERATIONS), and
 the QP data the core builds is the recorded data to rounding."""
 
 import numpy as np
