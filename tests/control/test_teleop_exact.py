@@ -10,9 +10,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from sheris.geometry.arrays import all_finite, norm
 from sheris.teleop import DeviceSample, OneEuroFilter, TeleopConfig, TeleopMapping
-from sheris.teleop.filters import norm
-from sheris.teleop.mapping import _slew_direction, all_finite
+from sheris.teleop.mapping import _slew_direction
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 anything = st.floats(allow_nan=True, allow_infinity=True)

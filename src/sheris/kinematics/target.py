@@ -6,11 +6,11 @@ It lives here, below planning and control, so that both use it without importing
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.arrays import norm
 from . import checks
 
 _ZERO3 = np.zeros(3)
@@ -59,8 +59,7 @@ class TipTarget:
         d = self.direction_in_eye
         if d is not None:
             d = checks.vector("direction_in_eye", d, 3)
-            x = d.ravel(order="K")  # np.linalg.norm's steps (the same bits), without its ~5 us
-            n = math.sqrt(x.dot(x))
+            n = norm(d)  # np.linalg.norm, the same bits, without its ~5 us
             if n < 1e-9:
                 raise ValueError(f"direction_in_eye: must not be zero (got {d.tolist()!r})")
             d = d / n  # a new array

@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from ..geometry.arrays import norm
+
 
 def _alpha(cutoff: float, dt: float) -> float:
     tau = 1.0 / (2.0 * math.pi * cutoff)
@@ -72,11 +74,3 @@ class OneEuroFilter:
         cutoff = self.min_cutoff + self.beta * norm(self._dx)
         self._x += _alpha(cutoff, dt) * (x - self._x)
         return self._x.copy()
-
-
-def norm(v: np.ndarray) -> float:
-    """``np.linalg.norm`` of a float array, bit for bit (its own steps: the dot product of the
-    flattened array, then the square root) without its ~5 us of Python around them: the 1 kHz
-    teleoperation cycle takes a dozen norms of 3- and 4-vectors."""
-    x = v.ravel(order="K")
-    return math.sqrt(x.dot(x))

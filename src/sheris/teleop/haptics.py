@@ -29,7 +29,8 @@ import math
 import numpy as np
 
 from ..force.status import Status, format_status
-from .mapping import ForceFeedback, TeleopConfig, all_finite, force_feedback, norm
+from ..geometry.arrays import all_finite, norm
+from .mapping import ForceFeedback, TeleopConfig, force_feedback
 
 #: Status bits that are conditions, not faults: the outputs that remain are valid (the lateral
 #: tip force without its axial part, an unknown insertion depth or sclera force). Every other

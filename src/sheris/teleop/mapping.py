@@ -37,9 +37,10 @@ import numpy as np
 
 from ..control.target import TipTarget
 from ..geometry import rotation_rpy
+from ..geometry.arrays import all_finite, norm
 from ..model.fields import ParameterError, Table, check_number, check_vector
 from .device import DeviceSample
-from .filters import OneEuroFilter, norm
+from .filters import OneEuroFilter
 
 #: A stylus position farther than this from the device's origin (m) is a glitch, not a pose:
 #: haptic devices reach a few decimetres (a Phantom Omni about 0.16 m by 0.12 m by 0.07 m).
@@ -397,10 +398,3 @@ def _quaternion_matrix(quat) -> np.ndarray:
         [1.0 - s * (y * y + z * z), s * (x * y - w * z), s * (x * z + w * y)],
         [s * (x * y + w * z), 1.0 - s * (x * x + z * z), s * (y * z - w * x)],
         [s * (x * z - w * y), s * (y * z + w * x), 1.0 - s * (x * x + y * y)]])
-
-
-def all_finite(a: np.ndarray) -> bool:
-    """``np.all(np.isfinite(a))`` of a float array: a sum of floats is finite only if every
-    term is (NaN and inf propagate; ~0.3 us against numpy's ~3 us); a finite array whose sum
-    overflows falls through to numpy."""
-    return math.isfinite(sum(a.ravel().tolist())) or bool(np.isfinite(a).all())
