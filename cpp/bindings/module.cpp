@@ -1226,12 +1226,12 @@ void bind_fbg(nb::module_& m) {
   m.def("fbg_read",
         [](FbgReadout& r, nb::handle q, nb::handle f_tip, nb::handle f_sclera,
            nb::handle temperature_change) -> std::int64_t {
-          PyObject* const f64 = fast_array::types().float64;
-          std::size_t n;
-          const auto* qp = static_cast<const double*>(fast_array::direct(q.ptr(), f64, false, 7, &n));
-          const auto* tp = static_cast<const double*>(fast_array::direct(f_tip.ptr(), f64, false, 3, &n));
-          const auto* sp =
-              static_cast<const double*>(fast_array::direct(f_sclera.ptr(), f64, false, 3, &n));
+          auto vector = [](nb::handle h, Py_ssize_t n) {  // the array's data, or nullptr
+            std::size_t size;
+            return static_cast<const double*>(
+                fast_array::direct(h.ptr(), fast_array::types().float64, false, n, &size));
+          };
+          const double *qp = vector(q, 7), *tp = vector(f_tip, 3), *sp = vector(f_sclera, 3);
           if (!qp || !tp || !sp || !PyFloat_CheckExact(temperature_change.ptr())) return -2;
           const double t = PyFloat_AS_DOUBLE(temperature_change.ptr());
           if (!std::isfinite(t)) return -2;
