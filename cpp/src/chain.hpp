@@ -71,5 +71,14 @@ struct NoVisit {
   void operator()(int, const Eigen::Matrix3d&, const Eigen::Vector3d&) const {}
 };
 
+// rcm_error_vector_at from the chain's parts (kinematics.cpp): the joints' axes and a point on
+// each, the snake base point and the shaft's direction (base frame), as sher_chain and
+// snake_base_from_tilt give them; the same numbers bit for bit, without the chain again.
+Eigen::Vector3d rcm_error_from_shaft(const Model& m, const Eigen::Vector3d* axis,
+                                     const Eigen::Vector3d* axis_point,
+                                     const Eigen::Vector3d& snake_base,
+                                     const Eigen::Vector3d& shaft_axis,
+                                     const Eigen::Vector3d& pivot, Matrix3x7d* jac);
+
 }  // namespace detail
 }  // namespace sheris

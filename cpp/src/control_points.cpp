@@ -29,6 +29,7 @@ void tool_points(const ControlModel& m, const Vector7d& q, ToolPoints& tp) {
     tp.axis[j] = chain.axis[j];
     tp.axis_point[j] = chain.frame[j].translation();
   }
+  tp.shaft_axis = S.linear().col(2);
   Matrix3d R = S.linear();
   Vector3d p = S.translation();
   Vector3d W[2] = {Vector3d::Zero(), Vector3d::Zero()};
@@ -226,17 +227,23 @@ int lens_pieces_pruned(const ControlModel& m, const ToolPoints& tp,
   };
   // The signed distance to a convex body is convex: at a known point s it is bounded below by
   // its tangent plane, d_s + n_s . (p - s), and over a piece by the smaller of that bound at
-  // its two ends (the bound is linear along it).
+  // its two ends (the bound is linear along it). A piece's bound is the largest over the
+  // planes known so far: each plane is taken into it once (max is exact: in any order, the
+  // same number).
+  std::array<double, kMaxSnakePoints> lower;
+  lower.fill(-std::numeric_limits<double>::infinity());
+  std::array<int, kMaxSnakePoints> planes_in{};  // the planes taken into lower[k]
   auto bound = [&](int k) {
-    double lb = -std::numeric_limits<double>::infinity();
-    for (int j = 0; j < n_planes; ++j) {
+    double lb = lower[k];
+    for (int j = planes_in[k]; j < n_planes; ++j) {
       const int s = planes[j];
       const Vector3d& n = lens_normal[s];
       const double at_a = dist[s][1] + n.dot(tp.snake[k] - tp.snake[s]);
       const double at_b = dist[s][1] + n.dot(tp.snake[k + 1] - tp.snake[s]);
       lb = std::max(lb, std::min(at_a, at_b));
     }
-    return lb;
+    planes_in[k] = n_planes;
+    return lower[k] = lb;
   };
   know(0);
   int best = -1;

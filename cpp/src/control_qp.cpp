@@ -9,6 +9,7 @@
 #include <string>
 
 #include "sheris/kinematics.hpp"
+#include "chain.hpp"
 #include "control_internal.hpp"
 
 namespace sheris {
@@ -134,7 +135,10 @@ QPStatus control_qp(const ControlModel& m, const Vector7d& q, const ControlTarge
   const ControlParams& c = m.p;
   control_detail::tool_points(m, q, ws.points);
   Matrix3x7d J_e;
-  const Vector3d e = rcm_error_vector_at(m.kin, q, m.kin.trocar + ws.rcm_offset, &J_e);
+  // rcm_error_vector_at(m.kin, q, pivot, &J_e) from the chain tool_points computed
+  const Vector3d e = detail::rcm_error_from_shaft(
+      m.kin, ws.points.axis.data(), ws.points.axis_point.data(), ws.points.snake[0],
+      ws.points.shaft_axis, m.kin.trocar + ws.rcm_offset, &J_e);
   control_detail::constraint_rows(m, e, J_e, ws);
 
   // objective rows

@@ -156,24 +156,45 @@ struct ShaftDerivatives {
   Eigen::Vector3d p, u;
   Eigen::Matrix<double, 3, kSherJoints> dp, du;
 };
-ShaftDerivatives shaft_derivatives(const Model& m, const Vector7d& q) {
-  SherChain chain;
-  sher_chain(m, q, chain);
-  const Eigen::Isometry3d S = snake_base_from_tilt(m, chain.frame[kSherJoints - 1]);
+// From the joints' axes and a point on each (base frame), p_S and u.
+ShaftDerivatives shaft_derivatives_from(const Model& m, const Eigen::Vector3d* axis,
+                                        const Eigen::Vector3d* axis_point,
+                                        const Eigen::Vector3d& p, const Eigen::Vector3d& u) {
   ShaftDerivatives d;
-  d.p = S.translation();
-  d.u = S.linear().col(2);
+  d.p = p;
+  d.u = u;
   for (int i = 0; i < kSherJoints; ++i) {
-    const Eigen::Vector3d& a = chain.axis[i];
+    const Eigen::Vector3d& a = axis[i];
     if (m.type[i] == JointType::Prismatic) {
       d.dp.col(i) = a;
       d.du.col(i).setZero();
     } else {
-      d.dp.col(i) = a.cross(d.p - chain.frame[i].translation());
+      d.dp.col(i) = a.cross(d.p - axis_point[i]);
       d.du.col(i) = a.cross(d.u);
     }
   }
   return d;
+}
+ShaftDerivatives shaft_derivatives(const Model& m, const Vector7d& q) {
+  SherChain chain;
+  sher_chain(m, q, chain);
+  const Eigen::Isometry3d S = snake_base_from_tilt(m, chain.frame[kSherJoints - 1]);
+  Eigen::Vector3d points[kSherJoints];
+  for (int i = 0; i < kSherJoints; ++i) points[i] = chain.frame[i].translation();
+  return shaft_derivatives_from(m, chain.axis, points, S.translation(), S.linear().col(2));
+}
+Eigen::Vector3d rcm_error_of(const ShaftDerivatives& d, const Eigen::Vector3d& pivot,
+                             Matrix3x7d* jac) {
+  const Eigen::Vector3d w = d.p - pivot;
+  const double uw = d.u.dot(w);
+  if (jac) {
+    jac->setZero();
+    // e = w - u (u.w): de = dw - du (u.w) - u (du.w + u.dw)
+    for (int i = 0; i < kSherJoints; ++i)
+      jac->col(i) = d.dp.col(i) - d.du.col(i) * uw -
+                    d.u * (d.du.col(i).dot(w) + d.u.dot(d.dp.col(i)));
+  }
+  return w - d.u * uw;
 }
 }  // namespace
 
@@ -195,17 +216,18 @@ Eigen::Vector3d rcm_error_vector(const Model& m, const Vector7d& q, Matrix3x7d* 
 
 Eigen::Vector3d rcm_error_vector_at(const Model& m, const Vector7d& q, const Eigen::Vector3d& pivot,
                                     Matrix3x7d* jac) {
-  const ShaftDerivatives d = shaft_derivatives(m, q);
-  const Eigen::Vector3d w = d.p - pivot;
-  const double uw = d.u.dot(w);
-  if (jac) {
-    jac->setZero();
-    // e = w - u (u.w): de = dw - du (u.w) - u (du.w + u.dw)
-    for (int i = 0; i < kSherJoints; ++i)
-      jac->col(i) = d.dp.col(i) - d.du.col(i) * uw -
-                    d.u * (d.du.col(i).dot(w) + d.u.dot(d.dp.col(i)));
-  }
-  return w - d.u * uw;
+  return rcm_error_of(shaft_derivatives(m, q), pivot, jac);
 }
+
+namespace detail {
+Eigen::Vector3d rcm_error_from_shaft(const Model& m, const Eigen::Vector3d* axis,
+                                     const Eigen::Vector3d* axis_point,
+                                     const Eigen::Vector3d& snake_base,
+                                     const Eigen::Vector3d& shaft_axis,
+                                     const Eigen::Vector3d& pivot, Matrix3x7d* jac) {
+  return rcm_error_of(shaft_derivatives_from(m, axis, axis_point, snake_base, shaft_axis), pivot,
+                      jac);
+}
+}  // namespace detail
 
 }  // namespace sheris

@@ -87,6 +87,7 @@ struct ToolPoints {
   std::vector<Eigen::Vector3d> snake;
   // velocity Jacobian data (filled by tool_points(model, q) only)
   std::array<Eigen::Vector3d, kSherJoints> axis, axis_point;
+  Eigen::Vector3d shaft_axis;  // the snake base frame's z axis (tool_points only)
   std::vector<std::array<Eigen::Vector3d, 2>> W, M;  // per snake point: sum w, sum w x o
   Eigen::Matrix3d R_base_tip;
 };
