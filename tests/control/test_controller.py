@@ -194,6 +194,26 @@ def test_bad_inputs_raise(robot, controller):
         Controller(robot, {"task": "pose"})
 
 
+@pytest.mark.parametrize("bad", [["0"] * 7, ["a"] * 7, [True] * 7, "abcdefg", np.array(["0"] * 7),
+                                 np.zeros(7, dtype=bool), None, [[0.0] * 7], [0.0] * 6],
+                         ids=["digits", "letters", "bools", "str", "str array", "bool array",
+                              "None", "2-D", "short"])
+def test_joints_that_are_not_numbers_are_refused(robot, controller, bad):
+    """q must be 7 numbers: text and bools (which numpy would read as numbers) and wrong shapes
+    get a ValueError naming q, from the cycle, the build and the speed box alike; the data
+    stays usable."""
+    data = controller.new_data()
+    q = _start(robot)
+    target = TipTarget.make(tip_in_eye(robot, q))
+    for call in (lambda: controller.step(data, bad, target),
+                 lambda: controller.step_python(data, bad, target),
+                 lambda: controller.build(data, bad, target),
+                 lambda: controller.velocity_bounds(bad)):
+        with pytest.raises(ValueError, match=r"^q: expected"):
+            call()
+    assert controller.step(data, q, target).status in ("ok", "relaxed")
+
+
 def test_solver_failure_is_a_safe_stop_and_bad_solution_a_latched_fault(robot, controller,
                                                                          monkeypatch):
     q = _start(robot)

@@ -130,8 +130,8 @@ def test_every_argument_kind_gives_the_lean_calls_numbers(robot, sensor, estimat
     lean(q[0], tip[0], sclera[0], temperature_change=whole)
     other(q[0], tip[0], sclera[0], temperature_change=7)   # an int: the checked path
     same(other.shifts, lean.shifts)
-    for bad in (np.nan, np.inf):
-        with pytest.raises(ValueError, match="temperature_change"):
+    for bad in (np.nan, np.inf, "1", ["1", "1", "1"], True, np.array([True] * 3)):
+        with pytest.raises(ValueError, match="^temperature_change"):
             lean(q[0], tip[0], sclera[0], temperature_change=bad)
 
 

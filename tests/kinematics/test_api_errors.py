@@ -91,6 +91,31 @@ def test_checks_exact_at_the_edges():
             checks.batch("q", rows, 7)
 
 
+TEXT_AND_BOOLS = [["0", "0", "0", "0", "0", "0", "0"], np.array(["0"] * 7),
+                  np.zeros(7, dtype=bool), [False] * 7, np.array([b"0"] * 7)]
+
+
+@pytest.mark.parametrize("value", TEXT_AND_BOOLS, ids=["str list", "str array", "bool array",
+                                                      "bool list", "bytes array"])
+def test_text_and_bools_are_not_numbers(robot, value):
+    """numpy would read "0" and False as 0.0: the API refuses them, naming the field, single
+    (a TipTarget and the kinematics) and batched alike."""
+    from sheris.control import TipTarget
+    from sheris.kinematics import checks
+
+    with pytest.raises(ValueError, match=r"^q: expected 7 numbers"):
+        robot.forward(value)
+    with pytest.raises(ValueError, match=r"^q: expected an \(N, 7\) array of numbers"):
+        robot.forward_batch([value, value])
+    with pytest.raises(ValueError, match=r"^velocity_in_eye: expected 3 numbers"):
+        TipTarget(np.zeros(3), velocity_in_eye=value[:3])
+    # numbers of every kind still convert: ints, numpy scalars, number objects
+    from fractions import Fraction
+    for ok in ([0] * 7, np.zeros(7, dtype=np.int32), [np.float32(0)] * 7, [Fraction(0)] * 7):
+        np.testing.assert_array_equal(checks.vector("q", ok, 7), np.zeros(7))
+        np.testing.assert_array_equal(checks.batch("q", [ok], 7), np.zeros((1, 7)))
+
+
 @pytest.mark.parametrize("tol", [-1e-9, np.nan, np.inf, "x", None, True])
 def test_within_limits_bad_tolerance(robot, tol):
     with pytest.raises(ValueError, match=r"^tol: must be a finite number >= 0 \(got "):

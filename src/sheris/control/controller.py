@@ -53,6 +53,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import _core
+from ..kinematics import checks
 from .config import ControllerConfig
 from .constraints import GROUPS, ROWS, Clearances, ConstraintModel
 from .qp import DaqpQP, make_solver
@@ -73,6 +74,15 @@ _perf_counter_ns = time.perf_counter_ns
 #: _core.control_cycle's outcomes (sheris::CycleOutcome)
 _COMMAND, _BAD_INPUT, _DATA_NOT_FINITE, _DEADLINE_BEFORE, _DEADLINE_AFTER_WARM, _FAULT, \
     _NOT_SOLVED = range(7)
+
+
+def _joints(q) -> np.ndarray:
+    """q as a float array (its shape and finiteness are the core's to check); ValueError when
+    it is not numbers (text and bools, which numpy would convert, included)."""
+    a = checks.floats(q)
+    if a is None:
+        raise ValueError(f"q: expected 7 finite numbers (got {q!r})")
+    return a
 
 
 class ControlOutput(NamedTuple):
@@ -178,7 +188,7 @@ class Controller:
         """The joint speed box at q (m/s, rad/s): the speed limits, tightened near the position
         limits by a vector-field inequality (joint_eta) that keeps ``joint_margin`` clear; where
         q is already past a margin it demands a recovery. Never empty."""
-        return _core.control_velocity_bounds(self._model, np.asarray(q, dtype=float))
+        return _core.control_velocity_bounds(self._model, checks.vector("q", q, 7))
 
     # ---- one cycle ------------------------------------------------------------------------
     def build(self, data: ControllerData, q, target: TipTarget) -> tuple:
@@ -187,7 +197,7 @@ class Controller:
         ``(status, clearances, position_error, direction_error)``, status 0 when the QP may be
         solved, 3 when a number of it is not finite. ``ValueError`` if q is not 7 finite
         numbers or target not a TipTarget."""
-        return self._build(data, np.asarray(q, dtype=float), target)
+        return self._build(data, _joints(q), target)
 
     def _build(self, data, q, target):
         if not isinstance(target, TipTarget):
@@ -247,7 +257,7 @@ class Controller:
         """The output of a core cycle without a command, as :meth:`step_python` gives it."""
         if outcome == _BAD_INPUT:
             if qp_status == 1:
-                q = np.asarray(q, dtype=float)
+                q = _joints(q)
                 raise ValueError(f"q: expected 7 finite numbers (got {q!r})")
             raise ValueError(f"target: not finite (got {target!r})")
         if outcome == _DATA_NOT_FINITE:
@@ -255,7 +265,7 @@ class Controller:
         if outcome in (_DEADLINE_BEFORE, _DEADLINE_AFTER_WARM):
             when = ("before the solve" if outcome == _DEADLINE_BEFORE
                     else f"after {iterations} warm-started iterations")
-            return self._deadline(data, np.asarray(q, dtype=float), clear, err_p, err_d,
+            return self._deadline(data, _joints(q), clear, err_p, err_d,
                                   iterations, when)
         if outcome == _FAULT:
             return self._fault(data, qd, code, joint, clear, err_p, err_d, iterations)
@@ -267,7 +277,7 @@ class Controller:
         :meth:`~sheris.control.qp.DaqpQP.solve`, the command check): the path of every solver
         but DAQP in the core, and that path's oracle in the tests."""
         start, wall = self._clock(), self._wall()
-        q = np.asarray(q, dtype=float)
+        q = _joints(q)
         status, clear, err_p, err_d = self._build(data, q, target)
         if data.fault:
             return _stop(data, clear, err_p, err_d, "fault", data.fault, 0)

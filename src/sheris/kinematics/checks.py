@@ -22,12 +22,25 @@ def number(name: str, value, *, positive: bool) -> float:
     return float(value)
 
 
-def vector(name: str, value, length: int) -> np.ndarray:
-    """A finite float vector of ``length``; ValueError naming ``name`` and the value otherwise."""
+def floats(value) -> np.ndarray | None:
+    """``value`` as a float array, or None when it is not numbers. numpy turns text and bools
+    into numbers (``"1"`` into 1.0, True into 1.0): they are refused here, as are ragged
+    nestings and objects that are not numbers; arrays of ints and of number objects convert."""
     try:
-        a = np.asarray(value, dtype=float)
+        a = value if value.__class__ is np.ndarray else np.asarray(value)
+        if a.dtype.kind not in "iufO":  # ints, unsigned ints, floats, objects (converted next)
+            return None
+        return np.asarray(a, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected {length} numbers (got {value!r})") from None
+        return None
+
+
+def vector(name: str, value, length: int) -> np.ndarray:
+    """A finite float vector of ``length``; ValueError naming ``name`` and the value otherwise
+    (text and bools included, though numpy would convert them)."""
+    a = floats(value)
+    if a is None:
+        raise ValueError(f"{name}: expected {length} numbers (got {value!r})")
     if a.shape != (length,):
         raise ValueError(f"{name}: expected shape ({length},) (got shape {a.shape}: {value!r})")
     # math.isfinite on a Python sum costs ~0.2 µs; np.all(np.isfinite(a)) ~2 µs.
@@ -38,10 +51,10 @@ def vector(name: str, value, length: int) -> np.ndarray:
 
 def batch(name: str, value, length: int) -> np.ndarray:
     """A finite C-contiguous (N, length) float array; ValueError naming the first bad row."""
-    try:
-        a = np.ascontiguousarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected an (N, {length}) array of numbers") from None
+    a = floats(value)
+    if a is None:
+        raise ValueError(f"{name}: expected an (N, {length}) array of numbers")
+    a = np.ascontiguousarray(a)
     if a.ndim != 2 or a.shape[1] != length:
         raise ValueError(f"{name}: expected shape (N, {length}) (got shape {a.shape})")
     if not np.isfinite(a).all():  # the row-wise search only when there is a bad row to name
