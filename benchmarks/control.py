@@ -38,7 +38,11 @@ on the standard trajectories.
 2. Simulation on the standard trajectories (``sheris.evaluation``): tip RMS error, max RCM
    error, constraint violations, against the goals (<= 20 um, <= 50 um, 0).
 
-The machine is shared by several jobs: the load average is printed with the numbers.
+The machine is shared by several jobs: the load average is printed with the numbers, and a
+reference of the machine's speed at the moment from work sheris' code does not touch, before
+and after the timing: bare ``mj_step`` on the generated model (``benchmarks/sim.py``'s) and one
+read of the thread clock (a system call). A shared VM's speed drifts (by 2x over hours here):
+compare runs by it.
 
     .venv/bin/python benchmarks/control.py [--stride 4] [--random 2000] [--no-sim] [--json]
     valgrind --tool=callgrind .venv/bin/python benchmarks/control.py --callgrind moving 500
@@ -253,9 +257,30 @@ def profile(robot, cycles) -> dict:
     return out
 
 
+def machine_reference(robot, duration: float = 0.5) -> dict:
+    """The machine's speed now: bare ``mj_step``'s real-time factor on the generated model
+    (``sim.raw_mujoco``, median of 3 runs of ``duration`` simulated s) and one thread-clock
+    read (us, median of 2000; the controller's cycle makes one)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("bench_sim", Path(__file__).with_name("sim.py"))
+    sim = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sim)
+    q0 = sim.loaded_start(robot)
+    rates = [sim.raw_mujoco(robot, "kinematic", q0, duration)[0] for _ in range(3)]
+    clock, thread, reads = time.perf_counter_ns, time.thread_time_ns, []
+    for _ in range(2000):
+        t0 = clock()
+        thread()
+        reads.append(clock() - t0)
+    return {"mj_step_x": float(np.median(rates)), "clock_read_us": float(np.median(reads)) * 1e-3}
+
+
 def controller_cycle(stride: int, n_random: int) -> dict:
     robot = Robot.reference()
     controller = Controller(robot)
+    reference_before = machine_reference(robot)
     standard = standard_states(robot, controller, stride)
     rng = np.random.default_rng(3)
     shuffled = [standard[i] for i in rng.permutation(len(standard))[:n_random]]
@@ -267,6 +292,7 @@ def controller_cycle(stride: int, n_random: int) -> dict:
     out = {"cases": {k: time_case(robot, v) for k, v in cases.items()},
            "profile_us": profile(robot, standard[: 4000])}
     out["load_average"] = {"before": load_before, "after": os.getloadavg()}
+    out["machine_reference"] = {"before": reference_before, "after": machine_reference(robot)}
     every = {k: [] for k in SOLVERS}
     for case in out["cases"].values():
         for k in SOLVERS:
@@ -356,6 +382,11 @@ def main() -> int:
     la = c["load_average"]
     print(f"controller cycle (all constraints), from Python; load average "
           f"{la['before'][0]:.2f} before, {la['after'][0]:.2f} after (1 min)")
+    ref = c["machine_reference"]
+    print(f"  machine reference (code sheris does not touch): bare mj_step "
+          f"{ref['before']['mj_step_x']:.0f}x real time before, {ref['after']['mj_step_x']:.0f}x "
+          f"after; a thread-clock read {ref['before']['clock_read_us']:.2f} us before, "
+          f"{ref['after']['clock_read_us']:.2f} us after")
     for case, r in c["cases"].items():
         print(f"  {case} ({r['cycles']} cycles)           thread CPU us: median   p99  p99.9"
               f"    max | wall us: median   p99  p99.9    max | iter max  statuses")
