@@ -187,7 +187,8 @@ class Controller:
     def velocity_bounds(self, q) -> tuple[np.ndarray, np.ndarray]:
         """The joint speed box at q (m/s, rad/s): the speed limits, tightened near the position
         limits by a vector-field inequality (joint_eta) that keeps ``joint_margin`` clear; where
-        q is already past a margin it demands a recovery. Never empty."""
+        q is already past a margin it demands a recovery. Never empty. ``ValueError`` if q is
+        not 7 finite numbers."""
         return _core.control_velocity_bounds(self._model, checks.vector("q", q, 7))
 
     # ---- one cycle ------------------------------------------------------------------------
