@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -12,7 +9,7 @@ from sheris import Robot
 from sheris.cli.main import main as cli_main
 from sheris.model.params import reference_path
 
-DATA = Path(__file__).parent / "data"
+from parameter_files import DATA, random_offsets, with_origins  # noqa: F401 (also the tests')
 
 
 @pytest.fixture(scope="session")
@@ -25,30 +22,6 @@ def robot() -> Robot:
 def reference_text() -> str:
     """The TOML text of the shipped parameter file."""
     return reference_path().read_text(encoding="utf-8")
-
-
-def with_origins(text: str, origins: list[tuple[list[float], list[float]]]) -> str:
-    """The parameter file text with the i-th inline ``origin``/``mount`` table (SHER's 5 joints,
-    then the tool mount, in file order) replaced by ``origins[i] = (xyz, rpy)``."""
-    pattern = re.compile(r"^(origin|mount) = \{ xyz = \[[^\]]*\], rpy = \[[^\]]*\] \}", re.M)
-    matches = list(pattern.finditer(text))
-    assert len(matches) == len(origins), "the parameter file layout changed"
-    out, last = [], 0
-    for m, (xyz, rpy) in zip(matches, origins):
-        out.append(text[last:m.start()])
-        out.append(f"{m.group(1)} = {{ xyz = {list(map(float, xyz))}, "
-                   f"rpy = {list(map(float, rpy))} }}")
-        last = m.end()
-    return "".join(out) + text[last:]
-
-
-def random_offsets(rng: np.random.Generator, mount_rpy=(np.pi, 0.0, 0.0)):
-    """Random joint origins for SHER's 5 joints and the mount: offsets of a few mm and up to
-    0.15 rad, the size of real assembly and calibration offsets (and larger than most)."""
-    origins = [(rng.uniform(-0.005, 0.005, 3), rng.uniform(-0.15, 0.15, 3)) for _ in range(5)]
-    origins.append((rng.uniform(-0.005, 0.005, 3),
-                    np.asarray(mount_rpy) + rng.uniform(-0.15, 0.15, 3)))
-    return origins
 
 
 @pytest.fixture(scope="session")

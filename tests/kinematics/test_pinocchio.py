@@ -15,7 +15,7 @@ import pytest
 from sheris import Robot
 from sheris.description import coupling_matrix, pinocchio_joint_order, to_urdf
 
-from conftest import random_offsets, with_origins
+from parameter_files import random_offsets, with_origins
 
 CONFIGURATIONS = 60
 TOL_POSE = 1e-12   # m and rotation-matrix entries, over a ~0.1 m chain

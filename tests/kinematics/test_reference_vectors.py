@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import DATA
+from parameter_files import DATA
 
 VECTORS = json.loads((DATA / "kinematics-vectors.json").read_text(encoding="utf-8"))
 CASES = VECTORS["cases"]
