@@ -194,6 +194,24 @@ def test_bad_inputs_raise(robot, controller):
         Controller(robot, {"task": "pose"})
 
 
+def test_the_fallback_and_the_cycle_check_q_and_data(robot, controller):
+    """safe_fallback computed a nonzero command for a NaN q and raised nanobind's TypeError for
+    a list; the cycle raised AttributeError for data that is not a ControllerData."""
+    data = controller.new_data()
+    q = _start(robot)
+    target = TipTarget.make(tip_in_eye(robot, q))
+    assert controller.step(data, q, target).status in ("ok", "relaxed")
+    for bad in (np.full(7, np.nan), np.full(7, -np.inf), np.zeros(7, dtype=bool), None):
+        with pytest.raises(ValueError, match="^q: "):
+            controller.safe_fallback(data, bad)
+    np.testing.assert_array_equal(controller.safe_fallback(data, q.tolist()),
+                                  controller.safe_fallback(data, q))
+    for bad in (None, 3, {}):
+        for call in (controller.step, controller.step_python, controller.build):
+            with pytest.raises(ValueError, match="^data: expected a ControllerData"):
+                call(bad, q, target)
+
+
 @pytest.mark.parametrize("bad", [["0"] * 7, ["a"] * 7, [True] * 7, "abcdefg", np.array(["0"] * 7),
                                  np.zeros(7, dtype=bool), None, [[0.0] * 7], [0.0] * 6],
                          ids=["digits", "letters", "bools", "str", "str array", "bool array",

@@ -116,6 +116,37 @@ def test_text_and_bools_are_not_numbers(robot, value):
         np.testing.assert_array_equal(checks.batch("q", [ok], 7), np.zeros((1, 7)))
 
 
+def test_numbers_hidden_among_non_numbers_are_refused(robot):
+    """What numpy would still convert: one bool among floats (numpy makes a float array of
+    them), object arrays of text or bools, and ints beyond a float's range (OverflowError)."""
+    from sheris.kinematics import checks
+
+    q = [0.0] * 7
+    for bad in ([True] + q[1:], [np.True_] + q[1:], np.array(["1"] * 7, dtype=object),
+                np.array([True] * 7, dtype=object), [10 ** 400] + q[1:]):
+        assert checks.floats(bad) is None
+        with pytest.raises(ValueError, match=r"^q: expected 7 numbers"):
+            robot.forward(bad)
+        with pytest.raises(ValueError, match=r"^q: expected an \(N, 7\)"):
+            robot.forward_batch([bad])
+    with pytest.raises(ValueError, match=r"^tol: "):
+        robot.within_limits(np.zeros(7), tol=10 ** 400)
+
+
+def test_ik_refuses_text_and_bools_before_converting(robot):
+    p, d = [0.0015, 0.001, -0.007], [0.0, 0.0, -1.0]
+    cases = ((lambda: robot.solve_ik([str(v) for v in p], d), "position"),
+             (lambda: robot.solve_ik(p, [False, False, True]), "direction"),
+             (lambda: robot.solve_ik(p, d, np.array(["0"] * 7)), "seed"),
+             (lambda: robot.solve_ik(p, d, tol_position=np.True_), "tol_position"),
+             (lambda: robot.solve_ik_position([str(v) for v in p]), "position"),
+             (lambda: robot.solve_ik(np.array(p, dtype=complex), d), "position"))
+    for call, field in cases:
+        with pytest.raises(ValueError, match=f"^{field}: "):
+            call()
+    assert robot.solve_ik(p, d).status == "converged"
+
+
 @pytest.mark.parametrize("tol", [-1e-9, np.nan, np.inf, "x", None, True])
 def test_within_limits_bad_tolerance(robot, tol):
     with pytest.raises(ValueError, match=r"^tol: must be a finite number >= 0 \(got "):

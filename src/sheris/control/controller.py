@@ -201,6 +201,8 @@ class Controller:
         return self._build(data, _joints(q), target)
 
     def _build(self, data, q, target):
+        if not isinstance(data, ControllerData):
+            raise ValueError(f"data: expected a ControllerData (got {data!r})")
         if not isinstance(target, TipTarget):
             raise ValueError(f"target: expected a TipTarget (got {target!r})")
         try:
@@ -225,7 +227,10 @@ class Controller:
         With DAQP called from the core (the default) the cycle is one call into the core
         (``_core.control_cycle``: the same steps as :meth:`step_python`, in C++); otherwise, or
         with a latched fault, it is :meth:`step_python`."""
-        qp = data.qp
+        try:
+            qp = data.qp
+        except AttributeError:
+            raise ValueError(f"data: expected a ControllerData (got {data!r})") from None
         direct = qp.core_solver if qp.__class__ is DaqpQP else None
         if (direct is None or data.fault or self._clock is not self._core_clock
                 or self._wall is not _perf_counter_ns or target.__class__ is not TipTarget):
@@ -366,7 +371,9 @@ class Controller:
         box of the QP last built in ``data.workspace`` (at q): ``alpha * deadline_scale *
         last_qd`` with the largest alpha in [0, 1] that keeps it within ``[min(lo, 0), max(hi,
         0)]`` per joint and ``A qd <= max(b, 0)`` per row (a row already past its bound is made
-        no worse); zero when the core's command check refuses it."""
+        no worse); zero when the core's command check refuses it. ``ValueError`` if q is not 7
+        finite numbers."""
+        q = checks.vector("q", q, 7)
         d = data.last_qd * self.config.deadline_scale
         if not d.any():
             return np.zeros(7)

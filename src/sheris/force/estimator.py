@@ -155,7 +155,7 @@ class ForceEstimator:
                     return e
         # the checks (in this order) name the bad field
         x = _shifts(shifts)
-        q = np.asarray(q, dtype=float)
+        q = checks.array("q", q, "7 numbers or an (N, 7) array")
         q = checks.vector("q", q, 7) if q.ndim == 1 else checks.batch("q", q, 7)
         sigma = self._sigma(n_averaged)
         dead = _dead(dead_gratings)
@@ -404,10 +404,10 @@ def _count(n: int, noun: str) -> str:
 
 
 def _shifts(shifts) -> np.ndarray:
-    try:
-        x = np.array(shifts, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError("shifts: expected an (N, 9) array of numbers") from None
+    x = checks.floats(shifts)
+    if x is None:
+        raise ValueError(f"shifts: expected an (N, 9) array of numbers (got {shifts!r})")
+    x = np.array(x)  # a copy: the caller's array is never written
     if x.ndim == 1:
         x = x[None, :]
     if x.ndim != 2 or x.shape[1] != GRATINGS:

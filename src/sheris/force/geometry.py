@@ -188,7 +188,7 @@ class ShaftKinematics:
 
     def geometry(self, q) -> ShaftGeometry:
         """Geometry for q (7,) (N = 1) or (N, 7) (m, rad)."""
-        q = np.asarray(q, dtype=float)
+        q = checks.array("q", q, "7 numbers or an (N, 7) array")
         if q.ndim == 1:
             return self.columns_one(checks.vector("q", q, 7)).geometry()
         q = checks.batch("q", q, 7)

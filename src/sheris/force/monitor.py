@@ -240,7 +240,7 @@ class ForceMonitor:
         if len(x) != 1:
             raise ValueError(f"shifts: expected one sample, (9,) (got {len(x)} rows)")
         x = x[0]
-        q = checks.vector("q", np.asarray(q, dtype=float), 7)
+        q = checks.vector("q", q, 7)
         est = self.estimator
         sigma = max(est.params.averaged_noise_std(n_averaged), SIGMA_FLOOR)
         variance = est._variance(n_averaged, sigma)

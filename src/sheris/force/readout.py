@@ -73,6 +73,8 @@ class OneSampleReadout:
             except TypeError:  # None for an argument: the checks name it
                 status = -2
         elif type(t) is float and t - t == 0.0:
+            # 9 finite numbers (the core would read a bool array as numbers, and NaN as noise)
+            noise = checks.vector("noise", noise, 9)
             try:  # arrays of 7, 3, 3 and 9 finite numbers straight to the core
                 status = _core.fbg_readout(self._core, q, tip_force_in_tip,
                                            sclera_force_in_base, self._variance, 0, t, t, t,

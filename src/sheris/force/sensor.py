@@ -31,7 +31,7 @@ from .params import GRATINGS, SEGMENT_GRATINGS, Calibration, SensorParams, from_
 
 def _rows(name: str, value, n: int, width: int) -> np.ndarray:
     """(n, width) finite array from (width,) (broadcast) or (n, width)."""
-    a = np.asarray(value, dtype=float)
+    a = checks.array(name, value, "numbers")
     if a.shape == (width,):
         a = np.broadcast_to(checks.vector(name, a, width), (n, width))
     else:
@@ -43,7 +43,7 @@ def _rows(name: str, value, n: int, width: int) -> np.ndarray:
 
 def _per_segment(name: str, value, n: int) -> np.ndarray:
     """Temperature change (K): scalar, (N,) or (N, 3) per segment → (N, 3)."""
-    a = np.asarray(value, dtype=float)
+    a = checks.array(name, value, "a number or one per segment")
     if a.ndim == 0:
         a = np.full((n, 3), float(a))
     elif a.shape == (n,):
@@ -57,7 +57,7 @@ def _per_segment(name: str, value, n: int) -> np.ndarray:
 
 def _one_row(name: str, value, width: int) -> list:
     """:func:`_rows` for a batch of one, as floats ((width,) or (1, width); same checks)."""
-    a = np.asarray(value, dtype=float)
+    a = checks.array(name, value, "numbers")
     if a.shape == (width,):
         return checks.vector(name, a, width).tolist()
     if a.shape == (1, width) and math.isfinite(sum(a[0].tolist())):
@@ -67,7 +67,7 @@ def _one_row(name: str, value, width: int) -> list:
 
 def _one_temperature(name: str, value) -> list:
     """:func:`_per_segment` for a batch of one, as floats (a number, (1,) or (1, 3))."""
-    a = np.asarray(value, dtype=float)
+    a = checks.array(name, value, "a number or one per segment")
     if a.ndim == 0 and math.isfinite(a):
         return [float(a)] * 3
     return _per_segment(name, a, 1)[0].tolist()

@@ -12,27 +12,71 @@ import math
 import numpy as np
 
 
+def _finite(value) -> bool:
+    """math.isfinite, False for an int beyond a float's range (where it raises)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def number(name: str, value, *, positive: bool) -> float:
     """A finite real number (Python or numpy, not bool), > 0 if ``positive`` else >= 0;
     ValueError naming ``name`` and the value otherwise."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or not (value > 0 if positive else value >= 0):
+            or not _finite(value) or not (value > 0 if positive else value >= 0):
         raise ValueError(f"{name}: must be a finite number {'>' if positive else '>='} 0 "
                          f"(got {value!r})")
     return float(value)
 
 
+#: What numpy would read as a number but is not one here: text and truth values.
+_NOT_NUMBERS = (str, bytes, bool, np.bool_)
+_PLAIN = frozenset((float, int))  # (bool is not int's type: type(True) is bool)
+
+
+def _has_non_number(items) -> bool:
+    """True when a (nested) list or tuple, or an object array's items, hold text or bools."""
+    for v in items:
+        if v.__class__ in (list, tuple):
+            if _has_non_number(v):
+                return True
+        elif isinstance(v, _NOT_NUMBERS):
+            return True
+    return False
+
+
 def floats(value) -> np.ndarray | None:
     """``value`` as a float array, or None when it is not numbers. numpy turns text and bools
-    into numbers (``"1"`` into 1.0, True into 1.0): they are refused here, as are ragged
-    nestings and objects that are not numbers; arrays of ints and of number objects convert."""
+    into numbers (``"1"`` into 1.0, True into 1.0, and a list of floats with one True into a
+    float array): they are refused here, as are ragged nestings, objects that are not numbers
+    and ints beyond a float's range; arrays of ints and of number objects convert."""
     try:
-        a = value if value.__class__ is np.ndarray else np.asarray(value)
-        if a.dtype.kind not in "iufO":  # ints, unsigned ints, floats, objects (converted next)
+        if value.__class__ is np.ndarray:
+            a = value
+        elif value.__class__ in (list, tuple) and _PLAIN.issuperset(map(type, value)):
+            return np.asarray(value, dtype=float)  # Python floats and ints only: the common case
+        else:
+            if value.__class__ in (list, tuple) and _has_non_number(value):
+                return None
+            a = np.asarray(value)
+        kind = a.dtype.kind
+        if kind not in "iufO":  # ints, unsigned ints, floats, objects (checked next)
+            return None
+        if kind == "O" and _has_non_number(a.ravel().tolist()):
             return None
         return np.asarray(a, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
+
+
+def array(name: str, value, expected: str) -> np.ndarray:
+    """:func:`floats` of any shape (the caller checks it); ValueError naming ``name``, what was
+    ``expected`` and the value when it is not numbers."""
+    a = floats(value)
+    if a is None:
+        raise ValueError(f"{name}: expected {expected} (got {value!r})")
+    return a
 
 
 def vector(name: str, value, length: int) -> np.ndarray:

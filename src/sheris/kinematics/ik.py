@@ -180,6 +180,19 @@ def _check_options(tol_position, tol_direction, max_iterations, restarts, length
             raise ValueError(f"{name}: must be an integer in [{least}, {_INT_MAX}] (got {v!r})")
 
 
+def _floats(value) -> np.ndarray:
+    """value as floats; TypeError when it is not numbers (the caller's _explain names it)."""
+    a = checks.floats(value)
+    if a is None:
+        raise TypeError
+    return a
+
+
+def _has_bool(options) -> bool:
+    """True when an option is a bool (Python's or numpy's): nanobind would read True as 1."""
+    return any(isinstance(o, (bool, np.bool_)) for o in options)
+
+
 def _explain(position, direction, seed, options, *, with_direction: bool = True) -> None:
     """Raise the ValueError that names the bad input; return if every input is fine."""
     checks.vector("position", position, 3)
@@ -234,11 +247,10 @@ def solve(model, position, direction, seed=None, *, tol_position=1e-7, tol_direc
     """5-DoF IK (see :meth:`sheris.Robot.solve_ik`)."""
     options = (tol_position, tol_direction, max_iterations, restarts, length_scale)
     try:
-        if bool in map(type, options):  # nanobind would read True as 1
+        if _has_bool(options):  # nanobind would read True as 1
             raise TypeError
-        p = np.asarray(position, dtype=float)
-        d = np.asarray(direction, dtype=float)
-        s = None if seed is None else np.asarray(seed, dtype=float)
+        p, d = _floats(position), _floats(direction)
+        s = None if seed is None else _floats(seed)
         raw = _core.solve_ik(model, p, d, s, *options)
     except (TypeError, ValueError):
         _explain(position, direction, seed, options)
@@ -253,10 +265,10 @@ def solve_position(model, position, seed=None, *, objective=None, tol_position=1
     objective = _objective(objective)
     options = (tol_position, 1.0, max_iterations, restarts, length_scale)
     try:
-        if bool in map(type, options):  # nanobind would read True as 1
+        if _has_bool(options):  # nanobind would read True as 1
             raise TypeError
-        p = np.asarray(position, dtype=float)
-        s = None if seed is None else np.asarray(seed, dtype=float)
+        p = _floats(position)
+        s = None if seed is None else _floats(seed)
         raw = _core.solve_ik_position(model, p, s, *objective._core_args(), tol_position,
                                       max_iterations, restarts, length_scale)
     except (TypeError, ValueError):
@@ -292,9 +304,7 @@ def initial_guess(model, position, direction) -> np.ndarray:
     the trocar, the snake bent toward the target direction, its tip on the target position, then
     projected onto the feasible set."""
     try:
-        p = np.asarray(position, dtype=float)
-        d = np.asarray(direction, dtype=float)
-        return _core.ik_initial_guess(model, p, d)
+        return _core.ik_initial_guess(model, _floats(position), _floats(direction))
     except (TypeError, ValueError):
         _explain(position, direction, None, (1.0, 1.0, 1, 0, 1.0))
         raise
