@@ -147,6 +147,20 @@ def test_ik_refuses_text_and_bools_before_converting(robot):
     assert robot.solve_ik(p, d).status == "converged"
 
 
+def test_the_eye_s_point_maps_check_their_points(robot):
+    """EyeGeometry.to_eye, to_base and depth_inside took anything numpy broadcasts: None gave
+    NaN, text and bools became numbers, a wrong length numpy's broadcast error."""
+    eye = robot.eye
+    for bad in (None, "abc", [True] * 3, [1.0, 2.0], np.zeros((2, 4)), [np.nan, 0.0, 0.0], {}):
+        for call, field in ((eye.to_eye, "p_in_base"), (eye.to_base, "p_in_eye"),
+                            (eye.depth_inside, "p_in_base")):
+            with pytest.raises(ValueError, match=f"^{field}: "):
+                call(bad)
+    points = np.array([[0.0, 0.0, 0.0], [0.001, -0.002, 0.003]])
+    np.testing.assert_allclose(eye.to_base(eye.to_eye(points)), points, rtol=0, atol=1e-17)
+    assert eye.depth_inside(eye.centre_in_base) == eye.radius
+
+
 @pytest.mark.parametrize("tol", [-1e-9, np.nan, np.inf, "x", None, True])
 def test_within_limits_bad_tolerance(robot, tol):
     with pytest.raises(ValueError, match=r"^tol: must be a finite number >= 0 \(got "):

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from ..geometry.arrays import floats  # noqa: F401 (part of this module's API)
+
 
 def _finite(value) -> bool:
     """math.isfinite, False for an int beyond a float's range (where it raises)."""
@@ -28,46 +30,6 @@ def number(name: str, value, *, positive: bool) -> float:
         raise ValueError(f"{name}: must be a finite number {'>' if positive else '>='} 0 "
                          f"(got {value!r})")
     return float(value)
-
-
-#: What numpy would read as a number but is not one here: text and truth values.
-_NOT_NUMBERS = (str, bytes, bool, np.bool_)
-_PLAIN = frozenset((float, int))  # (bool is not int's type: type(True) is bool)
-
-
-def _has_non_number(items) -> bool:
-    """True when a (nested) list or tuple, or an object array's items, hold text or bools."""
-    for v in items:
-        if v.__class__ in (list, tuple):
-            if _has_non_number(v):
-                return True
-        elif isinstance(v, _NOT_NUMBERS):
-            return True
-    return False
-
-
-def floats(value) -> np.ndarray | None:
-    """``value`` as a float array, or None when it is not numbers. numpy turns text and bools
-    into numbers (``"1"`` into 1.0, True into 1.0, and a list of floats with one True into a
-    float array): they are refused here, as are ragged nestings, objects that are not numbers
-    and ints beyond a float's range; arrays of ints and of number objects convert."""
-    try:
-        if value.__class__ is np.ndarray:
-            a = value
-        elif value.__class__ in (list, tuple) and _PLAIN.issuperset(map(type, value)):
-            return np.asarray(value, dtype=float)  # Python floats and ints only: the common case
-        else:
-            if value.__class__ in (list, tuple) and _has_non_number(value):
-                return None
-            a = np.asarray(value)
-        kind = a.dtype.kind
-        if kind not in "iufO":  # ints, unsigned ints, floats, objects (checked next)
-            return None
-        if kind == "O" and _has_non_number(a.ravel().tolist()):
-            return None
-        return np.asarray(a, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        return None
 
 
 def array(name: str, value, expected: str) -> np.ndarray:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.arrays import floats
 from ..geometry.arrays import frozen_array as _frozen
 from .params import EyeParams
 
@@ -73,12 +74,14 @@ class EyeGeometry:
         return self.instrument_trocar_in_base - self.centre_in_base
 
     def to_eye(self, p_in_base) -> np.ndarray:
-        """Points (..., 3) from the base frame to the eye frame (m)."""
-        return np.asarray(p_in_base, dtype=float) - self.centre_in_base
+        """Points (..., 3) from the base frame to the eye frame (m). ``ValueError`` names
+        ``p_in_base`` unless it is finite numbers of shape (..., 3)."""
+        return _points("p_in_base", p_in_base) - self.centre_in_base
 
     def to_base(self, p_in_eye) -> np.ndarray:
-        """Points (..., 3) from the eye frame to the base frame (m)."""
-        return np.asarray(p_in_eye, dtype=float) + self.centre_in_base
+        """Points (..., 3) from the eye frame to the base frame (m). ``ValueError`` names
+        ``p_in_eye`` unless it is finite numbers of shape (..., 3)."""
+        return _points("p_in_eye", p_in_eye) + self.centre_in_base
 
     def depth_inside(self, p_in_base) -> np.ndarray:
         """How far points (..., 3) lie inside the sphere (m); negative outside."""
@@ -88,3 +91,13 @@ class EyeGeometry:
         """Ellipsoid level of points (..., 3): < 1 inside the lens, 1 on it, > 1 outside."""
         d = (np.asarray(p_in_base, dtype=float) - self.lens_centre_in_base) / self.lens_semi_axes
         return np.sum(d * d, axis=-1)
+
+
+def _points(name: str, value) -> np.ndarray:
+    """Finite float points of shape (..., 3); ValueError naming ``name`` and the value."""
+    a = floats(value)
+    if a is None or a.ndim == 0 or a.shape[-1] != 3:
+        raise ValueError(f"{name}: expected points of shape (..., 3) (got {value!r})")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name}: must be finite (got {value!r})")
+    return a
