@@ -6,8 +6,8 @@
 // project's VM, more than the one-sample FBG math itself. A plain numpy.ndarray of the right
 // dtype (the builtin float64 or bool descriptor), 1-D, C-contiguous, aligned (and writeable
 // for a non-const T) is read here straight from numpy's array struct (its documented ABI
-// fields); anything else goes through nanobind's caster unchanged, so what is accepted or
-// refused (TypeError) is exactly what it was.
+// fields); anything else but a bool array (refused: True is not 1.0 here) goes through
+// nanobind's caster unchanged.
 #pragma once
 
 #include <nanobind/nanobind.h>
@@ -94,6 +94,11 @@ struct type_caster<sheris::Array<T, N>> {
 
   bool from_python(handle src, uint32_t flags, cleanup_list* cleanup) noexcept {
     const auto& t = sheris::fast_array::types();
+    // a bool array is not numbers (nanobind's conversion would read True as 1.0): refused, so
+    // the caller's checked path names the field
+    if (std::is_same_v<Scalar, double> && t.ndarray != nullptr && Py_TYPE(src.ptr()) == t.ndarray &&
+        reinterpret_cast<const sheris::fast_array::NumpyArrayHead*>(src.ptr())->descr == t.boolean)
+      return false;
     void* p = sheris::fast_array::direct(src.ptr(),
                                          std::is_same_v<Scalar, double> ? t.float64 : t.boolean,
                                          !std::is_const_v<T>, N, &value.n);

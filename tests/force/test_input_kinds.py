@@ -22,7 +22,9 @@ def sample(robot, sensor):
 def test_the_estimator_and_the_monitor_refuse_text_for_q_and_shifts(estimator, sample):
     q, shifts = sample
     text_q, text_shifts = [str(v) for v in q], [str(v) for v in shifts]
-    for call, field in ((lambda: estimator.estimate(shifts, text_q), "q"),
+    estimator.estimate(shifts, q)  # its lean path (the core's arrays) is set up from here on
+    for call, field in ((lambda: estimator.estimate(np.ones(9, dtype=bool), q), "shifts"),
+                        (lambda: estimator.estimate(shifts, text_q), "q"),
                         (lambda: estimator.estimate(text_shifts, q), "shifts"),
                         (lambda: estimator.estimate(shifts, np.array([True] * 7)), "q"),
                         (lambda: estimator.estimate(shifts, {}), "q"),
