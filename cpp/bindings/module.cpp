@@ -679,11 +679,9 @@ void bind_control(nb::module_& m) {
                                 c.rcm_error, c.retina, c.lens, c.light_pipe, ws.position_error,
                                 ws.direction_error);
         },
-        // q not converted (a bool array would be read as numbers): anything but a float64
-        // vector is a TypeError, and Controller.step then takes the checked path
-        "model"_a, "workspace"_a, "daqp"_a, "q"_a.noconvert(), "position"_a,
-        "direction"_a.none(), "velocity"_a, "angular_velocity"_a, "warm"_a, "budget_ns"_a,
-        "thread_clock"_a, "qd"_a, "slack"_a,
+        "model"_a, "workspace"_a, "daqp"_a, "q"_a, "position"_a, "direction"_a.none(),
+        "velocity"_a, "angular_velocity"_a, "warm"_a, "budget_ns"_a, "thread_clock"_a, "qd"_a,
+        "slack"_a,
         "One control cycle in the core (Controller.step's fast path, control_cycle.cpp): the QP "
         "built at q, solved by DAQP (warm when warm; a cold retry), within budget_ns on the "
         "thread's (thread_clock) or the wall clock, and checked; the command into qd (7,) and "

@@ -79,10 +79,7 @@ _COMMAND, _BAD_INPUT, _DATA_NOT_FINITE, _DEADLINE_BEFORE, _DEADLINE_AFTER_WARM, 
 def _joints(q) -> np.ndarray:
     """q as a float array (its shape and finiteness are the core's to check); ValueError when
     it is not numbers (text and bools, which numpy would convert, included)."""
-    a = checks.floats(q)
-    if a is None:
-        raise ValueError(f"q: expected 7 finite numbers (got {q!r})")
-    return a
+    return checks.array("q", q, "7 finite numbers")
 
 
 class ControlOutput(NamedTuple):

@@ -404,10 +404,8 @@ def _count(n: int, noun: str) -> str:
 
 
 def _shifts(shifts) -> np.ndarray:
-    x = checks.floats(shifts)
-    if x is None:
-        raise ValueError(f"shifts: expected an (N, 9) array of numbers (got {shifts!r})")
-    x = np.array(x)  # a copy: the caller's array is never written
+    # a copy: the caller's array is never written
+    x = np.array(checks.array("shifts", shifts, "an (N, 9) array of numbers"))
     if x.ndim == 1:
         x = x[None, :]
     if x.ndim != 2 or x.shape[1] != GRATINGS:

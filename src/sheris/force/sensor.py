@@ -79,9 +79,7 @@ def _one_per_segment(name: str, value) -> list:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         t = [float(value)] * 3
     else:
-        a = checks.floats(value)
-        if a is None:
-            raise ValueError(f"{name}: expected a number or one per segment (got {value!r})")
+        a = checks.array(name, value, "a number or one per segment")
         if a.size == 1 and a.ndim <= 1:
             t = [float(a.reshape(()))] * 3
         elif a.shape in ((3,), (1, 3)):
